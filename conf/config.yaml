@@ -1,0 +1,31 @@
+# dcomm: the composed run. Pick one option per group; override any key on the command line,
+# e.g.  dcomm channel=discrete channel.levels=8 loss.lam=1e-3 seed=1
+defaults:
+  - task: cora          # what is learned: cora (GAT on a citation graph)
+  - channel: discrete   # how messages travel: real | discrete | gumbel | bernoulli | none
+  - loss: length        # task loss + lam * length penalty
+  - model: gat          # the network that sends and receives
+  - train: cora         # optimizer and schedule
+  - arm: null           # a named (channel, model, loss) combination used by sweep presets
+  - _self_
+  - experiment: null    # a sweep preset: cora_levels | cora_penalty
+
+seed: 0                 # seeds torch; the same seed gives the same metrics on CPU
+
+data:
+  root: outputs/data    # writable data root (PyG writes <root>/<Name>/processed here)
+  seed_dir: null        # where raw Planetoid files are copied from; null: ../shared/data/planetoid if present
+  verify: true          # check raw files against <Name>.sha256
+
+hydra:
+  run:
+    dir: outputs/runs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${hydra.job.override_dirname}
+  sweep:
+    dir: outputs/sweeps/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.num}_${hydra.job.override_dirname}
+  job:
+    chdir: false
+    config:
+      override_dirname:
+        kv_sep: "="
+        item_sep: ","

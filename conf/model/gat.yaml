@@ -1,0 +1,19 @@
+# Two-layer GAT (Velickovic et al. 2018, Cora set-up) whose neighbour messages cross the channel.
+defaults:
+  - gat_schema
+  - _self_
+name: gat
+hidden: 8               # message length per head in layer 1 (features per head)
+heads: 8                # attention heads in layer 1; its message has heads * hidden elements
+out_heads: 1            # heads in layer 2 (classes per head, averaged)
+dropout: 0.6            # on inputs, hidden features and attention weights
+dither: edge            # edge: each edge its own link and dither | node: one message per sender
+# Sender/receiver codec of bounded channels (discrete, gumbel); the real channel ignores it:
+#   z = sigmoid(sender_gain * x + bias_gain * b),  receiver value = receiver_gain * (zhat - 1/2).
+# Adam moves each parameter by about lr per step: sender_gain lets the projection spread z over
+# [0, 1] (beat the dither) within the epoch budget; bias_gain lets the length penalty move the
+# per-element message bias b fast enough to shorten messages (see README, "the bias trap").
+sender_gain: 10.0
+bias_gain: 20.0
+bias_init: 0.0          # initial sender bias (in units of pre-activation)
+receiver_gain: 1.0

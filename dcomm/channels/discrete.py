@@ -1,0 +1,141 @@
+"""The dithered quantizer: M levels, exact uniform error, unit gradient."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, Optional
+
+import torch
+from torch import Tensor
+
+from dcomm.channels.base import Channel, Transmission, check_unit_interval
+from dcomm.channels.noise import SharedNoise
+from dcomm.coding import code_length
+from dcomm.penalty import expected_code_length, length_penalty
+
+DitherMode = Literal["shared", "none"]
+RangeRule = Literal["error", "clamp"]
+
+
+@dataclass
+class DiscreteChannelConfig:
+    """Schema of ``conf/channel/discrete.yaml``."""
+
+    name: str
+    levels: int
+    dither: str
+    out_of_range: str
+    seed: Optional[int]
+
+    def __post_init__(self) -> None:
+        if self.levels < 2:
+            raise ValueError(f"channel.levels must be an integer >= 2, got {self.levels}")
+        if self.dither not in ("shared", "none"):
+            raise ValueError(f"channel.dither must be one of shared, none; got {self.dither!r}")
+        if self.out_of_range not in ("error", "clamp"):
+            raise ValueError(f"channel.out_of_range must be one of error, clamp; got {self.out_of_range!r}")
+
+
+class DiscreteChannel(Channel):
+    r"""Subtractively dithered uniform quantizer with ``M`` levels on ``[0, 1]``.
+
+    .. math::
+        d = \frac{1}{M-1},\quad \epsilon \sim U(-\tfrac d2, \tfrac d2),\quad
+        k = \operatorname{round}\!\left(\frac{z+\epsilon}{d}\right) \in \{0..M-1\},\quad
+        \hat z = k d - \epsilon .
+
+    Then :math:`\hat z = z + e` with :math:`e \sim U(-d/2, d/2)` independent of ``z``, and the
+    forward pass is straight-through, so :math:`\partial \hat z / \partial z = 1` exactly. The
+    symbol ``k`` is what goes on the wire; ``eps`` is never sent: both ends draw it from a
+    :class:`~dcomm.channels.noise.SharedNoise` with the same seed, or the caller passes it.
+
+    Args:
+        levels: ``M >= 2``.
+        dither: ``"shared"`` (subtractive dither, the default) or ``"none"`` (plain rounding,
+            ``eps = 0``; the error is then deterministic and not uniform).
+        out_of_range: ``"error"`` raises ``ValueError`` for ``z`` outside ``[0, 1]``;
+            ``"clamp"`` clamps ``z`` to ``[0, 1]`` first (the gradient still passes as 1).
+        noise: shared noise source; without one, eps is drawn from torch's global generator.
+
+    Shapes: ``z`` ``(..., n)`` -> ``value``, ``symbols``, ``eps`` ``(..., n)``.
+    """
+
+    input_kind = "unit"
+
+    def __init__(
+        self,
+        levels: int = 16,
+        dither: DitherMode = "shared",
+        out_of_range: RangeRule = "error",
+        noise: SharedNoise | None = None,
+    ) -> None:
+        super().__init__()
+        if not isinstance(levels, int) or levels < 2:
+            raise ValueError(f"levels must be an int >= 2, got {levels!r}")
+        if dither not in ("shared", "none"):
+            raise ValueError(f"dither must be 'shared' or 'none', got {dither!r}")
+        if out_of_range not in ("error", "clamp"):
+            raise ValueError(f"out_of_range must be 'error' or 'clamp', got {out_of_range!r}")
+        self.levels = levels
+        self.dither = dither
+        self.out_of_range = out_of_range
+        self.noise = noise
+
+    @property
+    def step(self) -> float:
+        """Quantizer step ``d = 1 / (M - 1)``."""
+        return 1.0 / (self.levels - 1)
+
+    @classmethod
+    def from_config(cls, cfg: DiscreteChannelConfig) -> "DiscreteChannel":
+        noise = SharedNoise(cfg.seed) if cfg.seed is not None else None
+        return cls(cfg.levels, cfg.dither, cfg.out_of_range, noise)  # type: ignore[arg-type]
+
+    # -- the two ends ---------------------------------------------------------------------
+    def draw_eps(self, shape: torch.Size, device: torch.device) -> Tensor:
+        """Dither for one use, in units of ``d`` (``U(-1/2, 1/2)``), or zeros without dither."""
+        if self.dither == "none":
+            return torch.zeros(shape, device=device)
+        if self.noise is not None:
+            return self.noise.next(shape, device)
+        return torch.rand(shape, device=device) - 0.5
+
+    def _check(self, z: Tensor) -> Tensor:
+        if self.out_of_range == "clamp":
+            return z.clamp(0.0, 1.0)
+        check_unit_interval(z)
+        return z
+
+    def encode(self, z: Tensor, eps: Tensor) -> Tensor:
+        """Sender: ``k = round((z + eps d) / d)``, int64 in ``0..M-1`` (``eps`` in units of d)."""
+        z = self._check(z.detach())
+        y = z.double() * (self.levels - 1) + eps.double()
+        return torch.round(y).clamp_(0, self.levels - 1).long()
+
+    def decode(self, k: Tensor, eps: Tensor) -> Tensor:
+        """Receiver: ``zhat = k d - eps d`` (``eps`` in units of d)."""
+        if k.dtype not in (torch.int64, torch.int32) or (k.numel() and (k.min() < 0 or k.max() >= self.levels)):
+            raise ValueError(f"symbols must be integers in 0..{self.levels - 1}")
+        return ((k.double() - eps.double()) / (self.levels - 1)).float()
+
+    def forward(self, u: Tensor, eps: Tensor | None = None) -> Transmission:
+        z = self._check(u)
+        if eps is None:
+            eps = self.draw_eps(z.shape, z.device)
+        k = self.encode(z, eps)
+        zhat = z + (self.decode(k, eps) - z).detach()
+        return Transmission(value=zhat, symbols=k, eps=eps)
+
+    # -- accounting -----------------------------------------------------------------------
+    def payload_bits(self, t: Transmission) -> Tensor:
+        assert t.symbols is not None
+        return code_length(t.symbols + 1).float()
+
+    def expected_bits(self, u: Tensor) -> Tensor:
+        return expected_code_length(self._check(u), self.levels, dithered=self.dither == "shared")
+
+    def penalty(self, u: Tensor) -> Tensor:
+        return length_penalty(u, self.levels)
+
+    def extra_repr(self) -> str:
+        return f"levels={self.levels}, dither={self.dither!r}, out_of_range={self.out_of_range!r}"

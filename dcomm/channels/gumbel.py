@@ -1,0 +1,96 @@
+"""Gumbel-softmax straight-through channel over M categories per element (a biased estimator)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+from dcomm.channels.base import Channel, Transmission
+from dcomm.coding import code_length
+
+
+@dataclass
+class GumbelChannelConfig:
+    """Schema of ``conf/channel/gumbel.yaml``."""
+
+    name: str
+    levels: int
+    temperature: float
+
+    def __post_init__(self) -> None:
+        if self.levels < 2:
+            raise ValueError(f"channel.levels must be an integer >= 2, got {self.levels}")
+        if not self.temperature > 0:
+            raise ValueError(f"channel.temperature must be > 0, got {self.temperature}")
+
+
+class GumbelChannel(Channel):
+    r"""Straight-through Gumbel-softmax over ``M`` categories per element.
+
+    The sender emits ``M`` logits per element; the channel draws
+    :math:`k = \arg\max_j (\ell_j + g_j)`, :math:`g \sim \mathrm{Gumbel}(0, 1)`, sends ``k`` with
+    the variable-length code, and the receiver gets the level value :math:`k / (M-1)`. The
+    backward pass uses the relaxed sample :math:`\mathrm{softmax}((\ell + g)/\tau)` (biased).
+    ``eps`` (optional) is the Gumbel noise ``g`` of shape ``(..., n, M)``, for replay.
+
+    Args:
+        levels: ``M >= 2`` categories.
+        temperature: ``tau > 0`` of the relaxation.
+
+    Shapes: ``u`` ``(..., n * M)`` -> ``value``/``symbols`` ``(..., n)``, ``eps`` ``(..., n, M)``.
+    """
+
+    input_kind = "logit"
+
+    def __init__(self, levels: int = 16, temperature: float = 1.0) -> None:
+        super().__init__()
+        if levels < 2 or not temperature > 0:
+            raise ValueError(f"need levels >= 2 and temperature > 0, got {levels}, {temperature}")
+        self.levels = levels
+        self.temperature = temperature
+        self.register_buffer("grid", torch.linspace(0.0, 1.0, levels), persistent=False)
+
+    @classmethod
+    def from_config(cls, cfg: GumbelChannelConfig) -> "GumbelChannel":
+        return cls(cfg.levels, cfg.temperature)
+
+    def input_size(self, n: int) -> int:
+        return n * self.levels
+
+    def message_shape(self, u: Tensor) -> torch.Size:
+        return u.shape[:-1] + (u.shape[-1] // self.levels,)
+
+    def _logits(self, u: Tensor) -> Tensor:
+        if u.shape[-1] % self.levels:
+            raise ValueError(f"last dim {u.shape[-1]} is not a multiple of levels {self.levels}")
+        return u.view(self.message_shape(u) + (self.levels,))
+
+    def forward(self, u: Tensor, eps: Tensor | None = None) -> Transmission:
+        logits = self._logits(u)
+        if eps is None:
+            eps = -torch.log(-torch.log(torch.rand_like(logits).clamp_(1e-20, 1.0 - 1e-7)))
+        soft = F.softmax((logits + eps) / self.temperature, dim=-1)
+        k = soft.argmax(-1)
+        hard = F.one_hot(k, self.levels).to(soft.dtype)
+        st = hard + soft - soft.detach()
+        return Transmission(value=(st * self.grid).sum(-1), symbols=k, eps=eps)
+
+    def payload_bits(self, t: Transmission) -> Tensor:
+        assert t.symbols is not None
+        return code_length(t.symbols + 1).float()
+
+    def _costs(self) -> Tensor:
+        return code_length(torch.arange(1, self.levels + 1)).float().to(self.grid.device)
+
+    def expected_bits(self, u: Tensor) -> Tensor:
+        return (F.softmax(self._logits(u.detach()), -1) * self._costs()).sum(-1)
+
+    def penalty(self, u: Tensor) -> Tensor:
+        """Exact, differentiable expected code length under the sampling distribution."""
+        return (F.softmax(self._logits(u), -1) * self._costs()).sum(-1)
+
+    def extra_repr(self) -> str:
+        return f"levels={self.levels}, temperature={self.temperature}"

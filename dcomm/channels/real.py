@@ -1,0 +1,70 @@
+"""Real-valued messages (32-bit floats) and the no-message lower bound."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from torch import Tensor
+
+from dcomm.channels.base import Channel, Transmission
+
+FLOAT_BITS = 32
+
+
+@dataclass
+class RealChannelConfig:
+    """Schema of ``conf/channel/real.yaml``."""
+
+    name: str
+
+
+@dataclass
+class NoneChannelConfig:
+    """Schema of ``conf/channel/none.yaml``."""
+
+    name: str
+
+
+class RealChannel(Channel):
+    """Identity channel: the receiver gets the sender's float32 values, 32 bits per element.
+
+    Shapes: ``u`` ``(..., n)`` -> ``value`` ``(..., n)``.
+    """
+
+    input_kind = "real"
+
+    @classmethod
+    def from_config(cls, cfg: RealChannelConfig) -> "RealChannel":
+        return cls()
+
+    def forward(self, u: Tensor, eps: Tensor | None = None) -> Transmission:
+        return Transmission(value=u)
+
+    def payload_bits(self, t: Transmission) -> Tensor:
+        return t.value.new_full(t.value.shape, float(FLOAT_BITS))
+
+    def expected_bits(self, u: Tensor) -> Tensor:
+        return u.new_full(u.shape, float(FLOAT_BITS))
+
+
+class NoneChannel(Channel):
+    """No communication: the receiver always gets zeros and nothing is sent (0 bits).
+
+    Shapes: ``u`` ``(..., n)`` -> ``value`` ``(..., n)`` of zeros, no gradient to the sender.
+    """
+
+    input_kind = "real"
+    differentiable = False
+
+    @classmethod
+    def from_config(cls, cfg: NoneChannelConfig) -> "NoneChannel":
+        return cls()
+
+    def forward(self, u: Tensor, eps: Tensor | None = None) -> Transmission:
+        return Transmission(value=u.detach().new_zeros(u.shape))
+
+    def payload_bits(self, t: Transmission) -> Tensor:
+        return t.value.new_zeros(t.value.shape)
+
+    def expected_bits(self, u: Tensor) -> Tensor:
+        return u.new_zeros(u.shape)

@@ -1,0 +1,141 @@
+"""The ``dcomm`` command: a Hydra app with a pre-flight that turns config mistakes into one line."""
+
+from __future__ import annotations
+
+import logging
+import shutil
+import sys
+from pathlib import Path
+from typing import Any
+
+import hydra
+from omegaconf import DictConfig
+
+from dcomm.config import ConfigError, register_schemas, to_objects
+from dcomm.data import DataError, prepare_raw
+
+CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+log = logging.getLogger("dcomm")
+_FLAGS_WITH_VALUE = {"--config-path", "-cp", "--config-name", "-cn", "--config-dir", "-cd", "--cfg", "-c",
+                     "--package", "-p", "--info", "-i", "--experimental-rerun"}
+
+
+class UserError(Exception):
+    """A mistake in the command line, config or data: reported as one line, exit code 2."""
+
+
+def _overrides(argv: list[str]) -> list[str]:
+    out, skip = [], False
+    for arg in argv:
+        if skip:
+            skip = False
+        elif arg in _FLAGS_WITH_VALUE:
+            skip = True
+        elif not arg.startswith("-"):
+            out.append(arg)
+    return out
+
+
+def _variants(overrides: list[str]) -> list[list[str]]:
+    """One override list per value of each sweep override (others at their first value)."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    try:
+        parsed = OverridesParser.create().parse_overrides(overrides)
+    except Exception as exc:
+        raise UserError(f"bad override: {str(exc).splitlines()[0]}") from exc
+    choices = [[o.input_line] if not o.is_sweep_override() else
+               [f"{o.get_key_element()}={v}" for v in o.sweep_string_iterator()] for o in parsed]
+    base = [c[0] for c in choices]
+    variants = [base]
+    for i, c in enumerate(choices):
+        variants += [base[:i] + [v] + base[i + 1:] for v in c[1:]]
+    return variants
+
+
+def _explain(exc: BaseException) -> str:
+    """One line from a Hydra/OmegaConf composition error."""
+    cause = exc.__cause__ or exc
+    key = getattr(cause, "full_key", None)
+    first = str(cause).strip().splitlines()[0] if str(cause).strip() else type(cause).__name__
+    text = str(exc)
+    if "Could not find" in text:
+        group = text.split("'")[1].split("/")[0] if "'" in text else "?"
+        options = [line.strip() for line in text.splitlines()[1:] if line.startswith("\t")]
+        options = [o for o in options if not o.endswith("_schema")]
+        return f"{first.replace('In ', '').strip()} -- allowed {group}: {', '.join(options) or 'none'}"
+    if key:
+        return f"{key}: {first}"
+    return first
+
+
+def preflight(argv: list[str]) -> None:
+    """Compose every variant of the command line and check it, before Hydra writes anything."""
+    from hydra import compose, initialize_config_dir
+
+    register_schemas()
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        for overrides in _variants(_overrides(argv)):
+            try:
+                cfg = compose("config", overrides=overrides)
+            except Exception as exc:
+                raise UserError(_explain(exc)) from exc
+            try:
+                objs = to_objects(cfg)
+            except ConfigError as exc:
+                raise UserError(str(exc)) from exc
+            task = objs["task"]
+            data = objs["data"]
+            if hasattr(task, "dataset"):
+                try:
+                    prepare_raw(task.dataset, data.root, data.seed_dir, data.verify)
+                except (DataError, OSError) as exc:
+                    raise UserError(str(exc)) from exc
+
+
+def _output_dir() -> Path:
+    from hydra.core.hydra_config import HydraConfig
+
+    return Path(HydraConfig.get().runtime.output_dir)
+
+
+def run_job(cfg: DictConfig) -> dict[str, Any]:
+    """Hydra's task function: validate, dispatch to the task, report."""
+    from dcomm.tasks import get_task
+
+    out_dir = _output_dir()
+    try:
+        objs = to_objects(cfg)
+        runner = get_task(objs["task"].name)
+        metrics = runner(objs, out_dir, int(cfg.seed))
+    except (ConfigError, DataError) as exc:
+        shutil.rmtree(out_dir, ignore_errors=True)
+        sys.stderr.write(f"dcomm: error: {exc}\n")
+        sys.exit(2)
+    summary = " ".join(f"{k}={metrics[k]:.4g}" if isinstance(metrics[k], float) else f"{k}={metrics[k]}"
+                       for k in ("channel", "levels", "lam", "val_acc", "test_acc", "expected_bits_per_edge",
+                                 "payload_bits_per_edge", "wire_bits_per_edge") if k in metrics)
+    log.info("%s -> %s", summary, out_dir)
+    return metrics
+
+
+@hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
+def _hydra_main(cfg: DictConfig) -> dict[str, Any]:
+    return run_job(cfg)
+
+
+def main() -> None:
+    """Entry point of the ``dcomm`` console script."""
+    register_schemas()
+    argv = sys.argv[1:]
+    if not any(a in ("--help", "-h", "--hydra-help", "--cfg", "-c", "--info", "-i") for a in argv):
+        try:
+            preflight(argv)
+        except UserError as exc:
+            sys.stderr.write(f"dcomm: error: {exc}\n")
+            sys.exit(2)
+    _hydra_main()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,131 @@
+"""The variable-length code of the thesis and a framed byte stream that carries it.
+
+Integer message ``m = k + 1 >= 1`` maps to the binary digits of ``m`` without the leading one::
+
+    1 -> ''   2 -> '0'   3 -> '1'   4 -> '00'   5 -> '01'   6 -> '10'   7 -> '11'   8 -> '000'
+
+so ``code_length(m) = floor(log2 m)``: small values are cheap. The code is not uniquely decodable
+('0' '1' and '01' collide), so a real stream needs framing. :func:`encode_stream` frames each
+codeword with a unary length prefix (``L`` zeros then a one, ``L`` = codeword length): that is the
+Elias-gamma code of ``m``, ``2 L + 1`` wire bits per element. *Payload bits* (the thesis's
+accounting) are the sum of ``L``; *wire bits* are what the bytes really take.
+
+Stream layout (big-endian)::
+
+    magic b"DC" | version u8 | levels u32 | count u64 | crc32 u32 | Elias-gamma bits, zero padded
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+
+import numpy as np
+import torch
+from torch import Tensor
+
+MAGIC = b"DC"
+VERSION = 1
+_HEADER = struct.Struct(">2sBIQI")
+HEADER_BITS = _HEADER.size * 8
+
+
+def code_length(m: Tensor) -> Tensor:
+    """``floor(log2 m)`` for integer ``m >= 1`` (int64 tensor of the same shape)."""
+    m = torch.as_tensor(m)
+    if m.dtype.is_floating_point:
+        raise TypeError("code_length expects integer messages m = k + 1")
+    if m.numel() and m.min() < 1:
+        raise ValueError("messages m must be >= 1 (m = k + 1)")
+    return torch.floor(torch.log2(m.double())).long()
+
+
+def codeword(m: int) -> str:
+    """The codeword of one message ``m >= 1`` as a string of '0'/'1'."""
+    if int(m) < 1:
+        raise ValueError(f"message must be >= 1, got {m}")
+    return bin(int(m))[3:]
+
+
+def message_of(word: str) -> int:
+    """Inverse of :func:`codeword`."""
+    if any(c not in "01" for c in word):
+        raise ValueError(f"not a codeword: {word!r}")
+    return int("1" + word, 2)
+
+
+def payload_bits(k: Tensor) -> int:
+    """Thesis accounting: total codeword length of symbols ``k`` (``m = k + 1``)."""
+    return int(code_length(torch.as_tensor(k).long() + 1).sum())
+
+
+def wire_bits_of(k: Tensor) -> int:
+    """Bits the framed stream of ``k`` occupies, header and padding included."""
+    body = 2 * payload_bits(k) + torch.as_tensor(k).numel()
+    return HEADER_BITS + 8 * ((body + 7) // 8)
+
+
+def _gamma_bits(m: np.ndarray) -> np.ndarray:
+    """Concatenated Elias-gamma codes of ``m`` as a uint8 0/1 array."""
+    L = np.floor(np.log2(m.astype(np.float64))).astype(np.int64)
+    width = 2 * L + 1
+    start = np.concatenate(([0], np.cumsum(width)[:-1]))
+    bits = np.zeros(int(width.sum()), dtype=np.uint8)
+    bits[start + L] = 1  # the marker, i.e. the leading one of m
+    for j in range(int(L.max(initial=0))):
+        sel = L > j
+        bits[start[sel] + L[sel] + 1 + j] = (m[sel] >> (L[sel] - 1 - j)) & 1
+    return bits
+
+
+def encode_stream(k: Tensor, levels: int) -> bytes:
+    """Encode symbols ``k`` (any shape, values ``0..levels-1``) into framed bytes.
+
+    The receiver needs the shape (it knows how many elements a message has); the stream carries
+    the element count and a CRC32 of the body so truncation and corruption are detected.
+    """
+    k = torch.as_tensor(k)
+    if k.dtype.is_floating_point:
+        raise TypeError("symbols must be integers")
+    flat = k.detach().reshape(-1).cpu().numpy().astype(np.int64)
+    if flat.size and (flat.min() < 0 or flat.max() >= levels):
+        raise ValueError(f"symbols must lie in 0..{levels - 1}")
+    body = np.packbits(_gamma_bits(flat + 1)).tobytes() if flat.size else b""
+    return _HEADER.pack(MAGIC, VERSION, levels, flat.size, zlib.crc32(body)) + body
+
+
+def decode_stream(data: bytes) -> tuple[Tensor, int]:
+    """Decode :func:`encode_stream` output: returns flat int64 symbols and ``levels``.
+
+    Raises:
+        ValueError: on a bad header, a CRC mismatch, a truncated body, a symbol out of range,
+            or non-zero padding.
+    """
+    if len(data) < _HEADER.size:
+        raise ValueError(f"stream truncated: {len(data)} bytes, header needs {_HEADER.size}")
+    magic, version, levels, count, crc = _HEADER.unpack_from(data)
+    if magic != MAGIC or version != VERSION:
+        raise ValueError("not a dcomm message stream (bad magic or version)")
+    body = data[_HEADER.size :]
+    if zlib.crc32(body) != crc:
+        raise ValueError("stream corrupted or truncated: CRC32 mismatch")
+    bits = np.unpackbits(np.frombuffer(body, dtype=np.uint8)).tolist()
+    out = np.empty(count, dtype=np.int64)
+    pos, n = 0, len(bits)
+    for i in range(count):
+        L = 0
+        while pos < n and bits[pos] == 0:
+            L += 1
+            pos += 1
+        if pos + L >= n:
+            raise ValueError(f"stream truncated inside element {i} of {count}")
+        m = 0
+        for b in bits[pos : pos + L + 1]:
+            m = (m << 1) | b
+        pos += L + 1
+        if m > levels:
+            raise ValueError(f"stream corrupted: element {i} decodes to {m - 1} >= levels {levels}")
+        out[i] = m - 1
+    if n - pos >= 8 or any(bits[pos:]):
+        raise ValueError("stream corrupted: trailing data after the last element")
+    return torch.from_numpy(out), levels

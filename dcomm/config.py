@@ -1,0 +1,101 @@
+"""Structured configs: one schema per component, registered with Hydra's ConfigStore.
+
+Defaults live in the commented YAML under ``conf/``; the dataclasses give types and ranges.
+A group's YAML pulls its schema through its defaults list (``<name>_schema``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig, OmegaConf
+
+from dcomm.channels import CHANNELS
+from dcomm.data import DataConfig
+from dcomm.gnn.model import GATConfig
+
+
+class ConfigError(ValueError):
+    """A config value that is out of range or inconsistent; the message names the key."""
+
+
+@dataclass
+class LengthLossConfig:
+    """Schema of ``conf/loss/length.yaml``."""
+
+    name: str
+    lam: float
+
+    def __post_init__(self) -> None:
+        if not self.lam >= 0:
+            raise ValueError(f"loss.lam must be a float >= 0, got {self.lam}")
+
+
+@dataclass
+class CoraTaskConfig:
+    """Schema of ``conf/task/cora.yaml``."""
+
+    name: str
+    dataset: str
+
+    def __post_init__(self) -> None:
+        if self.dataset not in ("Cora", "CiteSeer", "PubMed"):
+            raise ValueError(f"task.dataset must be one of Cora, CiteSeer, PubMed; got {self.dataset!r}")
+
+
+@dataclass
+class CoraTrainConfig:
+    """Schema of ``conf/train/cora.yaml``."""
+
+    name: str
+    epochs: int
+    lr: float
+    weight_decay: float
+    log_every: int
+    threads: int
+
+    def __post_init__(self) -> None:
+        if self.epochs < 1:
+            raise ValueError(f"train.epochs must be an integer >= 1, got {self.epochs}")
+        if not self.lr > 0:
+            raise ValueError(f"train.lr must be > 0, got {self.lr}")
+        if self.weight_decay < 0:
+            raise ValueError(f"train.weight_decay must be >= 0, got {self.weight_decay}")
+        if self.log_every < 0 or self.threads < 0:
+            raise ValueError("train.log_every and train.threads must be >= 0")
+
+
+SCHEMAS: dict[str, dict[str, type]] = {
+    "channel": {name: cfg for name, (_, cfg) in CHANNELS.items()},
+    "loss": {"length": LengthLossConfig},
+    "model": {"gat": GATConfig},
+    "task": {"cora": CoraTaskConfig},
+    "train": {"cora": CoraTrainConfig},
+}
+
+
+def register_schemas(extra: dict[str, dict[str, type]] | None = None) -> None:
+    """Store every schema as ``<group>/<name>_schema`` (idempotent)."""
+    cs = ConfigStore.instance()
+    for group, items in {**SCHEMAS, **(extra or {})}.items():
+        for name, node in items.items():
+            cs.store(group=group, name=f"{name}_schema", node=node)
+    cs.store(name="data_schema", node=DataConfig, group="data")
+
+
+def to_objects(cfg: DictConfig) -> dict[str, Any]:
+    """Instantiate every group's dataclass (runs range checks); raise :class:`ConfigError`."""
+    out: dict[str, Any] = {}
+    for group in ("task", "channel", "loss", "model", "train", "data"):
+        if group not in cfg:
+            continue
+        node = cfg[group]
+        try:
+            out[group] = OmegaConf.to_object(node) if OmegaConf.get_type(node) is not dict else node
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from exc
+        except Exception as exc:  # OmegaConf's MissingMandatoryValue, ValidationError, ...
+            raise ConfigError(f"{group}: {str(exc).splitlines()[0]}") from exc
+    return out

@@ -1,0 +1,72 @@
+"""The two-layer GAT of Velickovic et al. (2018) with channel-limited messages."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from dcomm.channels import Channel
+from dcomm.gnn.conv import ChannelGATConv, EdgeMessages
+
+
+@dataclass
+class GATConfig:
+    """Schema of ``conf/model/gat.yaml``."""
+
+    name: str
+    hidden: int
+    heads: int
+    out_heads: int
+    dropout: float
+    dither: str
+    sender_gain: float
+    bias_gain: float
+    bias_init: float
+    receiver_gain: float
+
+    def __post_init__(self) -> None:
+        for key in ("hidden", "heads", "out_heads"):
+            if getattr(self, key) < 1:
+                raise ValueError(f"model.{key} must be an integer >= 1, got {getattr(self, key)}")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"model.dropout must be in [0, 1), got {self.dropout}")
+        if not (self.sender_gain > 0 and self.bias_gain > 0 and self.receiver_gain > 0):
+            raise ValueError("model.sender_gain, model.bias_gain and model.receiver_gain must be > 0")
+        if self.dither not in ("edge", "node"):
+            raise ValueError(f"model.dither must be one of edge, node; got {self.dither!r}")
+
+
+class ChannelGAT(nn.Module):
+    """``dropout -> ChannelGATConv(heads x hidden) -> ELU -> dropout -> ChannelGATConv(out_heads x classes)``.
+
+    Both layers' neighbour messages cross ``channel``; the first layer's message has
+    ``heads * hidden`` elements per edge, the second ``out_heads * classes``.
+
+    Shapes: ``x`` ``(N, in_channels)``, ``edge_index`` ``(2, E)`` -> logits ``(N, classes)``.
+    """
+
+    def __init__(self, in_channels: int, classes: int, channel: Channel, cfg: GATConfig) -> None:
+        super().__init__()
+        self.dropout = cfg.dropout
+        common = dict(channel=channel, dropout=cfg.dropout, dither=cfg.dither, sender_gain=cfg.sender_gain,
+                      bias_gain=cfg.bias_gain, bias_init=cfg.bias_init, receiver_gain=cfg.receiver_gain)
+        self.conv1 = ChannelGATConv(in_channels, cfg.hidden, heads=cfg.heads, **common)
+        self.conv2 = ChannelGATConv(cfg.hidden * cfg.heads, classes, heads=cfg.out_heads, concat=False, **common)
+
+    def forward(self, x: Tensor, edge_index: Tensor) -> Tensor:
+        x = F.dropout(x, p=self.dropout, training=self.training)
+        x = F.elu(self.conv1(x, edge_index))
+        x = F.dropout(x, p=self.dropout, training=self.training)
+        return self.conv2(x, edge_index)
+
+    def messages(self) -> list[EdgeMessages]:
+        """What each layer sent in the last forward pass."""
+        return [m for m in (self.conv1.messages, self.conv2.messages) if m is not None]
+
+    def penalty(self) -> Tensor:
+        """Length penalty of the last forward, averaged over layers' edges and elements."""
+        msgs = self.messages()
+        total = sum(m.penalty * m.elements for m in msgs)
+        return total / max(sum(m.elements for m in msgs), 1)

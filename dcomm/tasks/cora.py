@@ -1,0 +1,122 @@
+"""Cora: a GAT whose neighbours exchange only channel messages; accuracy against bits per edge."""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+
+from dcomm.channels import Channel, RealChannel, build_channel
+from dcomm.channels.real import FLOAT_BITS
+from dcomm.coding import decode_stream, encode_stream
+from dcomm.data import load_planetoid
+from dcomm.gnn import ChannelGAT
+from dcomm.io import CsvWriter, write_json
+
+log = logging.getLogger(__name__)
+EVAL_SEED = 12345  # evaluations reuse one dither draw, so they are comparable across epochs
+
+
+@dataclass
+class EvalResult:
+    loss: float
+    val_acc: float
+    test_acc: float
+    train_acc: float
+
+
+def _accuracy(logits: torch.Tensor, y: torch.Tensor, mask: torch.Tensor) -> float:
+    return float((logits[mask].argmax(-1) == y[mask]).float().mean())
+
+
+@torch.no_grad()
+def evaluate(model: ChannelGAT, data) -> EvalResult:
+    """Eval-mode forward with a fixed dither draw (the global RNG is left untouched)."""
+    model.eval()
+    with torch.random.fork_rng():
+        torch.manual_seed(EVAL_SEED)
+        logits = model(data.x, data.edge_index)
+    loss = float(F.cross_entropy(logits[data.val_mask], data.y[data.val_mask]))
+    return EvalResult(
+        loss, *(_accuracy(logits, data.y, m) for m in (data.val_mask, data.test_mask, data.train_mask))
+    )
+
+
+@torch.no_grad()
+def measure_bits(model: ChannelGAT, data, channel: Channel) -> dict[str, float]:
+    """Expected (exact), payload (counted) and wire (encoded for real) bits per edge."""
+    model.eval()
+    with torch.random.fork_rng():
+        torch.manual_seed(EVAL_SEED)
+        model(data.x, data.edge_index)
+    msgs = model.messages()
+    edges = msgs[0].payload_bits.numel()
+    elements = sum(m.elements for m in msgs)
+    out = {
+        "edges": edges,
+        "elements_per_edge": elements,
+        "expected_bits_per_edge": sum(float(m.expected_bits.mean()) for m in msgs),
+        "payload_bits_per_edge": sum(float(m.payload_bits.mean()) for m in msgs),
+    }
+    if isinstance(channel, RealChannel) or msgs[0].symbols is None:
+        out["wire_bits_per_edge"] = float(FLOAT_BITS * elements) if isinstance(channel, RealChannel) else 0.0
+        return out
+    wire = 0
+    for m in msgs:
+        stream = encode_stream(m.symbols, channel.levels)
+        decoded, _ = decode_stream(stream)
+        if not torch.equal(decoded, m.symbols.reshape(-1).cpu()):
+            raise RuntimeError("wire round trip failed")  # a bug, never a user error
+        wire += 8 * len(stream)
+    out["wire_bits_per_edge"] = wire / edges
+    return out
+
+
+def run(objs: dict[str, Any], out_dir: Path, seed: int) -> dict[str, Any]:
+    """Train and evaluate one configuration; write ``train.csv`` and ``metrics.json``."""
+    task, chan_cfg, loss_cfg, model_cfg, train = (objs[k] for k in ("task", "channel", "loss", "model", "train"))
+    if train.threads:
+        torch.set_num_threads(train.threads)
+    torch.manual_seed(seed)
+    data = load_planetoid(task.dataset, objs["data"].root, objs["data"].seed_dir, objs["data"].verify)[0]
+    channel = build_channel(chan_cfg)
+    model = ChannelGAT(data.num_features, int(data.y.max()) + 1, channel, model_cfg)
+    opt = torch.optim.Adam(model.parameters(), lr=train.lr, weight_decay=train.weight_decay)
+    fields = ["epoch", "loss", "task_loss", "penalty", "train_acc", "val_loss", "val_acc", "test_acc"]
+    best: dict[str, Any] = {"val_acc": -1.0}
+    t0 = time.perf_counter()
+    with CsvWriter(out_dir / "train.csv", fields) as csv:
+        for epoch in range(1, train.epochs + 1):
+            model.train()
+            opt.zero_grad()
+            logits = model(data.x, data.edge_index)
+            task_loss = F.cross_entropy(logits[data.train_mask], data.y[data.train_mask])
+            penalty = model.penalty()
+            loss = task_loss + loss_cfg.lam * penalty
+            loss.backward()
+            opt.step()
+            ev = evaluate(model, data)
+            csv.write(epoch=epoch, loss=float(loss), task_loss=float(task_loss), penalty=float(penalty),
+                      train_acc=ev.train_acc, val_loss=ev.loss, val_acc=ev.val_acc, test_acc=ev.test_acc)
+            if ev.val_acc > best["val_acc"]:
+                best = {"epoch": epoch, "val_acc": ev.val_acc, "test_acc": ev.test_acc,
+                        "state": {k: v.clone() for k, v in model.state_dict().items()}}
+            if train.log_every and epoch % train.log_every == 0:
+                log.info("epoch %d/%d loss %.4f val_acc %.4f (best %.4f @ %d)", epoch, train.epochs,
+                         float(loss), ev.val_acc, best["val_acc"], best["epoch"])
+    model.load_state_dict(best.pop("state"))
+    metrics = {
+        "task": task.name, "dataset": task.dataset, "channel": chan_cfg.name,
+        "levels": getattr(chan_cfg, "levels", None), "lam": loss_cfg.lam, "seed": seed,
+        "best_epoch": best["epoch"], "val_acc": best["val_acc"], "test_acc": best["test_acc"],
+        **measure_bits(model, data, channel),
+        "train_seconds": time.perf_counter() - t0,
+        "config": {"model": asdict(model_cfg), "train": asdict(train)},
+    }
+    write_json(out_dir / "metrics.json", metrics)
+    return metrics
