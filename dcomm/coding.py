@@ -13,6 +13,8 @@ accounting) are the sum of ``L``; *wire bits* are what the bytes really take.
 Stream layout (big-endian)::
 
     magic b"DC" | version u8 | levels u32 | count u64 | crc32 u32 | Elias-gamma bits, zero padded
+
+The CRC32 covers the first four header fields and the body, so a flipped bit anywhere is caught.
 """
 
 from __future__ import annotations
@@ -25,8 +27,9 @@ import torch
 from torch import Tensor
 
 MAGIC = b"DC"
-VERSION = 1
+VERSION = 2  # 2: the CRC also covers magic, version, levels and count
 _HEADER = struct.Struct(">2sBIQI")
+_PREFIX = struct.Struct(">2sBIQ")  # the header fields the CRC covers
 HEADER_BITS = _HEADER.size * 8
 
 
@@ -91,7 +94,8 @@ def encode_stream(k: Tensor, levels: int) -> bytes:
     if flat.size and (flat.min() < 0 or flat.max() >= levels):
         raise ValueError(f"symbols must lie in 0..{levels - 1}")
     body = np.packbits(_gamma_bits(flat + 1)).tobytes() if flat.size else b""
-    return _HEADER.pack(MAGIC, VERSION, levels, flat.size, zlib.crc32(body)) + body
+    crc = zlib.crc32(body, zlib.crc32(_PREFIX.pack(MAGIC, VERSION, levels, flat.size)))
+    return _HEADER.pack(MAGIC, VERSION, levels, flat.size, crc) + body
 
 
 def decode_stream(data: bytes) -> tuple[Tensor, int]:
@@ -107,8 +111,10 @@ def decode_stream(data: bytes) -> tuple[Tensor, int]:
     if magic != MAGIC or version != VERSION:
         raise ValueError("not a dcomm message stream (bad magic or version)")
     body = data[_HEADER.size :]
-    if zlib.crc32(body) != crc:
+    if zlib.crc32(body, zlib.crc32(data[: _PREFIX.size])) != crc:
         raise ValueError("stream corrupted or truncated: CRC32 mismatch")
+    if count > 8 * len(body):  # every element takes at least one bit
+        raise ValueError(f"stream truncated: {count} elements cannot fit in {len(body)} body bytes")
     bits = np.unpackbits(np.frombuffer(body, dtype=np.uint8)).tolist()
     out = np.empty(count, dtype=np.int64)
     pos, n = 0, len(bits)

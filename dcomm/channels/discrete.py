@@ -123,7 +123,10 @@ class DiscreteChannel(Channel):
         if eps is None:
             eps = self.draw_eps(z.shape, z.device)
         k = self.encode(z, eps)
-        zhat = z + (self.decode(k, eps) - z).detach()
+        # Straight-through: the forward value is exactly the receiver's decode (bit for bit;
+        # ``z + (zhat - z).detach()`` is off by an ulp for some z) and d value / d u = 1, also
+        # where "clamp" moved u (nan_to_num: an infinite u clamped to 0 or 1 stays finite).
+        zhat = self.decode(k, eps) + (u - u.detach()).nan_to_num(0.0)
         return Transmission(value=zhat, symbols=k, eps=eps)
 
     # -- accounting -----------------------------------------------------------------------

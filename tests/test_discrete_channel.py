@@ -1,0 +1,294 @@
+"""Numerics of the subtractively dithered quantizer (``DiscreteChannel``) and ``SharedNoise``.
+
+Every statistical test uses a fixed seed, so it is deterministic; the thresholds are chosen so
+that the right formula passes with a wide margin and a wrong one fails by orders of magnitude.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.stats import kstest
+
+from dcomm.channels import DiscreteChannel, SharedNoise
+from dcomm.channels.discrete import DiscreteChannelConfig
+from dcomm.coding import decode_stream, encode_stream
+
+LEVELS = (2, 4, 8, 16)
+FIXED_Z = (0.0, 0.013, 0.5, 0.77, 1.0)
+N = 200_000
+P_MIN = 1e-3
+
+
+def _ks_uniform_p(e: torch.Tensor, d: float) -> float:
+    """KS p-value of ``e / d + 1/2`` against U(0, 1), i.e. of ``e`` against U(-d/2, d/2)."""
+    return float(kstest((e.double() / d + 0.5).numpy(), "uniform").pvalue)
+
+
+# -- the error is U(-d/2, d/2) -----------------------------------------------------------------
+@pytest.mark.parametrize("M", LEVELS)
+def test_error_is_uniform_and_bounded(M: int) -> None:
+    torch.manual_seed(1000 + M)
+    ch = DiscreteChannel(M)
+    ch.train()
+    z = torch.rand(N)
+    t = ch(z)
+    d = 1.0 / (M - 1)
+    assert ch.step == pytest.approx(d)
+    e = (t.value.double() - z.double())
+    assert float(e.abs().max()) <= d / 2 + 1e-6
+    assert _ks_uniform_p(e, d) > P_MIN
+    # the first two moments of U(-d/2, d/2), 6 standard errors
+    assert abs(float(e.mean())) < 6 * d / np.sqrt(12 * N)
+    assert float(e.var()) == pytest.approx(d * d / 12, rel=0.02)
+
+
+@pytest.mark.parametrize("M", LEVELS)
+@pytest.mark.parametrize("z0", FIXED_Z)
+def test_error_is_uniform_given_z(M: int, z0: float) -> None:
+    """Independence from z: the conditional error distribution at each fixed z is U(-d/2, d/2)."""
+    torch.manual_seed(2_000 + 100 * FIXED_Z.index(z0) + M)
+    ch = DiscreteChannel(M)
+    z = torch.full((100_000,), z0)
+    e = ch(z).value.double() - z.double()
+    d = 1.0 / (M - 1)
+    assert float(e.abs().max()) <= d / 2 + 1e-6
+    assert _ks_uniform_p(e, d) > P_MIN
+
+
+@pytest.mark.parametrize("M", LEVELS)
+def test_wrong_decoder_is_rejected(M: int) -> None:
+    """The conditional KS test discriminates: ``zhat = k d + eps d`` (dither added, not
+    subtracted) fails it on the same (z, eps) for which the right decoder passes. At z = 0 and
+    z = 1 the wrong decoder happens to coincide with the right one, so only interior z count."""
+    d = 1.0 / (M - 1)
+    ch = DiscreteChannel(M)
+    gen = torch.Generator().manual_seed(5 + M)
+    for z0 in (0.013, 0.5, 0.77):
+        z = torch.full((100_000,), z0)
+        eps = torch.rand(z.shape, generator=gen) - 0.5
+        k = ch.encode(z, eps)
+        right = ch.decode(k, eps).double() - z.double()
+        wrong = (k.double() * d + eps.double() * d) - z.double()
+        assert _ks_uniform_p(right, d) > P_MIN
+        assert _ks_uniform_p(wrong, d) < 1e-12, z0
+    # unconditionally too (z ~ U(0, 1))
+    z = torch.rand(N, generator=gen)
+    eps = torch.rand(z.shape, generator=gen) - 0.5
+    k = ch.encode(z, eps)
+    assert _ks_uniform_p(ch.decode(k, eps).double() - z.double(), d) > P_MIN
+    assert _ks_uniform_p(k.double() * d + eps.double() * d - z.double(), d) < 1e-12
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    M=st.sampled_from((2, 3, 4, 8, 16, 255)),
+    z=st.floats(0.0, 1.0, width=32),
+    eps=st.floats(-0.5, 0.5, exclude_max=True, width=32),
+)
+def test_error_bound_and_symbol_formula_any_point(M: int, z: float, eps: float) -> None:
+    """Adversarial points (grid points, eps at -1/2): k = round(z (M-1) + eps), |zhat - z| <= d/2."""
+    ch = DiscreteChannel(M)
+    zt, et = torch.tensor([z]), torch.tensor([eps])
+    t = ch(zt, eps=et)
+    k = int(t.symbols)
+    assert 0 <= k <= M - 1
+    y = float(zt.double()) * (M - 1) + float(et.double())
+    assert abs(k - y) <= 0.5
+    assert abs(float(t.value.double()) - float(zt.double())) <= 0.5 / (M - 1) + 1e-6
+
+
+# -- gradient ---------------------------------------------------------------------------------
+@pytest.mark.parametrize("M", LEVELS)
+def test_gradient_is_exactly_one(M: int) -> None:
+    torch.manual_seed(M)
+    ch = DiscreteChannel(M)
+    z = torch.rand(4096, requires_grad=True)
+    ch(z).value.sum().backward()
+    assert z.grad is not None and torch.all(z.grad == 1.0)
+    # and with a weighted loss the gradient is the weight itself (d zhat / d z = identity)
+    z.grad = None
+    w = torch.randn(4096)
+    (ch(z).value * w).sum().backward()
+    assert torch.equal(z.grad, w)
+
+
+def test_clamp_gradient_is_one_outside_the_interval() -> None:
+    """Documented: with out_of_range="clamp" the gradient still passes as 1."""
+    ch = DiscreteChannel(8, out_of_range="clamp")
+    u = torch.tensor([-0.7, -1e-3, 0.2, 1.0, 1.5, 3.0], requires_grad=True)
+    ch(u).value.sum().backward()
+    assert torch.all(u.grad == 1.0)
+
+
+# -- shared noise: two ends, same seed ----------------------------------------------------------
+@pytest.mark.parametrize("M", LEVELS)
+def test_receiver_with_same_seed_reconstructs_exactly(M: int) -> None:
+    torch.manual_seed(M)
+    sender = DiscreteChannel(M, noise=SharedNoise(7))
+    receiver = DiscreteChannel(M)  # built separately, holds no noise of its own
+    rx_noise, wrong_noise = SharedNoise(7), SharedNoise(8)
+    for _ in range(3):  # several messages: both ends advance in lockstep
+        z = torch.rand(64, 33)
+        t = sender(z)
+        # what actually travels is the byte stream of the symbols
+        k, levels = decode_stream(encode_stream(t.symbols, M))
+        assert levels == M
+        k = k.reshape(z.shape)
+        eps_rx = rx_noise.next(z.shape)
+        assert torch.equal(eps_rx, t.eps)
+        zhat_rx = receiver.decode(k, eps_rx)
+        assert torch.equal(zhat_rx, t.value)  # bit for bit
+        zhat_bad = receiver.decode(k, wrong_noise.next(z.shape))
+        assert not torch.equal(zhat_bad, t.value)
+        assert float((zhat_bad != t.value).float().mean()) > 0.99
+    assert sender.noise.step == rx_noise.step == 3
+
+
+def test_shared_noise_deterministic_per_seed_and_step() -> None:
+    a, b = SharedNoise(7), SharedNoise(7)
+    shape = (1000, 7)
+    x = a.draw(shape, step=3)
+    assert x.dtype == torch.float32 and x.shape == shape
+    assert torch.equal(x, a.draw(shape, step=3))
+    assert torch.equal(x, b.draw(shape, step=3))
+    assert not torch.equal(x, a.draw(shape, step=4))
+    assert not torch.equal(x, SharedNoise(8).draw(shape, step=3))
+    assert not torch.equal(a.draw(shape, 0), SharedNoise(0).draw(shape, 0))
+    # next() is draw() at the running step, and draw() does not move the step
+    assert a.step == 0
+    assert torch.equal(a.next(shape), b.draw(shape, 0))
+    assert torch.equal(a.next(shape), b.draw(shape, 1))
+    assert a.step == 2 and b.step == 0
+
+
+def test_shared_noise_range_and_distribution() -> None:
+    x = torch.cat([SharedNoise(s).draw((50_000,), step=s) for s in range(4)])
+    assert float(x.min()) >= -0.5 and float(x.max()) < 0.5
+    assert float(kstest((x.double() + 0.5).numpy(), "uniform").pvalue) > P_MIN
+
+
+@settings(max_examples=50, deadline=None)
+@given(seed=st.integers(0, 2**62), step=st.integers(0, 2**40))
+def test_shared_noise_any_seed_step(seed: int, step: int) -> None:
+    x = SharedNoise(seed).draw((256,), step)
+    assert torch.equal(x, SharedNoise(seed).draw((256,), step))
+    assert float(x.min()) >= -0.5 and float(x.max()) < 0.5
+
+
+def test_shared_noise_rejects_bad_seed() -> None:
+    for bad in (-1, 1.5, "7"):
+        with pytest.raises(ValueError):
+            SharedNoise(bad)  # type: ignore[arg-type]
+
+
+# -- explicit modes ----------------------------------------------------------------------------
+@pytest.mark.parametrize("M", LEVELS)
+def test_eval_mode_symbols_and_exact_decode(M: int) -> None:
+    torch.manual_seed(M)
+    ch = DiscreteChannel(M)
+    ch.eval()
+    z = torch.rand(20_000)
+    t = ch(z)
+    assert t.symbols.dtype == torch.int64
+    assert int(t.symbols.min()) >= 0 and int(t.symbols.max()) <= M - 1
+    assert set(t.symbols.unique().tolist()) == set(range(M))  # every level gets used
+    k = ch.encode(z, t.eps)
+    assert torch.equal(k, t.symbols)
+    assert torch.equal(ch.decode(k, t.eps), t.value)
+    # the sender's value is the float32 cast of (k - eps) d computed in float64
+    ref = ((k.double() - t.eps.double()) / (M - 1)).float()
+    assert torch.equal(t.value, ref)
+
+
+@pytest.mark.parametrize("M", LEVELS)
+def test_no_dither_is_plain_rounding_on_the_grid(M: int) -> None:
+    torch.manual_seed(M)
+    ch = DiscreteChannel(M, dither="none")
+    z = torch.cat([torch.rand(10_000), torch.linspace(0, 1, 1001)])
+    t = ch(z)
+    d = 1.0 / (M - 1)
+    assert torch.equal(t.eps, torch.zeros_like(z))
+    grid = (torch.arange(M, dtype=torch.float64) / (M - 1)).float()
+    assert torch.isin(t.value, grid).all()
+    assert torch.equal(t.value, grid[t.symbols])
+    # zhat = round(z / d) * d
+    assert torch.equal(t.symbols, torch.round(z.double() * (M - 1)).long())
+    assert torch.allclose(t.value.double(), torch.round(z.double() / d) * d, rtol=0, atol=1e-7)
+    assert float((t.value.double() - z.double()).abs().max()) <= d / 2 + 1e-6
+    # deterministic: a second call gives the same value
+    assert torch.equal(ch(z).value, t.value)
+    # grid points themselves are transmitted exactly
+    assert torch.equal(ch(grid).value, grid)
+
+
+def test_out_of_range_error_and_clamp() -> None:
+    strict = DiscreteChannel(4)
+    for bad in ([0.5, 1.2], [-0.1, 0.3], [float("nan")], [0.2, float("inf")]):
+        with pytest.raises(ValueError):
+            strict(torch.tensor(bad))
+        with pytest.raises(ValueError):
+            strict.encode(torch.tensor(bad), torch.zeros(len(bad)))
+        with pytest.raises(ValueError):
+            strict.expected_bits(torch.tensor(bad))
+    strict(torch.tensor([0.0, 1.0]))  # the end points are in range
+    clamp = DiscreteChannel(4, out_of_range="clamp")
+    u = torch.tensor([-0.5, -1e-6, 0.3, 1.0 + 1e-6, 2.0])
+    eps = torch.rand(u.shape) - 0.5
+    t = clamp(u, eps=eps)
+    ref = strict(u.clamp(0, 1), eps=eps)
+    assert torch.equal(t.symbols, ref.symbols)
+    assert torch.equal(t.value, ref.value)
+    assert torch.equal(clamp.encode(u, eps), strict.encode(u.clamp(0, 1), eps))
+
+
+def test_bad_constructor_args() -> None:
+    for kwargs in (
+        {"levels": 1},
+        {"levels": 0},
+        {"levels": -3},
+        {"levels": 4.0},
+        {"levels": 4, "dither": "x"},
+        {"levels": 4, "out_of_range": "wrap"},
+    ):
+        with pytest.raises(ValueError):
+            DiscreteChannel(**kwargs)  # type: ignore[arg-type]
+    for kwargs in ({"levels": 1}, {"dither": "x"}, {"out_of_range": "x"}):
+        base = {"name": "discrete", "levels": 4, "dither": "shared", "out_of_range": "error", "seed": None}
+        with pytest.raises(ValueError):
+            DiscreteChannelConfig(**{**base, **kwargs})
+
+
+def test_decode_rejects_bad_symbols() -> None:
+    ch = DiscreteChannel(4)
+    for k in (torch.tensor([4]), torch.tensor([-1]), torch.tensor([1.0])):
+        with pytest.raises(ValueError):
+            ch.decode(k, torch.zeros(1))
+
+
+# -- replay ------------------------------------------------------------------------------------
+@pytest.mark.parametrize("M", LEVELS)
+def test_explicit_eps_reproduces_a_transmission(M: int) -> None:
+    torch.manual_seed(M)
+    ch = DiscreteChannel(M, noise=SharedNoise(3))
+    z = torch.rand(500, 9)
+    t1 = ch(z)
+    assert ch.noise.step == 1
+    t2 = ch(z, eps=t1.eps)
+    assert ch.noise.step == 1  # a given eps draws nothing
+    assert torch.equal(t2.symbols, t1.symbols)
+    assert torch.equal(t2.value, t1.value)
+    assert torch.equal(t2.eps, t1.eps)
+    # a fresh draw is a different transmission
+    t3 = ch(z)
+    assert not torch.equal(t3.value, t1.value)
+
+
+def test_from_config_uses_shared_seed() -> None:
+    cfg = DiscreteChannelConfig(name="discrete", levels=8, dither="shared", out_of_range="error", seed=11)
+    a, b = DiscreteChannel.from_config(cfg), DiscreteChannel.from_config(cfg)
+    z = torch.rand(100)
+    assert torch.equal(a(z).value, b(z).value)
