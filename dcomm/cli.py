@@ -58,12 +58,12 @@ def _explain(exc: BaseException) -> str:
     cause = exc.__cause__ or exc
     key = getattr(cause, "full_key", None)
     first = str(cause).strip().splitlines()[0] if str(cause).strip() else type(cause).__name__
-    text = str(exc)
-    if "Could not find" in text:
-        group = text.split("'")[1].split("/")[0] if "'" in text else "?"
-        options = [line.strip() for line in text.splitlines()[1:] if line.startswith("\t")]
-        options = [o for o in options if not o.endswith("_schema")]
-        return f"{first.replace('In ', '').strip()} -- allowed {group}: {', '.join(options) or 'none'}"
+    missing = getattr(exc, "missing_cfg_file", None)
+    if missing and "/" in missing:  # MissingConfigException for a group option, e.g. channel=nope
+        group, choice = missing.rsplit("/", 1)
+        options = [o for o in getattr(exc, "options", None) or [] if not o.endswith("_schema")]
+        allowed = ", ".join(options) if options else "(this group has no options)"
+        return f"{group}={choice}: no such option -- allowed {group}: {allowed}"
     if key:
         return f"{key}: {first}"
     return first
@@ -74,6 +74,7 @@ def preflight(argv: list[str]) -> None:
     from hydra import compose, initialize_config_dir
 
     register_schemas()
+    datasets: dict[tuple, None] = {}  # ordered set of (dataset, root, seed_dir, verify)
     with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
         for overrides in _variants(_overrides(argv)):
             try:
@@ -87,10 +88,13 @@ def preflight(argv: list[str]) -> None:
             task = objs["task"]
             data = objs["data"]
             if hasattr(task, "dataset"):
-                try:
-                    prepare_raw(task.dataset, data.root, data.seed_dir, data.verify)
-                except (DataError, OSError) as exc:
-                    raise UserError(str(exc)) from exc
+                datasets[(task.dataset, data.root, data.seed_dir, data.verify)] = None
+    # Data last: a bad config in any sweep variant fails before anything is copied under data.root.
+    for dataset, root, seed_dir, verify in datasets:
+        try:
+            prepare_raw(dataset, root, seed_dir, verify)
+        except (DataError, OSError) as exc:
+            raise UserError(str(exc)) from exc
 
 
 def _output_dir() -> Path:

@@ -17,3 +17,6 @@ sender_gain: 10.0
 bias_gain: 20.0
 bias_init: 0.0          # initial sender bias (in units of pre-activation)
 receiver_gain: 1.0
+norm: false             # standardize the sender's pre-activations over the graph's edges (batch
+                        # statistics, no running averages) so the penalty shortens messages
+                        # without saturating the sigmoid; used by experiment=cora_penalty

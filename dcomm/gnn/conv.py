@@ -75,6 +75,7 @@ class ChannelGATConv(GATConv):
         bias_gain: float = 1.0,
         bias_init: float = 0.0,
         receiver_gain: float = 1.0,
+        norm: bool = False,
         **kwargs,
     ) -> None:
         if kwargs.get("edge_dim") is not None:
@@ -89,6 +90,8 @@ class ChannelGATConv(GATConv):
         self.sender_gain = sender_gain
         self.bias_gain = bias_gain
         self.receiver_gain = receiver_gain
+        self.norm = (torch.nn.BatchNorm1d(heads * out_channels, affine=False, track_running_stats=False)
+                     if norm and channel.input_kind != "real" else None)
         self.msg_bias = torch.nn.Parameter(torch.full((heads, out_channels), bias_init / bias_gain))
         self.messages: Optional[EdgeMessages] = None
         self._alpha: Optional[Tensor] = None
@@ -129,16 +132,20 @@ class ChannelGATConv(GATConv):
         return alpha.unsqueeze(-1) * xhat
 
     # -- the channel ------------------------------------------------------------------------
-    def _sender_input(self, x_j: Tensor) -> tuple[Tensor, Tensor]:
-        """(what the sender feeds the channel, the value a self-loop reads directly)."""
+    def _sender_input(self, x_j: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """(channel input, the value a self-loop reads directly, the penalty's input)."""
         if self.channel.input_kind == "real":
-            return x_j, x_j
-        z = torch.sigmoid(self.sender_gain * x_j + self.bias_gain * self.msg_bias)
+            return x_j, x_j, x_j
+        if self.norm is not None:
+            shape = x_j.shape
+            x_j = self.norm(x_j.reshape(shape[0], -1)).view(shape)
+        a = self.sender_gain * x_j + self.bias_gain * self.msg_bias
+        z = z_pen = torch.sigmoid(a)
         if isinstance(self.channel, GumbelChannel):
             grid = self.channel.grid
             logits = -0.5 * ((z.unsqueeze(-1) - grid) * (len(grid) - 1)) ** 2
-            return logits.flatten(-2), z
-        return z, z
+            return logits.flatten(-2), z, logits.flatten(-2)
+        return z, z, z_pen
 
     def receive(self, zhat: Tensor) -> Tensor:
         """Receiver's decoder: unit-interval values back to centred features."""
@@ -153,18 +160,18 @@ class ChannelGATConv(GATConv):
         return self.channel.draw_eps(torch.Size((num_nodes,)) + shape[1:], device)[src]
 
     def transmit(self, x_j: Tensor, dst: Tensor, src: Tensor) -> Tensor:
-        u, own = self._sender_input(x_j)
+        u, own, u_pen = self._sender_input(x_j)
         link = src != dst
         u_link = u[link]
         sent = self.channel(u_link, self._eps(u_link.shape, src[link], u.device))
         xhat = own.clone()  # a self-loop reads its own value, not the channel's
         xhat[link] = sent.value
         xhat = self.receive(xhat)
-        self.messages = self._account(u_link, sent)
+        self.messages = self._account(u_link, u_pen[link], sent)
         return xhat
 
-    def _account(self, u: Tensor, sent) -> EdgeMessages:
-        penalty = self.channel.penalty(u).mean() if u.numel() else u.new_zeros(())
+    def _account(self, u: Tensor, u_pen: Tensor, sent) -> EdgeMessages:
+        penalty = self.channel.penalty(u_pen).mean() if u.numel() else u.new_zeros(())
         elements = sent.value[0].numel() if sent.value.shape[0] else 0
         if self.training:  # bits are measured at evaluation; keep the training step lean
             return EdgeMessages(penalty, None, None, elements)

@@ -101,14 +101,14 @@ def run(objs: dict[str, Any], out_dir: Path, seed: int) -> dict[str, Any]:
             loss.backward()
             opt.step()
             ev = evaluate(model, data)
-            csv.write(epoch=epoch, loss=float(loss), task_loss=float(task_loss), penalty=float(penalty),
+            csv.write(epoch=epoch, loss=loss.item(), task_loss=task_loss.item(), penalty=penalty.item(),
                       train_acc=ev.train_acc, val_loss=ev.loss, val_acc=ev.val_acc, test_acc=ev.test_acc)
             if ev.val_acc > best["val_acc"]:
                 best = {"epoch": epoch, "val_acc": ev.val_acc, "test_acc": ev.test_acc,
                         "state": {k: v.clone() for k, v in model.state_dict().items()}}
             if train.log_every and epoch % train.log_every == 0:
                 log.info("epoch %d/%d loss %.4f val_acc %.4f (best %.4f @ %d)", epoch, train.epochs,
-                         float(loss), ev.val_acc, best["val_acc"], best["epoch"])
+                         loss.item(), ev.val_acc, best["val_acc"], best["epoch"])
     model.load_state_dict(best.pop("state"))
     metrics = {
         "task": task.name, "dataset": task.dataset, "channel": chan_cfg.name,

@@ -1,0 +1,12 @@
+# @package _global_
+# discrete channel, M=16, lambda=0
+defaults:
+  - override /channel: discrete
+  - _self_
+channel:
+  levels: 16
+loss:
+  lam: 0
+model:
+  hidden: 8
+  norm: true

@@ -1,0 +1,12 @@
+# @package _global_
+# discrete channel, M=8, lambda=5e-2
+defaults:
+  - override /channel: discrete
+  - _self_
+channel:
+  levels: 8
+loss:
+  lam: 5e-2
+model:
+  hidden: 8
+  norm: true
