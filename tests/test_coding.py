@@ -216,3 +216,12 @@ def test_encode_rejects_bad_symbols() -> None:
         encode_stream(torch.tensor([0.0, 1.0]), 4)
     with pytest.raises(TypeError):
         encode_stream(torch.tensor([1.0]).double(), 4)
+
+
+def test_thesis_reference_tables_ship_with_the_package():
+    from dcomm.reference import load
+
+    t2 = {r["levels"]: float(r["val_accuracy"]) for r in load("table2")}
+    assert t2["16"] == 0.7767 and set(t2) == {"real", "16", "8", "4", "2"}
+    t3 = load("table3")
+    assert len(t3) == 20 and t3[-2]["bits_per_edge"] == "3840"
