@@ -106,28 +106,35 @@ class DiscreteChannel(Channel):
         check_unit_interval(z)
         return z
 
+    def _round(self, z: Tensor, eps: Tensor) -> Tensor:
+        # float32 (5x cheaper than float64); may differ from exact rounding only within one ulp
+        # of a cell edge, a set of measure zero, and sender and receiver share this code.
+        return torch.round(z.detach() * (self.levels - 1) + eps).clamp_(0, self.levels - 1)
+
+    def _reconstruct(self, k: Tensor, eps: Tensor) -> Tensor:
+        return (k.to(eps.dtype) - eps) / (self.levels - 1)
+
     def encode(self, z: Tensor, eps: Tensor) -> Tensor:
         """Sender: ``k = round((z + eps d) / d)``, int64 in ``0..M-1`` (``eps`` in units of d)."""
-        z = self._check(z.detach())
-        y = z.double() * (self.levels - 1) + eps.double()
-        return torch.round(y).clamp_(0, self.levels - 1).long()
+        return self._round(self._check(z), eps).long()
 
     def decode(self, k: Tensor, eps: Tensor) -> Tensor:
         """Receiver: ``zhat = k d - eps d`` (``eps`` in units of d)."""
         if k.dtype not in (torch.int64, torch.int32) or (k.numel() and (k.min() < 0 or k.max() >= self.levels)):
             raise ValueError(f"symbols must be integers in 0..{self.levels - 1}")
-        return ((k.double() - eps.double()) / (self.levels - 1)).float()
+        return self._reconstruct(k, eps)
 
     def forward(self, u: Tensor, eps: Tensor | None = None) -> Transmission:
         z = self._check(u)
         if eps is None:
             eps = self.draw_eps(z.shape, z.device)
-        k = self.encode(z, eps)
-        # Straight-through: the forward value is exactly the receiver's decode (bit for bit;
-        # ``z + (zhat - z).detach()`` is off by an ulp for some z) and d value / d u = 1, also
-        # where "clamp" moved u (nan_to_num: an infinite u clamped to 0 or 1 stays finite).
-        zhat = self.decode(k, eps) + (u - u.detach()).nan_to_num(0.0)
-        return Transmission(value=zhat, symbols=k, eps=eps)
+        k = self._round(z, eps)
+        # Straight-through: the value is bit for bit the receiver's decode(k, eps), and
+        # d value / d u = 1, also where "clamp" moved u (an infinite u stays finite).
+        ste = u - u.detach()
+        if self.out_of_range == "clamp":
+            ste = ste.nan_to_num(0.0)
+        return Transmission(value=self._reconstruct(k, eps) + ste, symbols=k.long(), eps=eps)
 
     # -- accounting -----------------------------------------------------------------------
     def payload_bits(self, t: Transmission) -> Tensor:
