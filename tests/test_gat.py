@@ -150,3 +150,15 @@ def test_discrete_gat_learns_cora(cora):
     pred = model(cora.x, cora.edge_index).argmax(-1)
     acc = float((pred[cora.val_mask] == cora.y[cora.val_mask]).float().mean())
     assert acc > 0.7
+
+
+def test_self_loops_anywhere_in_edge_index_bypass_the_channel(graph):
+    """Self-loops given explicitly (not appended by GATConv) take the general path, same result."""
+    x, ei = graph
+    loops = torch.arange(40).repeat(2, 1)
+    conv = _conv(DiscreteChannel(4, dither="none"), add_self_loops=False).eval()
+    tail = conv(x, torch.cat([ei, loops], 1))
+    bits_tail = conv.messages.payload_bits
+    head = conv(x, torch.cat([loops, ei], 1))
+    torch.testing.assert_close(head, tail, rtol=0, atol=1e-6)
+    assert torch.equal(conv.messages.payload_bits, bits_tail) and bits_tail.numel() == ei.shape[1]

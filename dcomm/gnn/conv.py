@@ -162,13 +162,18 @@ class ChannelGATConv(GATConv):
     def transmit(self, x_j: Tensor, dst: Tensor, src: Tensor) -> Tensor:
         u, own, u_pen = self._sender_input(x_j)
         link = src != dst
-        u_link = u[link]
-        sent = self.channel(u_link, self._eps(u_link.shape, src[link], u.device))
-        xhat = own.clone()  # a self-loop reads its own value, not the channel's
-        xhat[link] = sent.value
-        xhat = self.receive(xhat)
-        self.messages = self._account(u_link, u_pen[link], sent)
-        return xhat
+        n = int(link.sum())
+        if bool(link[:n].all()):  # GATConv appends the self-loops: links are a prefix, no gather
+            sent = self.channel(u[:n], self._eps(u[:n].shape, src[:n], u.device))
+            xhat = torch.cat([sent.value, own[n:]])  # a self-loop reads its own value
+            u_link, pen_link = u[:n], u_pen[:n]
+        else:
+            u_link, pen_link = u[link], u_pen[link]
+            sent = self.channel(u_link, self._eps(u_link.shape, src[link], u.device))
+            xhat = own.clone()
+            xhat[link] = sent.value
+        self.messages = self._account(u_link, pen_link, sent)
+        return self.receive(xhat)
 
     def _account(self, u: Tensor, u_pen: Tensor, sent) -> EdgeMessages:
         penalty = self.channel.penalty(u_pen).mean() if u.numel() else u.new_zeros(())
