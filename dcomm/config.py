@@ -53,6 +53,7 @@ class CoraTrainConfig:
     epochs: int
     lr: float
     weight_decay: float
+    patience: int
     log_every: int
     threads: int
 
@@ -63,8 +64,9 @@ class CoraTrainConfig:
             raise ValueError(f"train.lr must be > 0, got {self.lr}")
         if self.weight_decay < 0:
             raise ValueError(f"train.weight_decay must be >= 0, got {self.weight_decay}")
-        if self.log_every < 0 or self.threads < 0:
-            raise ValueError("train.log_every and train.threads must be >= 0")
+        for key in ("patience", "log_every", "threads"):
+            if getattr(self, key) < 0:
+                raise ValueError(f"train.{key} must be an integer >= 0, got {getattr(self, key)}")
 
 
 SCHEMAS: dict[str, dict[str, type]] = {

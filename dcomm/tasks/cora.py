@@ -30,6 +30,22 @@ class EvalResult:
     train_acc: float
 
 
+class EarlyStopping:
+    """GAT-paper rule: stop when neither val accuracy nor val loss improved for ``patience`` epochs."""
+
+    def __init__(self, patience: int) -> None:
+        self.patience, self.wait = patience, 0
+        self.best_acc, self.best_loss = -1.0, float("inf")
+
+    def stop(self, ev: EvalResult) -> bool:
+        if ev.val_acc > self.best_acc or ev.loss < self.best_loss:
+            self.best_acc, self.best_loss = max(self.best_acc, ev.val_acc), min(self.best_loss, ev.loss)
+            self.wait = 0
+        else:
+            self.wait += 1
+        return bool(self.patience) and self.wait >= self.patience
+
+
 def _accuracy(logits: torch.Tensor, y: torch.Tensor, mask: torch.Tensor) -> float:
     return float((logits[mask].argmax(-1) == y[mask]).float().mean())
 
@@ -88,7 +104,8 @@ def run(objs: dict[str, Any], out_dir: Path, seed: int) -> dict[str, Any]:
     model = ChannelGAT(data.num_features, int(data.y.max()) + 1, channel, model_cfg)
     opt = torch.optim.Adam(model.parameters(), lr=train.lr, weight_decay=train.weight_decay)
     fields = ["epoch", "loss", "task_loss", "penalty", "train_acc", "val_loss", "val_acc", "test_acc"]
-    best: dict[str, Any] = {"val_acc": -1.0}
+    best: dict[str, Any] = {"val_acc": -1.0, "epoch": 0}
+    stopper = EarlyStopping(train.patience)
     t0 = time.perf_counter()
     with CsvWriter(out_dir / "train.csv", fields) as csv:
         for epoch in range(1, train.epochs + 1):
@@ -106,6 +123,9 @@ def run(objs: dict[str, Any], out_dir: Path, seed: int) -> dict[str, Any]:
             if ev.val_acc > best["val_acc"]:
                 best = {"epoch": epoch, "val_acc": ev.val_acc, "test_acc": ev.test_acc,
                         "state": {k: v.clone() for k, v in model.state_dict().items()}}
+            if stopper.stop(ev):
+                log.info("early stop at epoch %d: no val improvement for %d epochs", epoch, train.patience)
+                break
             if train.log_every and epoch % train.log_every == 0:
                 log.info("epoch %d/%d loss %.4f val_acc %.4f (best %.4f @ %d)", epoch, train.epochs,
                          loss.item(), ev.val_acc, best["val_acc"], best["epoch"])
@@ -113,7 +133,7 @@ def run(objs: dict[str, Any], out_dir: Path, seed: int) -> dict[str, Any]:
     metrics = {
         "task": task.name, "dataset": task.dataset, "channel": chan_cfg.name,
         "levels": getattr(chan_cfg, "levels", None), "lam": loss_cfg.lam, "seed": seed,
-        "best_epoch": best["epoch"], "val_acc": best["val_acc"], "test_acc": best["test_acc"],
+        "best_epoch": best["epoch"], "epochs_run": epoch, "val_acc": best["val_acc"], "test_acc": best["test_acc"],
         **measure_bits(model, data, channel),
         "train_seconds": time.perf_counter() - t0,
         "config": {"model": asdict(model_cfg), "train": asdict(train)},
