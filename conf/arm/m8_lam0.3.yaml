@@ -10,3 +10,4 @@ loss:
 model:
   hidden: 8
   norm: true
+  sender_gain: 3.0     # with norm, z = sigmoid(3 * standardized x + 20 b)

@@ -1,6 +1,6 @@
 # @package _global_
 # Thesis Table 3: accuracy and bits per edge by penalty weight lambda, M in 16 and 8 (with the
-# normalized sender, model.norm=true, so that bits can fall with lambda), plus the
+# normalized sender, model.norm=true, model.sender_gain=3, so that bits can fall with lambda), plus the
 # real-valued baselines with 8 and 1 features per head. The thesis's lambda grid ends at 0.1;
 # 0.3, 1 and 3 extend it, because here the penalty is a mean over elements (eq. 8).
 # Run: dcomm experiment=cora_penalty

@@ -1,0 +1,14 @@
+# Feed-forward communicating policy, parameters shared by both robots. Actor: conv stack + fully
+# connected encoder of the (2, G, G) observation -> features and a message; the message crosses
+# the channel to the OTHER robot; an action head maps [own features, received message] to 5
+# action logits. Critic: a separate conv stack + 2 fully connected layers on the full state.
+defaults:
+  - ffcomm_schema
+  - _self_
+name: ffcomm
+message_size: 10        # message elements n (the sender emits channel.input_size(n) outputs);
+                        # the Bernoulli (RCL) channel uses channel.bits instead
+conv1: 16               # channels of the first 3x3 conv
+conv2: 32               # channels of the second 3x3 conv
+hidden: 128             # encoder features and action-head width
+critic_hidden: 128      # critic's hidden fully connected layer
