@@ -74,8 +74,10 @@ class Channel(nn.Module, ABC):
 
 def check_unit_interval(z: Tensor, name: str = "z") -> None:
     """Raise ``ValueError`` unless every entry of ``z`` lies in ``[0, 1]``."""
-    if z.numel() and (torch.isnan(z).any() or z.min() < 0.0 or z.max() > 1.0):
-        lo, hi = float(z.min()), float(z.max())
+    if not z.numel():
+        return
+    lo, hi = (float(v) for v in torch.aminmax(z.detach()))
+    if not (lo >= 0.0 and hi <= 1.0):  # also catches NaN, which aminmax propagates
         raise ValueError(
             f"{name} must lie in [0, 1] (apply a sigmoid in the sender); got range [{lo:.4g}, {hi:.4g}]"
         )

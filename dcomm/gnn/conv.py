@@ -18,16 +18,24 @@ DitherScope = Literal["edge", "node"]
 class EdgeMessages:
     """What one forward pass sent over the real (non-self-loop) edges of a layer.
 
-    ``penalty`` is the differentiable length penalty averaged over edges and elements;
+    :attr:`penalty` is the differentiable length penalty averaged over edges and elements
+    (computed on first use, so a run without penalty does not pay for it);
     ``expected_bits`` and ``payload_bits`` are per edge (summed over the message elements);
     ``symbols`` (``(E, heads, channels)``) is kept in eval mode only, for wire encoding.
     """
 
-    penalty: Tensor
+    channel: Channel
+    sender: Tensor  # the penalty's input on the real edges
     expected_bits: Optional[Tensor]
     payload_bits: Optional[Tensor]
     elements: int
     symbols: Optional[Tensor] = None
+
+    @property
+    def penalty(self) -> Tensor:
+        if not self.sender.numel():
+            return self.sender.new_zeros(())
+        return self.channel.penalty(self.sender).mean()
 
 
 class ChannelGATConv(GATConv):
@@ -176,12 +184,11 @@ class ChannelGATConv(GATConv):
         return self.receive(xhat)
 
     def _account(self, u: Tensor, u_pen: Tensor, sent) -> EdgeMessages:
-        penalty = self.channel.penalty(u_pen).mean() if u.numel() else u.new_zeros(())
         elements = sent.value[0].numel() if sent.value.shape[0] else 0
         if self.training:  # bits are measured at evaluation; keep the training step lean
-            return EdgeMessages(penalty, None, None, elements)
+            return EdgeMessages(self.channel, u_pen, None, None, elements)
         with torch.no_grad():
             expected = self.channel.expected_bits(u).reshape(u.shape[0], -1).sum(-1)
             payload = self.channel.payload_bits(sent).reshape(u.shape[0], -1).sum(-1)
         symbols = None if sent.symbols is None else sent.symbols.detach()
-        return EdgeMessages(penalty, expected, payload, elements, symbols)
+        return EdgeMessages(self.channel, u_pen, expected, payload, elements, symbols)

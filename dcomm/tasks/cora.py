@@ -113,8 +113,13 @@ def run(objs: dict[str, Any], out_dir: Path, seed: int) -> dict[str, Any]:
             opt.zero_grad()
             logits = model(data.x, data.edge_index)
             task_loss = F.cross_entropy(logits[data.train_mask], data.y[data.train_mask])
-            penalty = model.penalty()
-            loss = task_loss + loss_cfg.lam * penalty
+            if loss_cfg.lam:
+                penalty = model.penalty()
+                loss = task_loss + loss_cfg.lam * penalty
+            else:  # logged (a bits proxy) but kept out of the graph
+                with torch.no_grad():
+                    penalty = model.penalty()
+                loss = task_loss
             loss.backward()
             opt.step()
             ev = evaluate(model, data)
