@@ -1,12 +1,14 @@
 # dcomm: the composed run. Pick one option per group; override any key on the command line,
 # e.g.  dcomm channel=discrete channel.levels=8 loss.lam=1e-3 seed=1
 defaults:
-  - task: cora          # what is learned: cora (GAT on a citation graph) | gridnav (two robots, RL)
   - channel: discrete   # how messages travel: real | discrete | gumbel | bernoulli | none
   - loss: length        # task loss + lam * length penalty
   - model: gat          # the network that sends and receives
   - train: cora         # optimizer and schedule
   - env: null           # RL environment (task=gridnav selects env: gridnav)
+  # task comes after the groups it may override (Hydra reads a defaults list bottom-up):
+  # task=gridnav selects env: gridnav, model: ffcomm, train: a2c
+  - task: cora          # what is learned: cora (GAT on a citation graph) | gridnav (two robots, RL)
   - arm: null           # a named (channel, model, loss) combination used by sweep presets
   - grid_arm: null      # the same for task=gridnav presets
   - _self_

@@ -118,7 +118,9 @@ def run_job(cfg: DictConfig) -> dict[str, Any]:
         sys.exit(2)
     summary = " ".join(f"{k}={metrics[k]:.4g}" if isinstance(metrics[k], float) else f"{k}={metrics[k]}"
                        for k in ("channel", "levels", "lam", "val_acc", "test_acc", "expected_bits_per_edge",
-                                 "payload_bits_per_edge", "wire_bits_per_edge") if k in metrics)
+                                 "payload_bits_per_edge", "wire_bits_per_edge", "env_steps", "steps_to_target",
+                                 "eval_success_rate", "eval_len_over_oracle", "eval_payload_bits_per_message")
+                       if k in metrics)
     log.info("%s -> %s", summary, out_dir)
     return metrics
 

@@ -15,6 +15,9 @@ from omegaconf import DictConfig, OmegaConf
 from dcomm.channels import CHANNELS
 from dcomm.data import DataConfig
 from dcomm.gnn.model import GATConfig
+from dcomm.rl.agents import CommModelConfig
+from dcomm.rl.env import GridNavConfig
+from dcomm.tasks.gridnav import A2CTrainConfig, GridNavTaskConfig
 
 
 class ConfigError(ValueError):
@@ -71,10 +74,11 @@ class CoraTrainConfig:
 
 SCHEMAS: dict[str, dict[str, type]] = {
     "channel": {name: cfg for name, (_, cfg) in CHANNELS.items()},
+    "env": {"gridnav": GridNavConfig},
     "loss": {"length": LengthLossConfig},
-    "model": {"gat": GATConfig},
-    "task": {"cora": CoraTaskConfig},
-    "train": {"cora": CoraTrainConfig},
+    "model": {"gat": GATConfig, "ffcomm": CommModelConfig},
+    "task": {"cora": CoraTaskConfig, "gridnav": GridNavTaskConfig},
+    "train": {"cora": CoraTrainConfig, "a2c": A2CTrainConfig},
 }
 
 
@@ -90,7 +94,7 @@ def register_schemas(extra: dict[str, dict[str, type]] | None = None) -> None:
 def to_objects(cfg: DictConfig) -> dict[str, Any]:
     """Instantiate every group's dataclass (runs range checks); raise :class:`ConfigError`."""
     out: dict[str, Any] = {}
-    for group in ("task", "channel", "loss", "model", "train", "data"):
+    for group in ("task", "channel", "loss", "model", "train", "data", "env"):
         if group not in cfg:
             continue
         node = cfg[group]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any, Callable
 
-TASKS: dict[str, str] = {"cora": "dcomm.tasks.cora:run"}
+TASKS: dict[str, str] = {"cora": "dcomm.tasks.cora:run", "gridnav": "dcomm.tasks.gridnav:run"}
 
 
 def get_task(name: str) -> Callable[..., dict[str, Any]]:

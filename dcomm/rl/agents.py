@@ -1,0 +1,201 @@
+"""Communicating agents for the grid-navigation task: a shared feed-forward actor and a central critic.
+
+Both robots run the same :class:`CommPolicy` (shared parameters). For robot ``i`` the encoder reads
+its ``(2, G, G)`` observation and emits features ``h_i`` and a sender output ``u_i``
+(``channel.input_size(n)`` numbers: a sigmoid for ``input_kind == "unit"``, raw otherwise). The
+channel turns ``u_i`` into the message value ``m_i`` that robot ``1 - i`` receives (a swap along the
+agent dim), and the action head maps ``[h_i, m_{1-i}]`` to 5 action logits. All robots act at once,
+so the message of step ``t`` is computed from the observation of step ``t`` and used in the same
+step (as in the thesis's feed-forward set-up).
+
+Replay: whatever randomness the channel used (the dither ``eps`` of the discrete channel, the bits
+of the Bernoulli channel, the Gumbel noise) is written to ``("agents", "msg_noise")`` at collection
+time. When that key is present the channel is fed the stored noise (``channel(u, eps=...)``), so the
+loss recomputes the message value bit for bit; :class:`FreshNoise` wraps the actor for the
+collector and drops a stale key (carried over by TorchRL's ``step_mdp``) before each step.
+
+RCL (Bernoulli): no gradient crosses the channel; the message log-probability
+``log p(b_i | o_i)`` is written to ``("agents", "msg_log_prob")`` and added to the action
+log-probability by :class:`MessageCategorical`, so TorchRL's policy-gradient losses train the
+sender with the same advantage as the action (REINFORCE on the joint ``(action, message)``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Final
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictModuleBase
+from torch import Tensor, nn
+from torch.distributions import Categorical
+from torchrl.modules import ProbabilisticActor
+
+from dcomm.channels import Channel
+from dcomm.rl.env import GROUP, NUM_ACTIONS
+
+OBS: Final = (GROUP, "observation")
+LOGITS: Final = (GROUP, "logits")
+MSG_LOG_PROB: Final = (GROUP, "msg_log_prob")
+MSG_NOISE: Final = (GROUP, "msg_noise")
+MSG_BITS: Final = (GROUP, "msg_bits")
+ACTION: Final = (GROUP, "action")
+VALUE: Final = (GROUP, "state_value")
+
+
+@dataclass
+class CommModelConfig:
+    """Schema of ``conf/model/ffcomm.yaml``."""
+
+    name: str
+    message_size: int
+    conv1: int
+    conv2: int
+    hidden: int
+    critic_hidden: int
+
+    def __post_init__(self) -> None:
+        for key in ("message_size", "conv1", "conv2", "hidden", "critic_hidden"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"model.{key} must be an integer >= 1, got {value}")
+
+
+def message_length(channel: Channel, cfg: CommModelConfig) -> int:
+    """Elements per message: ``channel.bits`` for the Bernoulli (RCL) channel, else ``cfg.message_size``."""
+    return int(getattr(channel, "bits", cfg.message_size))
+
+
+def _conv_stack(c_in: int, c1: int, c2: int) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Conv2d(c_in, c1, 3, padding=1), nn.ReLU(),
+        nn.Conv2d(c1, c2, 3, padding=1), nn.ReLU(),
+        nn.Flatten(),
+    )
+
+
+class MessageCategorical(Categorical):
+    """Categorical over actions whose ``log_prob`` adds the message log-probability (RCL).
+
+    ``msg_log_prob`` (``(...)``, the batch shape) is constant in the action, so sampling, the mode
+    and the entropy are those of the action distribution; only the score function gains the
+    message term. For channels with a differentiable (or no) message it is zero.
+    """
+
+    def __init__(self, logits: Tensor, msg_log_prob: Tensor | None = None, validate_args: bool | None = None):
+        super().__init__(logits=logits, validate_args=validate_args)
+        self.msg_log_prob = msg_log_prob
+
+    def log_prob(self, value: Tensor) -> Tensor:
+        lp = super().log_prob(value)
+        return lp if self.msg_log_prob is None else lp + self.msg_log_prob
+
+    @property
+    def deterministic_sample(self) -> Tensor:
+        return self.mode
+
+
+class CommPolicy(TensorDictModuleBase):
+    """Encoder, sender head, channel and action head, shared by both robots.
+
+    Reads ``("agents", "observation")`` ``(..., 2, 2, G, G)`` and, if present,
+    ``("agents", "msg_noise")``; writes ``("agents", "logits")`` ``(..., 2, 5)``,
+    ``("agents", "msg_log_prob")`` ``(..., 2)``, ``("agents", "msg_bits")`` ``(..., 2)`` (payload
+    bits of each robot's message) and ``("agents", "msg_noise")`` for channels that draw noise.
+    After a forward, :attr:`last_sender_input` holds the sender output ``u`` ``(..., 2, input_size)``
+    (with its graph), for the length penalty ``channel.penalty(u)``.
+    """
+
+    def __init__(self, size: int, channel: Channel, cfg: CommModelConfig) -> None:
+        super().__init__()
+        self.channel = channel
+        self.size = size
+        self.n = message_length(channel, cfg)
+        self.replays_noise = channel.input_kind != "real"  # discrete, gumbel, bernoulli draw noise
+        feat = cfg.hidden
+        self.encoder = nn.Sequential(
+            _conv_stack(2, cfg.conv1, cfg.conv2), nn.Linear(cfg.conv2 * size * size, feat), nn.ReLU()
+        )
+        self.sender = nn.Linear(feat, channel.input_size(self.n))
+        self.action_head = nn.Sequential(nn.Linear(feat + self.n, feat), nn.ReLU(), nn.Linear(feat, NUM_ACTIONS))
+        self.in_keys = [OBS, MSG_NOISE] if self.replays_noise else [OBS]
+        self.out_keys = [LOGITS, MSG_LOG_PROB, MSG_BITS] + ([MSG_NOISE] if self.replays_noise else [])
+        self.last_sender_input: Tensor | None = None
+
+    def sender_input(self, features: Tensor) -> Tensor:
+        raw = self.sender(features)
+        return torch.sigmoid(raw) if self.channel.input_kind == "unit" else raw
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        obs = tensordict.get(OBS)
+        lead = obs.shape[:-3]  # (..., 2)
+        g = self.size
+        h = self.encoder(obs.reshape(-1, 2, g, g)).view(*lead, -1)
+        u = self.sender_input(h)
+        noise = tensordict.get(MSG_NOISE, None) if self.replays_noise else None
+        t = self.channel(u, eps=noise)
+        received = t.value.flip(-2)  # robot i hears robot 1 - i
+        logits = self.action_head(torch.cat((h, received), -1))
+        log_prob = t.log_prob if t.log_prob is not None else logits.new_zeros(lead)
+        with torch.no_grad():
+            bits = self.channel.payload_bits(t).sum(-1)
+        tensordict.set(LOGITS, logits)
+        tensordict.set(MSG_LOG_PROB, log_prob)
+        tensordict.set(MSG_BITS, bits)
+        if self.replays_noise:
+            if t.eps is None:
+                raise RuntimeError(f"{type(self.channel).__name__} returned no eps to replay")
+            tensordict.set(MSG_NOISE, t.eps.detach())
+        self.last_sender_input = u
+        return tensordict
+
+
+class FreshNoise(TensorDictModuleBase):
+    """The collector's view of the actor: drops any stored ``msg_noise`` so each step draws anew."""
+
+    def __init__(self, actor: TensorDictModuleBase) -> None:
+        super().__init__()
+        self.actor = actor
+        self.in_keys = [k for k in actor.in_keys if k != MSG_NOISE]
+        self.out_keys = list(actor.out_keys)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        tensordict = tensordict.exclude(MSG_NOISE)
+        return self.actor(tensordict)
+
+
+class Critic(nn.Module):
+    """Central value of the full ``(4, G, G)`` state (conv stack + 2 fully connected layers).
+
+    Output ``(..., 2, 1)``: the same team value for both agents (the reward is shared)."""
+
+    def __init__(self, size: int, cfg: CommModelConfig) -> None:
+        super().__init__()
+        self.size = size
+        self.net = nn.Sequential(
+            _conv_stack(4, cfg.conv1, cfg.conv2),
+            nn.Linear(cfg.conv2 * size * size, cfg.critic_hidden), nn.ReLU(),
+            nn.Linear(cfg.critic_hidden, 1),
+        )
+
+    def forward(self, state: Tensor) -> Tensor:
+        lead = state.shape[:-3]
+        v = self.net(state.reshape(-1, 4, self.size, self.size)).view(*lead, 1, 1)
+        return v.expand(*lead, 2, 1)
+
+
+def make_agents(size: int, channel: Channel, cfg: CommModelConfig, *, return_log_prob: bool = False
+                ) -> tuple[ProbabilisticActor, CommPolicy, TensorDictModule]:
+    """The actor (a :class:`~torchrl.modules.ProbabilisticActor` over :class:`CommPolicy`), its
+    communication module, and the critic (``"state"`` -> ``("agents", "state_value")``)."""
+    comm = CommPolicy(size, channel, cfg)
+    actor = ProbabilisticActor(
+        comm,
+        in_keys={"logits": LOGITS, "msg_log_prob": MSG_LOG_PROB},
+        out_keys=[ACTION],
+        distribution_class=MessageCategorical,
+        return_log_prob=return_log_prob,
+    )
+    critic = TensorDictModule(Critic(size, cfg), in_keys=["state"], out_keys=[VALUE])
+    return actor, comm, critic

@@ -1,0 +1,276 @@
+"""Grid navigation: two robots that must tell each other where their goals are, trained with A2C.
+
+TorchRL end to end: :class:`~dcomm.rl.GridNavEnv` (``num_envs`` batched episodes), a
+:class:`~torchrl.collectors.Collector`, :class:`~torchrl.objectives.value.GAE` and
+:class:`~torchrl.objectives.A2CLoss` (or :class:`~torchrl.objectives.ClipPPOLoss`), plus the
+length penalty ``lam * mean(channel.penalty(u))`` over steps, agents and message elements.
+
+Evaluation points (every ``train.eval_every`` env steps) summarize the training episodes that
+ended since the previous point (the collector never resets mid-episode, so episode returns are
+accumulated across batches). One env step is one step of one of the ``num_envs`` episodes.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.collectors import Collector
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.objectives import A2CLoss, ClipPPOLoss
+from torchrl.objectives.value import GAE
+
+from dcomm.channels import build_channel
+from dcomm.io import CsvWriter, write_json
+from dcomm.rl.agents import ACTION, MSG_BITS, VALUE, CommModelConfig, FreshNoise, make_agents, message_length
+from dcomm.rl.env import GROUP, GridNavConfig, GridNavEnv
+
+log = logging.getLogger(__name__)
+EVAL_SEED_OFFSET = 10_000  # final evaluation episodes come from env seed (seed + offset)
+FIELDS = ["env_steps", "updates", "episodes", "mean_return", "mean_length", "success_rate", "len_over_oracle",
+          "payload_bits_per_message", "entropy", "loss_objective", "loss_critic", "penalty", "seconds"]
+
+
+@dataclass
+class GridNavTaskConfig:
+    """Schema of ``conf/task/gridnav.yaml``."""
+
+    name: str
+    target_ratio: float
+
+    def __post_init__(self) -> None:
+        if not self.target_ratio >= 1.0:
+            raise ValueError(f"task.target_ratio must be a float >= 1, got {self.target_ratio}")
+
+
+@dataclass
+class A2CTrainConfig:
+    """Schema of ``conf/train/a2c.yaml``."""
+
+    name: str
+    algo: str
+    env_steps: int
+    steps_per_update: int
+    gamma: float
+    lmbda: float
+    lr: float
+    entropy_coeff: float
+    critic_coeff: float
+    max_grad_norm: float
+    normalize_advantage: bool
+    ppo_epochs: int
+    clip_epsilon: float
+    eval_every: int
+    threads: int
+
+    def __post_init__(self) -> None:
+        if self.algo not in ("a2c", "ppo"):
+            raise ValueError(f"train.algo must be one of a2c, ppo; got {self.algo!r}")
+        for key, low in (("env_steps", 1), ("steps_per_update", 1), ("ppo_epochs", 1), ("eval_every", 1),
+                         ("threads", 0)):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"train.{key} must be an integer >= {low}, got {value}")
+        for key in ("gamma", "lmbda"):
+            if not 0.0 <= getattr(self, key) <= 1.0:
+                raise ValueError(f"train.{key} must lie in [0, 1], got {getattr(self, key)}")
+        if not self.lr > 0:
+            raise ValueError(f"train.lr must be > 0, got {self.lr}")
+        for key in ("entropy_coeff", "critic_coeff", "max_grad_norm", "clip_epsilon"):
+            value = getattr(self, key)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"train.{key} must be a finite float >= 0, got {value}")
+
+
+_KEYS = dict(reward=(GROUP, "reward"), done=(GROUP, "done"), terminated=(GROUP, "terminated"), value=VALUE,
+             advantage=(GROUP, "advantage"), value_target=(GROUP, "value_target"))
+
+
+class EpisodeStats:
+    """Team return, length, success and oracle ratio of the episodes that ended, per window."""
+
+    def __init__(self, num_envs: int) -> None:
+        self.ret = torch.zeros(num_envs)
+        self.clear()
+
+    def clear(self) -> None:
+        self.returns: list[torch.Tensor] = []
+        self.lengths: list[torch.Tensor] = []
+        self.success: list[torch.Tensor] = []
+        self.oracle: list[torch.Tensor] = []
+        self.bits: list[torch.Tensor] = []
+
+    def update(self, data: TensorDictBase) -> None:
+        """``data``: one collector batch ``(N, T)``."""
+        nxt = data["next"]
+        reward = nxt[GROUP, "reward"][..., 0, 0]  # (N, T): team reward
+        done = nxt["done"][..., 0]
+        for t in range(reward.shape[1]):
+            self.ret += reward[:, t]
+            d = done[:, t]
+            if d.any():
+                self.returns.append(self.ret[d].clone())
+                self.lengths.append(nxt["step_count"][d, t, 0].float())
+                self.success.append(nxt["terminated"][d, t, 0].float())
+                self.oracle.append(nxt["oracle_steps"][d, t, 0].float().clamp_min(1.0))
+                self.ret[d] = 0.0
+        self.bits.append(data[MSG_BITS].reshape(-1).float())
+
+    def summary(self) -> dict[str, float]:
+        out = {"episodes": sum(len(r) for r in self.returns)}
+        if out["episodes"]:
+            lengths = torch.cat(self.lengths)
+            out.update(mean_return=float(torch.cat(self.returns).mean()), mean_length=float(lengths.mean()),
+                       success_rate=float(torch.cat(self.success).mean()),
+                       len_over_oracle=float(lengths.mean() / torch.cat(self.oracle).mean()))
+        else:
+            out.update(mean_return=math.nan, mean_length=math.nan, success_rate=math.nan, len_over_oracle=math.nan)
+        out["payload_bits_per_message"] = float(torch.cat(self.bits).mean()) if self.bits else math.nan
+        return out
+
+
+@torch.no_grad()
+def evaluate(env: GridNavEnv, actor, exploration: ExplorationType) -> dict[str, float]:
+    """One episode in each of the env's ``N`` slots (from its current seed), until all are done."""
+    n = env.batch_size[0]
+    td = env.reset()
+    ret, length, success = torch.zeros(n), torch.zeros(n), torch.zeros(n, dtype=torch.bool)
+    oracle = td["oracle_steps"][:, 0].float().clamp_min(1.0)
+    active = torch.ones(n, dtype=torch.bool)
+    bits = []
+    with set_exploration_type(exploration):
+        for _ in range(env.max_steps):
+            td = actor(td.exclude(("agents", "msg_noise")))
+            bits.append(td[MSG_BITS][active].reshape(-1))
+            nxt = env.step(td)["next"]
+            ret += torch.where(active, nxt[GROUP, "reward"][:, 0, 0], 0.0)
+            length += active.float()
+            done = nxt["done"][:, 0]
+            success |= active & nxt["terminated"][:, 0]
+            active &= ~done
+            if not active.any():
+                break
+            td = nxt
+    return {"episodes": n, "mean_return": float(ret.mean()), "mean_length": float(length.mean()),
+            "success_rate": float(success.float().mean()), "len_over_oracle": float(length.mean() / oracle.mean()),
+            "payload_bits_per_message": float(torch.cat(bits).float().mean())}
+
+
+def _make_loss(train: A2CTrainConfig, actor, critic):
+    if train.algo == "a2c":
+        loss = A2CLoss(actor, critic, entropy_coeff=train.entropy_coeff, critic_coeff=train.critic_coeff,
+                       loss_critic_type="l2", functional=False)
+    else:
+        loss = ClipPPOLoss(actor, critic, clip_epsilon=train.clip_epsilon, entropy_coeff=train.entropy_coeff,
+                           critic_coeff=train.critic_coeff, loss_critic_type="l2", normalize_advantage=False,
+                           functional=False)
+    loss.set_keys(action=ACTION, **_KEYS)
+    return loss
+
+
+def build(objs: dict[str, Any], seed: int):
+    """Env, channel, actor, comm module, critic, loss, GAE and optimizer for one run."""
+    env_cfg: GridNavConfig = objs["env"]
+    model_cfg: CommModelConfig = objs["model"]
+    train: A2CTrainConfig = objs["train"]
+    channel = build_channel(objs["channel"])
+    env = GridNavEnv(env_cfg, seed=seed)
+    actor, comm, critic = make_agents(env_cfg.size, channel, model_cfg, return_log_prob=train.algo == "ppo")
+    loss = _make_loss(train, actor, critic)
+    gae = GAE(gamma=train.gamma, lmbda=train.lmbda, value_network=critic, average_gae=False)
+    gae.set_keys(**_KEYS)
+    opt = torch.optim.Adam(loss.parameters(), lr=train.lr)
+    return env, channel, actor, comm, critic, loss, gae, opt
+
+
+def update(batch: TensorDictBase, comm, loss_module, gae: GAE, opt, train: A2CTrainConfig, lam: float
+           ) -> dict[str, float]:
+    """GAE, then ``ppo_epochs`` (1 for A2C) gradient steps on the whole batch; returns the last losses."""
+    with torch.no_grad():
+        gae(batch)
+    if train.normalize_advantage:
+        adv = batch[_KEYS["advantage"]]
+        batch[_KEYS["advantage"]] = (adv - adv.mean()) / adv.std().clamp_min(1e-6)
+    epochs = train.ppo_epochs if train.algo == "ppo" else 1
+    for _ in range(epochs):
+        out = loss_module(batch)
+        u = comm.last_sender_input  # sender output of the loss's own actor forward, with its graph
+        penalty = comm.channel.penalty(u).mean()
+        total = out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0) + lam * penalty
+        opt.zero_grad()
+        total.backward()
+        if train.max_grad_norm:
+            torch.nn.utils.clip_grad_norm_(loss_module.parameters(), train.max_grad_norm)
+        opt.step()
+    out = out.detach()
+    return {"loss_objective": float(out["loss_objective"]), "loss_critic": float(out["loss_critic"]),
+            "entropy": float(out.get("entropy", math.nan)), "penalty": float(penalty.detach())}
+
+
+def run(objs: dict[str, Any], out_dir: Path, seed: int) -> dict[str, Any]:
+    """Train one configuration; write ``train.csv`` (one row per evaluation point) and ``metrics.json``."""
+    task: GridNavTaskConfig = objs["task"]
+    train: A2CTrainConfig = objs["train"]
+    chan_cfg, env_cfg, model_cfg, lam = objs["channel"], objs["env"], objs["model"], objs["loss"].lam
+    if train.threads:
+        torch.set_num_threads(train.threads)
+    torch.manual_seed(seed)
+    env, channel, actor, comm, critic, loss_module, gae, opt = build(objs, seed)
+    frames = env_cfg.num_envs * train.steps_per_update
+    collector = Collector(env, FreshNoise(actor), frames_per_batch=frames, total_frames=-1,
+                          auto_register_policy_transforms=False)
+    stats = EpisodeStats(env_cfg.num_envs)
+    steps, updates, next_eval, steps_to_target = 0, 0, train.eval_every, None
+    last: dict[str, Any] = {}
+    t0 = time.perf_counter()
+    log.info("gridnav: channel=%s message=%d elements, %d envs x %d steps per update, %d env steps",
+             chan_cfg.name, comm.n, env_cfg.num_envs, train.steps_per_update, train.env_steps)
+    with CsvWriter(out_dir / "train.csv", FIELDS) as csv:
+        for batch in collector:
+            stats.update(batch)
+            losses = update(batch, comm, loss_module, gae, opt, train, lam)
+            steps += frames
+            updates += 1
+            if steps >= next_eval or steps >= train.env_steps:
+                next_eval += train.eval_every
+                row = {"env_steps": steps, "updates": updates, **stats.summary(), **losses,
+                       "seconds": time.perf_counter() - t0}
+                stats.clear()
+                csv.write(**row)
+                last = row
+                if steps_to_target is None and row["episodes"] and row["len_over_oracle"] <= task.target_ratio:
+                    steps_to_target = steps
+                log.info("steps %d: return %.3f length %.2f success %.3f len/oracle %.3f bits/msg %.2f "
+                         "entropy %.3f (%.0f steps/s)", steps, row["mean_return"], row["mean_length"],
+                         row["success_rate"], row["len_over_oracle"], row["payload_bits_per_message"],
+                         row["entropy"], steps / row["seconds"])
+            if steps >= train.env_steps:
+                break
+    collector.shutdown()
+    seconds = time.perf_counter() - t0
+    eval_env = GridNavEnv(env_cfg, seed=seed + EVAL_SEED_OFFSET)
+    sample = evaluate(eval_env, actor, ExplorationType.RANDOM)
+    greedy = evaluate(eval_env, actor, ExplorationType.DETERMINISTIC)
+    metrics = {
+        "task": task.name, "channel": chan_cfg.name, "levels": getattr(chan_cfg, "levels", None),
+        "message_size": comm.n, "lam": lam, "seed": seed, "algo": train.algo,
+        "env_steps": steps, "updates": updates, "target_ratio": task.target_ratio,
+        "steps_to_target": steps_to_target,
+        **{f"final_{k}": v for k, v in last.items() if k not in ("env_steps", "updates", "seconds")},
+        **{f"eval_{k}": v for k, v in sample.items()},
+        **{f"greedy_{k}": v for k, v in greedy.items()},
+        "train_seconds": seconds, "env_steps_per_s": steps / seconds,
+        "config": {"env": asdict(env_cfg), "model": asdict(model_cfg), "train": asdict(train),
+                   "channel": asdict(chan_cfg)},
+    }
+    write_json(out_dir / "metrics.json", metrics)
+    return metrics
+
+
+__all__ = ["A2CTrainConfig", "GridNavTaskConfig", "build", "evaluate", "message_length", "run", "update"]
