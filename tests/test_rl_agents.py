@@ -27,7 +27,7 @@ CHANNELS = {
 
 def model_cfg(**over) -> CommModelConfig:
     return CommModelConfig(**{"name": "ffcomm", "message_size": 6, "conv1": 4, "conv2": 8, "hidden": 32,
-                              "critic_hidden": 32, **over})
+                              "critic_hidden": 32, "sender_gain": 1.0, "receiver_gain": 4.0, **over})
 
 
 def env_cfg(**over) -> GridNavConfig:
@@ -193,8 +193,8 @@ def _learn(channel_cfg, env_steps: int, seed: int = 0) -> dict:
     from dcomm.tasks.gridnav import GridNavTaskConfig, run
 
     objs = _objs(channel_cfg, env_steps=env_steps, steps_per_update=8, eval_every=env_steps // 4)
-    objs["env"] = env_cfg(num_envs=128)
-    objs["model"] = model_cfg(message_size=6, conv1=8, conv2=16, hidden=64, critic_hidden=64)
+    objs["env"] = env_cfg(num_envs=128, max_steps=50)
+    objs["model"] = model_cfg(message_size=10, conv1=16, conv2=32, hidden=128, critic_hidden=128)
     objs["task"] = GridNavTaskConfig("gridnav", 1.2)
     with tempfile.TemporaryDirectory() as tmp:
         return run(objs, Path(tmp), seed)
@@ -209,5 +209,7 @@ def test_discrete_messages_beat_no_messages():
     steps = 300_000
     disc = _learn(DiscreteChannelConfig("discrete", 16, "shared", "error", None), steps)
     none = _learn(NoneChannelConfig("none"), steps)
-    assert disc["eval_success_rate"] > none["eval_success_rate"] + 0.15, (disc, none)
-    assert disc["eval_len_over_oracle"] < none["eval_len_over_oracle"] - 0.3, (disc, none)
+    summary = {k: (disc[k], none[k]) for k in ("eval_success_rate", "eval_len_over_oracle", "eval_mean_return")}
+    assert disc["eval_success_rate"] > none["eval_success_rate"] + 0.3, summary
+    assert disc["eval_len_over_oracle"] < none["eval_len_over_oracle"] - 2.0, summary
+    assert disc["eval_mean_return"] > none["eval_mean_return"] + 3.0, summary

@@ -12,3 +12,8 @@ conv1: 16               # channels of the first 3x3 conv
 conv2: 32               # channels of the second 3x3 conv
 hidden: 128             # encoder features and action-head width
 critic_hidden: 128      # critic's hidden fully connected layer
+# Codec of bounded channels (discrete, gumbel, bernoulli); real and none ignore it:
+#   z = sigmoid(sender_gain * sender head) (discrete only; gumbel/bernoulli take raw logits),
+#   action-head input = receiver_gain * (received value - 1/2).
+sender_gain: 1.0
+receiver_gain: 4.0      # 4 = 1 / sigmoid'(0): near z = 1/2 the receiver sees the raw head's scale

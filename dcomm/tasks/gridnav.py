@@ -201,8 +201,13 @@ def update(batch: TensorDictBase, comm, loss_module, gae: GAE, opt, train: A2CTr
     for _ in range(epochs):
         out = loss_module(batch)
         u = comm.last_sender_input  # sender output of the loss's own actor forward, with its graph
-        penalty = comm.channel.penalty(u).mean()
-        total = out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0) + lam * penalty
+        total = out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0)
+        if lam:
+            penalty = comm.channel.penalty(u).mean()
+            total = total + lam * penalty
+        else:  # logged only: no backward through the penalty at lam = 0
+            with torch.no_grad():
+                penalty = comm.channel.penalty(u.detach()).mean()
         opt.zero_grad()
         total.backward()
         if train.max_grad_norm:
