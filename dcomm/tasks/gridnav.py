@@ -17,7 +17,7 @@ import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Optional
 
 import torch
 from tensordict import TensorDictBase
@@ -232,6 +232,7 @@ def run(objs: dict[str, Any], out_dir: Path, seed: int) -> dict[str, Any]:
                           auto_register_policy_transforms=False)
     stats = EpisodeStats(env_cfg.num_envs)
     steps, updates, next_eval, steps_to_target = 0, 0, train.eval_every, None
+    first_hit: Optional[int] = None
     last: dict[str, Any] = {}
     t0 = time.perf_counter()
     log.info("gridnav: channel=%s message=%d elements, %d envs x %d steps per update, %d env steps",
@@ -249,8 +250,13 @@ def run(objs: dict[str, Any], out_dir: Path, seed: int) -> dict[str, Any]:
                 stats.clear()
                 csv.write(**row)
                 last = row
-                if steps_to_target is None and row["episodes"] and row["len_over_oracle"] <= task.target_ratio:
-                    steps_to_target = steps
+                # The target must hold at two evaluation points in a row, counted only once every
+                # env has had time for a full episode (earlier rows see only short episodes).
+                ok = (row["episodes"] and row["len_over_oracle"] <= task.target_ratio
+                      and steps >= env_cfg.num_envs * env_cfg.max_steps)
+                if steps_to_target is None and ok and first_hit is not None:
+                    steps_to_target = first_hit
+                first_hit = (first_hit or steps) if ok else None
                 log.info("steps %d: return %.3f length %.2f success %.3f len/oracle %.3f bits/msg %.2f "
                          "entropy %.3f (%.0f steps/s)", steps, row["mean_return"], row["mean_length"],
                          row["success_rate"], row["len_over_oracle"], row["payload_bits_per_message"],
