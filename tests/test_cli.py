@@ -20,15 +20,6 @@ import dcomm.data as data
 REPO = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(scope="module")
-def seed_dir() -> Path:
-    """The shared raw Planetoid folder beside the repository (read-only)."""
-    seed = data.DEFAULT_SEED_DIR
-    if not (seed / "Cora" / "raw").is_dir() or not (seed / "Cora.sha256").is_file():
-        pytest.skip(f"raw Cora seed files not found at {seed} (expected Cora/raw/ and Cora.sha256)")
-    return seed
-
-
 def _dcomm(tmp: Path, *args: str, run_dir: bool = True) -> subprocess.CompletedProcess:
     """Run ``python -m dcomm.cli`` in ``tmp/cwd`` with outputs and data under ``tmp``."""
     cwd = tmp / "cwd"

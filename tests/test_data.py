@@ -12,15 +12,6 @@ import dcomm.data as data
 from dcomm.data import DataError, load_planetoid, prepare_raw, raw_names, read_checksums, sha256
 
 
-@pytest.fixture(scope="module")
-def seed_dir() -> Path:
-    """The shared raw Planetoid folder beside the repository (read-only)."""
-    seed = data.DEFAULT_SEED_DIR
-    if not (seed / "Cora" / "raw").is_dir() or not (seed / "Cora.sha256").is_file():
-        pytest.skip(f"raw Cora seed files not found at {seed} (expected Cora/raw/ and Cora.sha256)")
-    return seed
-
-
 @pytest.fixture
 def no_default_seed(monkeypatch, tmp_path):
     """Hide the shared seed folder so prepare_raw cannot fill gaps from it."""
