@@ -140,20 +140,20 @@ class ChannelGATConv(GATConv):
         return alpha.unsqueeze(-1) * xhat
 
     # -- the channel ------------------------------------------------------------------------
-    def _sender_input(self, x_j: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-        """(channel input, the value a self-loop reads directly, the penalty's input)."""
+    def _sender_input(self, x_j: Tensor) -> tuple[Tensor, Tensor]:
+        """(channel input, also the penalty's input; the value a self-loop reads directly)."""
         if self.channel.input_kind == "real":
-            return x_j, x_j, x_j
+            return x_j, x_j
         if self.norm is not None:
             shape = x_j.shape
             x_j = self.norm(x_j.reshape(shape[0], -1)).view(shape)
         a = self.sender_gain * x_j + self.bias_gain * self.msg_bias
-        z = z_pen = torch.sigmoid(a)
+        z = torch.sigmoid(a)
         if isinstance(self.channel, GumbelChannel):
             grid = self.channel.grid
             logits = -0.5 * ((z.unsqueeze(-1) - grid) * (len(grid) - 1)) ** 2
-            return logits.flatten(-2), z, logits.flatten(-2)
-        return z, z, z_pen
+            return logits.flatten(-2), z
+        return z, z
 
     def receive(self, zhat: Tensor) -> Tensor:
         """Receiver's decoder: unit-interval values back to centred features."""
@@ -168,27 +168,26 @@ class ChannelGATConv(GATConv):
         return self.channel.draw_eps(torch.Size((num_nodes,)) + shape[1:], device)[src]
 
     def transmit(self, x_j: Tensor, dst: Tensor, src: Tensor) -> Tensor:
-        u, own, u_pen = self._sender_input(x_j)
+        u, own = self._sender_input(x_j)
         link = src != dst
         n = int(link.sum())
-        if bool(link[:n].all()):  # GATConv appends the self-loops: links are a prefix, no gather
-            sent = self.channel(u[:n], self._eps(u[:n].shape, src[:n], u.device))
+        prefix = bool(link[:n].all())  # GATConv appends the self-loops: links are a prefix, no gather
+        u_link, src_link = (u[:n], src[:n]) if prefix else (u[link], src[link])
+        sent = self.channel(u_link, self._eps(u_link.shape, src_link, u.device))
+        if prefix:
             xhat = torch.cat([sent.value, own[n:]])  # a self-loop reads its own value
-            u_link, pen_link = u[:n], u_pen[:n]
         else:
-            u_link, pen_link = u[link], u_pen[link]
-            sent = self.channel(u_link, self._eps(u_link.shape, src[link], u.device))
             xhat = own.clone()
             xhat[link] = sent.value
-        self.messages = self._account(u_link, pen_link, sent)
+        self.messages = self._account(u_link, sent)
         return self.receive(xhat)
 
-    def _account(self, u: Tensor, u_pen: Tensor, sent) -> EdgeMessages:
+    def _account(self, u: Tensor, sent) -> EdgeMessages:
         elements = sent.value[0].numel() if sent.value.shape[0] else 0
         if self.training:  # bits are measured at evaluation; keep the training step lean
-            return EdgeMessages(self.channel, u_pen, None, None, elements)
+            return EdgeMessages(self.channel, u, None, None, elements)
         with torch.no_grad():
             expected = self.channel.expected_bits(u).reshape(u.shape[0], -1).sum(-1)
             payload = self.channel.payload_bits(sent).reshape(u.shape[0], -1).sum(-1)
         symbols = None if sent.symbols is None else sent.symbols.detach()
-        return EdgeMessages(self.channel, u_pen, expected, payload, elements, symbols)
+        return EdgeMessages(self.channel, u, expected, payload, elements, symbols)
