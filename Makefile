@@ -14,6 +14,7 @@ $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e '.[dev]'
+	$(PY) -m pip install -q --no-deps hydra-optuna-sweeper==1.3.0
 	@touch $(STAMP)
 
 install: $(STAMP) ## create .venv and install dcomm with its dev extra

@@ -15,6 +15,8 @@ defaults:
   - experiment: null    # a sweep preset: cora_levels | cora_penalty | grid_channels | grid_capacity
 
 seed: 0                 # seeds torch; the same seed gives the same metrics on CPU
+objectives: null        # metrics.json keys returned to an optimizing sweeper (experiment=cora_optuna),
+                        # in the order of its directions; null: the job returns the whole metrics dict
 
 data:
   root: outputs/data    # writable data root (PyG writes <root>/<Name>/processed here)

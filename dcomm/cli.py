@@ -103,7 +103,18 @@ def _output_dir() -> Path:
     return Path(HydraConfig.get().runtime.output_dir)
 
 
-def run_job(cfg: DictConfig) -> dict[str, Any]:
+def objective_values(metrics: dict[str, Any], objectives: list[str] | None) -> Any:
+    """What the task function returns: the whole dict, or the named metrics for an optimizing sweeper."""
+    if not objectives:
+        return metrics
+    missing = [k for k in objectives if k not in metrics]
+    if missing:
+        raise ConfigError(f"objectives: {', '.join(missing)} not in this task's metrics "
+                          f"(available: {', '.join(sorted(k for k, v in metrics.items() if isinstance(v, (int, float))))})")
+    return [float(metrics[k]) for k in objectives]
+
+
+def run_job(cfg: DictConfig) -> Any:
     """Hydra's task function: validate, dispatch to the task, report."""
     from dcomm.tasks import get_task
 
@@ -122,11 +133,15 @@ def run_job(cfg: DictConfig) -> dict[str, Any]:
                                  "eval_success_rate", "eval_len_over_oracle", "eval_payload_bits_per_message")
                        if k in metrics)
     log.info("%s -> %s", summary, out_dir)
-    return metrics
+    try:
+        return objective_values(metrics, list(cfg.objectives) if cfg.get("objectives") else None)
+    except ConfigError as exc:
+        sys.stderr.write(f"dcomm: error: {exc}\n")
+        sys.exit(2)
 
 
 @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
-def _hydra_main(cfg: DictConfig) -> dict[str, Any]:
+def _hydra_main(cfg: DictConfig) -> Any:
     return run_job(cfg)
 
 
