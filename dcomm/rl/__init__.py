@@ -10,6 +10,7 @@ from dcomm.rl.env import (
     RewardWeights,
     manhattan,
     observe_plain,
+    oracle_return,
     step_plain,
 )
 
@@ -23,5 +24,6 @@ __all__ = [
     "RewardWeights",
     "manhattan",
     "observe_plain",
+    "oracle_return",
     "step_plain",
 ]

@@ -117,7 +117,8 @@ class CommPolicy(TensorDictModuleBase):
     ``("agents", "msg_log_prob")`` ``(..., 2)``, ``("agents", "msg_bits")`` ``(..., 2)`` (payload
     bits of each robot's message) and ``("agents", "msg_noise")`` for channels that draw noise.
     After a forward, :attr:`last_sender_input` holds the sender output ``u`` ``(..., 2, input_size)``
-    (with its graph), for the length penalty ``channel.penalty(u)``.
+    (with its graph), for the length penalty ``channel.penalty(u)``, and :attr:`last_symbols` the
+    channel's integer symbols ``(..., 2, n)`` (``None`` for real-valued channels).
     """
 
     def __init__(self, size: int, channel: Channel, cfg: CommModelConfig) -> None:
@@ -137,6 +138,7 @@ class CommPolicy(TensorDictModuleBase):
         self.sender_gain = float(cfg.sender_gain)
         self.receiver_gain = float(cfg.receiver_gain)
         self.last_sender_input: Tensor | None = None
+        self.last_symbols: Tensor | None = None
 
     def sender_input(self, features: Tensor) -> Tensor:
         """``u``: ``sigmoid(sender_gain * raw)`` for a ``"unit"`` channel, the raw head otherwise."""
@@ -171,6 +173,7 @@ class CommPolicy(TensorDictModuleBase):
                 raise RuntimeError(f"{type(self.channel).__name__} returned no eps to replay")
             tensordict.set(MSG_NOISE, t.eps.detach())
         self.last_sender_input = u
+        self.last_symbols = None if t.symbols is None else t.symbols.detach()
         return tensordict
 
 

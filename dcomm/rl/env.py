@@ -117,6 +117,18 @@ def step_plain(
     return new_loc, reward, at_goal
 
 
+def oracle_return(loc: Tensor, goal: Tensor, weights: RewardWeights | tuple[float, float, float]) -> Tensor:
+    """Team return ``(...)`` of the shortest paths from ``loc`` to ``goal`` (both ``(..., R, 2)``).
+
+    A robot ``D`` steps away earns ``w_progress`` per step and pays ``w_step`` for the ``D - 1``
+    steps that end off its goal; then it stays (free at the goal). This is the most any policy
+    can earn, so ``return / oracle_return`` is the fraction of the best return achieved.
+    """
+    w_progress, w_step, _ = weights
+    dist = (loc - goal).abs().sum(-1).to(torch.float32)
+    return (w_progress * dist - w_step * (dist - 1).clamp_min(0)).sum(-1)
+
+
 def observe_plain(loc: Tensor, goal: Tensor, *, size: int) -> tuple[Tensor, Tensor]:
     """One-hot observations of two robots on raw tensors.
 

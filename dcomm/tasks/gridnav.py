@@ -29,10 +29,13 @@ from torchrl.objectives.value import GAE
 from dcomm.channels import build_channel
 from dcomm.io import CsvWriter, write_json
 from dcomm.rl.agents import ACTION, MSG_BITS, VALUE, CommModelConfig, FreshNoise, make_agents, message_length
-from dcomm.rl.env import GROUP, GridNavConfig, GridNavEnv
+from dcomm.coding import decode_stream, encode_stream
+from dcomm.msgcode import MessageCodebook
+from dcomm.rl.env import GROUP, GridNavConfig, GridNavEnv, oracle_return
 
 log = logging.getLogger(__name__)
 EVAL_SEED_OFFSET = 10_000  # final evaluation episodes come from env seed (seed + offset)
+FIT_SEED_OFFSET = 20_000  # held-out episodes that the message code is fitted on
 FIELDS = ["env_steps", "updates", "episodes", "mean_return", "mean_length", "success_rate", "len_over_oracle",
           "payload_bits_per_message", "entropy", "loss_objective", "loss_critic", "penalty", "seconds"]
 
@@ -136,18 +139,25 @@ class EpisodeStats:
 
 
 @torch.no_grad()
-def evaluate(env: GridNavEnv, actor, exploration: ExplorationType) -> dict[str, float]:
-    """One episode in each of the env's ``N`` slots (from its current seed), until all are done."""
+def evaluate(env: GridNavEnv, actor, exploration: ExplorationType, comm=None) -> dict[str, Any]:
+    """One episode in each of the env's ``N`` slots (from its current seed), until all are done.
+
+    ``return_over_oracle`` is the mean team return over the mean shortest-path return. With
+    ``comm`` given, ``"symbols"`` holds every message sent ``(messages, n)`` (discrete channels).
+    """
     n = env.batch_size[0]
     td = env.reset()
     ret, length, success = torch.zeros(n), torch.zeros(n), torch.zeros(n, dtype=torch.bool)
     oracle = td["oracle_steps"][:, 0].float().clamp_min(1.0)
+    best = oracle_return(env.loc, env.goal, env.weights)
     active = torch.ones(n, dtype=torch.bool)
-    bits = []
+    bits, symbols = [], []
     with set_exploration_type(exploration):
         for _ in range(env.max_steps):
             td = actor(td.exclude(("agents", "msg_noise")))
             bits.append(td[MSG_BITS][active].reshape(-1))
+            if comm is not None and comm.last_symbols is not None:
+                symbols.append(comm.last_symbols[active].reshape(-1, comm.last_symbols.shape[-1]))
             nxt = env.step(td)["next"]
             ret += torch.where(active, nxt[GROUP, "reward"][:, 0, 0], 0.0)
             length += active.float()
@@ -157,9 +167,34 @@ def evaluate(env: GridNavEnv, actor, exploration: ExplorationType) -> dict[str, 
             if not active.any():
                 break
             td = nxt
-    return {"episodes": n, "mean_return": float(ret.mean()), "mean_length": float(length.mean()),
-            "success_rate": float(success.float().mean()), "len_over_oracle": float(length.mean() / oracle.mean()),
-            "payload_bits_per_message": float(torch.cat(bits).float().mean())}
+    out: dict[str, Any] = {
+        "episodes": n, "mean_return": float(ret.mean()), "mean_length": float(length.mean()),
+        "success_rate": float(success.float().mean()), "len_over_oracle": float(length.mean() / oracle.mean()),
+        "return_over_oracle": float(ret.mean() / best.mean()),
+        "payload_bits_per_message": float(torch.cat(bits).float().mean()),
+    }
+    if symbols:
+        out["symbols"] = torch.cat(symbols)
+    return out
+
+
+def wire_bits(fit: torch.Tensor, test: torch.Tensor, levels: int) -> dict[str, float]:
+    """Wire bits per message on ``test`` messages: the element-framed stream of
+    :func:`dcomm.coding.encode_stream`, and the whole-message Huffman code fitted on ``fit``
+    (held-out episodes) of :class:`dcomm.msgcode.MessageCodebook`; both really encoded and decoded.
+    """
+    count = test.shape[0]
+    framed = encode_stream(test, levels)
+    if not torch.equal(decode_stream(framed)[0], test.reshape(-1)):
+        raise RuntimeError("framed round trip failed")  # a bug, never a user error
+    book = MessageCodebook.fit(fit, levels)
+    coded = book.encode(test)
+    if not torch.equal(book.decode(coded), test):
+        raise RuntimeError("message-code round trip failed")
+    return {"wire_bits_per_message_framed": 8 * len(framed) / count,
+            "wire_bits_per_message": 8 * len(coded) / count,
+            "codebook_messages": len(book.codes) - 1,
+            "distinct_messages": int(torch.unique(test, dim=0).shape[0])}
 
 
 def _make_loss(train: A2CTrainConfig, actor, critic):
@@ -266,8 +301,11 @@ def run(objs: dict[str, Any], out_dir: Path, seed: int) -> dict[str, Any]:
     collector.shutdown()
     seconds = time.perf_counter() - t0
     eval_env = GridNavEnv(env_cfg, seed=seed + EVAL_SEED_OFFSET)
-    sample = evaluate(eval_env, actor, ExplorationType.RANDOM)
+    sample = evaluate(eval_env, actor, ExplorationType.RANDOM, comm)
     greedy = evaluate(eval_env, actor, ExplorationType.DETERMINISTIC)
+    if "symbols" in sample:  # fit the message code on other episodes than those it is measured on
+        fit = evaluate(GridNavEnv(env_cfg, seed=seed + FIT_SEED_OFFSET), actor, ExplorationType.RANDOM, comm)
+        sample.update(wire_bits(fit["symbols"], sample.pop("symbols"), getattr(channel, "levels", 2)))
     metrics = {
         "task": task.name, "channel": chan_cfg.name, "levels": getattr(chan_cfg, "levels", None),
         "message_size": comm.n, "lam": lam, "seed": seed, "algo": train.algo,

@@ -1,0 +1,151 @@
+"""A uniquely decodable code over whole messages: a Huffman codebook agreed in advance.
+
+The thesis's accounting (:func:`dcomm.coding.payload_bits`) treats message boundaries as free;
+:func:`dcomm.coding.encode_stream` frames every element (``2 L + 1`` bits each), which costs at
+least one bit per element. When a trained sender maps each observation to one of a few messages,
+a code over *whole* messages is far shorter: :class:`MessageCodebook` fits a Huffman code to the
+message frequencies seen on held-out episodes (sender and receiver agree on it before
+communicating, like the model's weights, so it is not sent), plus an escape codeword after which a
+message never seen at fit time follows element by element in ``ceil(log2 M)`` bits. The code is
+prefix-free, so a stream of messages decodes without separators.
+
+Stream layout (big-endian)::
+
+    magic b"DM" | version u8 | count u64 | crc32 u32 | codeword bits, zero padded
+
+The CRC32 covers magic, version, count and the body.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import struct
+import zlib
+from collections import Counter
+
+import numpy as np
+import torch
+from torch import Tensor
+
+MAGIC = b"DM"
+VERSION = 1
+_HEADER = struct.Struct(">2sBQI")
+_PREFIX = struct.Struct(">2sBQ")
+HEADER_BITS = _HEADER.size * 8
+
+
+def huffman_lengths(counts: dict) -> dict:
+    """Codeword length of every key of ``counts`` (all counts > 0) in an optimal prefix code."""
+    if not counts:
+        raise ValueError("need at least one symbol")
+    if len(counts) == 1:
+        return {next(iter(counts)): 1}
+    heap = [(c, i, (key,)) for i, (key, c) in enumerate(sorted(counts.items(), key=lambda kv: repr(kv[0])))]
+    heapq.heapify(heap)
+    depth = dict.fromkeys(counts, 0)
+    order = len(heap)
+    while len(heap) > 1:
+        c1, _, k1 = heapq.heappop(heap)
+        c2, _, k2 = heapq.heappop(heap)
+        for key in k1 + k2:
+            depth[key] += 1
+        heapq.heappush(heap, (c1 + c2, order, k1 + k2))
+        order += 1
+    return depth
+
+
+def canonical_codes(lengths: dict) -> dict:
+    """Canonical prefix codewords (bit strings) for the given lengths; ties broken by ``repr``."""
+    code, prev, out = 0, 0, {}
+    for key, length in sorted(lengths.items(), key=lambda kv: (kv[1], repr(kv[0]))):
+        code <<= length - prev
+        out[key] = format(code, f"0{length}b")
+        code, prev = code + 1, length
+    return out
+
+
+class MessageCodebook:
+    """Prefix code over messages ``(..., length)`` of symbols in ``0..levels-1``.
+
+    Args:
+        levels: symbols per element ``M``.
+        codes: codeword (bit string) of each known message (a tuple of ints) and of ``None``,
+            the escape.
+    """
+
+    def __init__(self, levels: int, length: int, codes: dict) -> None:
+        if None not in codes:
+            raise ValueError("codes must include the escape codeword (key None)")
+        self.levels, self.length, self.codes = levels, length, codes
+        self.raw_bits = max(1, math.ceil(math.log2(levels)))
+        self._decode = {word: key for key, word in codes.items()}
+
+    @classmethod
+    def fit(cls, messages: Tensor, levels: int) -> "MessageCodebook":
+        """Huffman code for the frequencies of ``messages`` ``(..., length)``; escape weight 1."""
+        flat = _rows(messages)
+        counts = Counter(map(tuple, flat.tolist()))
+        counts[None] = 1
+        return cls(levels, flat.shape[1], canonical_codes(huffman_lengths(counts)))
+
+    def _word(self, msg: tuple) -> str:
+        word = self.codes.get(msg)
+        if word is not None:
+            return word
+        return self.codes[None] + "".join(format(s, f"0{self.raw_bits}b") for s in msg)
+
+    def body_bits(self, messages: Tensor) -> int:
+        """Codeword bits of ``messages``, escapes included (no header, no padding)."""
+        return sum(len(self._word(m)) for m in map(tuple, _rows(messages, self.length).tolist()))
+
+    def encode(self, messages: Tensor) -> bytes:
+        flat = _rows(messages, self.length)
+        if flat.size and (flat.min() < 0 or flat.max() >= self.levels):
+            raise ValueError(f"symbols must lie in 0..{self.levels - 1}")
+        bits = "".join(self._word(m) for m in map(tuple, flat.tolist()))
+        body = np.packbits(np.frombuffer(bits.encode(), dtype=np.uint8) - ord("0")).tobytes() if bits else b""
+        count = flat.shape[0]
+        crc = zlib.crc32(body, zlib.crc32(_PREFIX.pack(MAGIC, VERSION, count)))
+        return _HEADER.pack(MAGIC, VERSION, count, crc) + body
+
+    def decode(self, data: bytes) -> Tensor:
+        """Messages ``(count, length)`` int64; ``ValueError`` on a bad, truncated or corrupt stream."""
+        if len(data) < _HEADER.size:
+            raise ValueError(f"stream truncated: {len(data)} bytes, header needs {_HEADER.size}")
+        magic, version, count, crc = _HEADER.unpack_from(data)
+        if magic != MAGIC or version != VERSION:
+            raise ValueError("not a dcomm message-code stream (bad magic or version)")
+        body = data[_HEADER.size:]
+        if zlib.crc32(body, zlib.crc32(data[: _PREFIX.size])) != crc:
+            raise ValueError("stream corrupted or truncated: CRC32 mismatch")
+        bits = "".join(map(str, np.unpackbits(np.frombuffer(body, dtype=np.uint8)).tolist()))
+        out, pos, longest = [], 0, max(map(len, self._decode))
+        while len(out) < count:
+            end = pos + 1
+            while bits[pos:end] not in self._decode:
+                if end - pos > longest or end > len(bits):
+                    raise ValueError(f"stream truncated or corrupted inside message {len(out)} of {count}")
+                end += 1
+            key, pos = self._decode[bits[pos:end]], end
+            if key is None:
+                raw = bits[pos: pos + self.raw_bits * self.length]
+                if len(raw) < self.raw_bits * self.length:
+                    raise ValueError(f"stream truncated inside escaped message {len(out)} of {count}")
+                key = tuple(int(raw[i: i + self.raw_bits], 2) for i in range(0, len(raw), self.raw_bits))
+                if max(key) >= self.levels:
+                    raise ValueError(f"stream corrupted: escaped message {len(out)} has a symbol >= {self.levels}")
+                pos += len(raw)
+            out.append(key)
+        if len(bits) - pos >= 8 or "1" in bits[pos:]:
+            raise ValueError("stream corrupted: trailing data after the last message")
+        return torch.tensor(out, dtype=torch.int64).reshape(count, self.length)
+
+
+def _rows(messages: Tensor, length: int | None = None) -> np.ndarray:
+    m = torch.as_tensor(messages)
+    if m.dtype.is_floating_point:
+        raise TypeError("messages must be integer symbols")
+    if m.dim() < 1 or (length is not None and m.shape[-1] != length):
+        raise ValueError(f"messages must have shape (..., {length or 'length'}), got {tuple(m.shape)}")
+    return m.detach().reshape(-1, m.shape[-1]).cpu().numpy().astype(np.int64)

@@ -1,0 +1,100 @@
+"""The message-level Huffman code: optimal lengths, prefix-free, exact round trips, loud failures."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from dcomm.msgcode import HEADER_BITS, MessageCodebook, canonical_codes, huffman_lengths
+
+
+def test_huffman_lengths_known_case_and_kraft_equality():
+    lengths = huffman_lengths({"a": 1, "b": 1, "c": 2, "d": 4})
+    assert lengths == {"d": 1, "c": 2, "a": 3, "b": 3}
+    assert sum(2.0 ** -l for l in lengths.values()) == 1.0
+
+
+def test_huffman_is_optimal_against_brute_force():
+    counts = {"a": 5, "b": 2, "c": 2, "d": 1, "e": 1}
+    best = math.inf
+    # every length assignment that satisfies Kraft is achievable by a prefix code
+    for ls in itertools.product(range(1, 6), repeat=len(counts)):
+        if sum(2.0 ** -l for l in ls) <= 1.0:
+            best = min(best, sum(c * l for c, l in zip(counts.values(), ls)))
+    got = huffman_lengths(counts)
+    assert sum(counts[k] * got[k] for k in counts) == best
+
+
+def test_canonical_codes_are_prefix_free_with_the_given_lengths():
+    lengths = huffman_lengths({i: c for i, c in enumerate([9, 7, 5, 3, 2, 2, 1, 1])})
+    codes = canonical_codes(lengths)
+    assert {k: len(w) for k, w in codes.items()} == lengths
+    words = list(codes.values())
+    assert not any(a != b and b.startswith(a) for a in words for b in words)
+
+
+def test_deterministic_messages_cost_about_log2_of_their_count():
+    """100 equally frequent messages (a sender that names one of 100 cells): 6.64 <= bits < 7.7."""
+    g = torch.Generator().manual_seed(0)
+    cells = torch.randint(0, 2, (100, 10), generator=g)
+    cells[:, :7] = torch.tensor([[(i >> b) & 1 for b in range(7)] for i in range(100)])  # all distinct
+    msgs = cells[torch.randint(0, 100, (20000,), generator=g)]
+    book = MessageCodebook.fit(msgs, levels=2)
+    per_msg = book.body_bits(msgs) / len(msgs)
+    counts = torch.unique(msgs, dim=0, return_counts=True)[1].double()
+    entropy = float(-(counts / counts.sum() * torch.log2(counts / counts.sum())).sum())
+    assert entropy <= per_msg < entropy + 1
+    assert abs(per_msg - math.log2(100)) < 0.15
+
+
+def test_unseen_messages_use_the_escape_and_round_trip():
+    book = MessageCodebook.fit(torch.tensor([[0, 1, 2], [0, 1, 2], [3, 3, 3]]), levels=4)
+    new = torch.tensor([[1, 2, 3], [0, 1, 2]])
+    stream = book.encode(new)
+    assert torch.equal(book.decode(stream), new)
+    assert book.body_bits(new) == len(book.codes[None]) + 3 * 2 + len(book.codes[(0, 1, 2)])
+
+
+@settings(max_examples=60, deadline=None)
+@given(levels=st.sampled_from([2, 3, 16]), length=st.integers(1, 6), data=st.data())
+def test_round_trip_and_exact_size(levels, length, data):
+    rows = st.lists(st.integers(0, levels - 1), min_size=length, max_size=length)
+    fit = torch.tensor(data.draw(st.lists(rows, min_size=1, max_size=30)))
+    msgs = torch.tensor(data.draw(st.lists(rows, min_size=0, max_size=30)), dtype=torch.long).reshape(-1, length)
+    book = MessageCodebook.fit(fit, levels)
+    stream = book.encode(msgs)
+    assert torch.equal(book.decode(stream), msgs)
+    assert 8 * len(stream) == HEADER_BITS + 8 * math.ceil(book.body_bits(msgs) / 8)
+
+
+def test_corruption_and_truncation_raise():
+    book = MessageCodebook.fit(torch.randint(0, 16, (50, 4), generator=torch.Generator().manual_seed(1)), 16)
+    stream = book.encode(torch.randint(0, 16, (40, 4), generator=torch.Generator().manual_seed(2)))
+    for bad in (stream[:-1], stream[:5], stream[:-3] + bytes([stream[-3] ^ 0x10]) + stream[-2:], b"XX" + stream[2:]):
+        with pytest.raises(ValueError):
+            book.decode(bad)
+    with pytest.raises(ValueError, match="0..15"):
+        book.encode(torch.tensor([[0, 1, 2, 16]]))
+    with pytest.raises(ValueError, match="shape"):
+        book.encode(torch.tensor([[0, 1, 2]]))
+
+
+def test_gridnav_wire_bits_encode_for_real_and_fit_on_held_out_messages():
+    from dcomm.coding import encode_stream
+    from dcomm.tasks.gridnav import wire_bits
+
+    g = torch.Generator().manual_seed(4)
+    vocab = torch.randint(0, 2, (20, 10), generator=g)
+    fit, test = vocab[torch.randint(0, 20, (500,), generator=g)], vocab[torch.randint(0, 20, (300,), generator=g)]
+    test[0] = 1 - vocab[0]  # most likely unseen: escaped
+    out = wire_bits(fit, test, levels=2)
+    book = MessageCodebook.fit(fit, 2)
+    assert out["wire_bits_per_message"] == 8 * len(book.encode(test)) / 300
+    assert out["wire_bits_per_message_framed"] == 8 * len(encode_stream(test, 2)) / 300
+    assert out["distinct_messages"] == int(torch.unique(test, dim=0).shape[0])
+    assert out["wire_bits_per_message"] < math.log2(20) + 1 + HEADER_BITS / 300 + 0.2
