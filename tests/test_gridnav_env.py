@@ -204,6 +204,19 @@ def test_auto_reset_rollout_on_small_grid():
     assert torch.equal(osteps[:, 1:][~done], osteps[:, :-1][~done])
     same = (r["agents", "observation"][:, 1:] == r["next", "agents", "observation"][:, :-1]).flatten(2).all(-1)
     assert same[~done].all()
+    # replay every transition with the plain dynamics, from cells decoded off the one-hot planes
+    g = env.size
+
+    def cells(planes):
+        idx = planes.flatten(-2).argmax(-1)
+        return torch.stack((idx // g, idx % g), -1)
+
+    obs, nxt = r["agents", "observation"], r["next", "agents", "observation"]
+    assert (obs.flatten(-2).sum(-1) == 1).all()
+    loc, goal = cells(obs[..., 0, :, :]), cells(obs[..., 1, :, :]).flip(-2)  # robot i sees goal of 1 - i
+    expect, reward, _ = step_plain(loc, goal, r["agents", "action"], env.weights, size=g)
+    assert torch.equal(cells(nxt[..., 0, :, :]), expect)
+    assert torch.allclose(r["next", "agents", "reward"][..., 0, 0], reward.sum(-1))
 
 
 def test_partial_reset_only_changes_masked_envs():

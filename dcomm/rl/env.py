@@ -195,6 +195,8 @@ class GridNavEnv(EnvBase):
         self.register_buffer("goal", torch.zeros(n, NUM_AGENTS, 2, dtype=torch.int64, device=dev))
         self.register_buffer("step_count", torch.zeros(n, 1, dtype=torch.int64, device=dev))
         self.register_buffer("oracle_steps", torch.zeros(n, 1, dtype=torch.int64, device=dev))
+        self._last_obs: Tensor | None = None  # planes of the last output, for partial resets
+        self._last_state: Tensor | None = None
         self._make_specs(n, g)
         self.set_seed(seed)
 
@@ -251,18 +253,23 @@ class GridNavEnv(EnvBase):
         n, g = self.batch_size[0], self.size
         cells = torch.randint(0, g, (2, n, NUM_AGENTS, 2), generator=self._rng).to(self.device)
         oracle = manhattan(cells[0], cells[1]).amax(-1, keepdim=True)  # (N, 1)
-        if mask is None:
-            self.loc.copy_(cells[0])
-            self.goal.copy_(cells[1])
-            self.oracle_steps.copy_(oracle)
-            self.step_count.zero_()
-        else:
+        false = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
+        if mask is None or self._last_obs is None:
+            mask = torch.ones(n, dtype=torch.bool, device=self.device) if mask is None else mask
             self.loc.copy_(torch.where(mask.view(n, 1, 1), cells[0], self.loc))
             self.goal.copy_(torch.where(mask.view(n, 1, 1), cells[1], self.goal))
             self.oracle_steps.copy_(torch.where(mask.view(n, 1), oracle, self.oracle_steps))
             self.step_count.masked_fill_(mask.view(n, 1), 0)
-        false = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
-        return self._output(false, false)
+            return self._output(false, false)
+        # Partial reset: only the masked envs' cells change, so only their planes are recomputed.
+        idx = mask.nonzero().squeeze(-1)
+        self.loc[idx] = cells[0][idx]
+        self.goal[idx] = cells[1][idx]
+        self.oracle_steps[idx] = oracle[idx]
+        self.step_count[idx] = 0
+        obs, state = self._last_obs.clone(), self._last_state.clone()
+        obs[idx], state[idx] = observe_plain(self.loc[idx], self.goal[idx], size=self.size)
+        return self._output(false, false, obs=obs, state=state)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict.get((GROUP, "action")).to(torch.int64)
@@ -289,10 +296,14 @@ class GridNavEnv(EnvBase):
                 mask = value if mask is None else mask | value
         return mask
 
-    def _output(self, terminated: Tensor, truncated: Tensor, team_reward: Tensor | None = None) -> TensorDict:
-        """Assemble the output TensorDict from the current buffers; flags ``(N, 1)`` bool."""
+    def _output(self, terminated: Tensor, truncated: Tensor, team_reward: Tensor | None = None, *,
+                obs: Tensor | None = None, state: Tensor | None = None) -> TensorDict:
+        """Assemble the output TensorDict from the current buffers; flags ``(N, 1)`` bool.
+        ``obs``/``state``: the planes of the current cells when the caller has them already."""
         n = self.batch_size[0]
-        obs, state = observe_plain(self.loc, self.goal, size=self.size)
+        if obs is None or state is None:
+            obs, state = observe_plain(self.loc, self.goal, size=self.size)
+        self._last_obs, self._last_state = obs, state  # never modified in place, only replaced
         done = terminated | truncated
 
         def per_agent(x: Tensor) -> Tensor:
