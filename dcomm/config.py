@@ -18,6 +18,7 @@ from dcomm.gnn.model import GATConfig
 from dcomm.rl.agents import CommModelConfig
 from dcomm.rl.env import GridNavConfig
 from dcomm.tasks.gridnav import A2CTrainConfig, GridNavTaskConfig
+from dcomm.tracking import LOGGERS
 
 
 class ConfigError(ValueError):
@@ -59,6 +60,7 @@ class CoraTrainConfig:
     patience: int
     log_every: int
     threads: int
+    checkpoint_every: int
 
     def __post_init__(self) -> None:
         if self.epochs < 1:
@@ -67,7 +69,7 @@ class CoraTrainConfig:
             raise ValueError(f"train.lr must be > 0, got {self.lr}")
         if self.weight_decay < 0:
             raise ValueError(f"train.weight_decay must be >= 0, got {self.weight_decay}")
-        for key in ("patience", "log_every", "threads"):
+        for key in ("patience", "log_every", "threads", "checkpoint_every"):
             if getattr(self, key) < 0:
                 raise ValueError(f"train.{key} must be an integer >= 0, got {getattr(self, key)}")
 
@@ -75,6 +77,7 @@ class CoraTrainConfig:
 SCHEMAS: dict[str, dict[str, type]] = {
     "channel": {name: cfg for name, (_, cfg) in CHANNELS.items()},
     "env": {"gridnav": GridNavConfig},
+    "logger": {name: cfg for name, (_, cfg) in LOGGERS.items()},
     "loss": {"length": LengthLossConfig},
     "model": {"gat": GATConfig, "ffcomm": CommModelConfig},
     "task": {"cora": CoraTaskConfig, "gridnav": GridNavTaskConfig},
@@ -94,7 +97,11 @@ def register_schemas(extra: dict[str, dict[str, type]] | None = None) -> None:
 def to_objects(cfg: DictConfig) -> dict[str, Any]:
     """Instantiate every group's dataclass (runs range checks); raise :class:`ConfigError`."""
     out: dict[str, Any] = {}
-    for group in ("task", "channel", "loss", "model", "train", "data", "env"):
+    for key in ("resume", "progress"):  # top-level switches of the run lifecycle (dcomm/runs.py)
+        value = cfg.get(key) if isinstance(cfg, DictConfig) else None
+        if value is not None and not isinstance(value, bool):
+            raise ConfigError(f"{key} must be true, false or null; got {value!r}")
+    for group in ("task", "channel", "loss", "model", "train", "data", "env", "logger"):
         if group not in cfg:
             continue
         node = cfg[group]
