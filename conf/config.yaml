@@ -11,12 +11,18 @@ defaults:
   - task: cora          # what is learned: cora (GAT on a citation graph) | gridnav (two robots, RL)
   - arm: null           # a named (channel, model, loss) combination used by sweep presets
   - grid_arm: null      # the same for task=gridnav presets
+  - logger: wandb       # tracking: wandb (CSV + wandb, offline) | tensorboard (CSV + TensorBoard) | csv
   - _self_
   - experiment: null    # a sweep preset: cora_levels | cora_penalty | grid_channels | grid_capacity
 
 seed: 0                 # seeds torch; the same seed gives the same metrics on CPU
 objectives: null        # metrics.json keys returned to an optimizing sweeper (experiment=cora_optuna),
                         # in the order of its directions; null: the job returns the whole metrics dict
+
+resume: null            # null: a sweep skips finished jobs and resumes interrupted ones, a single run starts
+                        # fresh; true: a single run continues the newest interrupted run of the same
+                        # overrides (same config); false: always start fresh (earlier files -> superseded/)
+progress: null          # tqdm progress bar on stderr; null: only when stderr is a terminal and CI is unset
 
 data:
   root: outputs/data    # writable data root (PyG writes <root>/<Name>/processed here)
@@ -35,3 +41,7 @@ hydra:
       override_dirname:
         kv_sep: "="
         item_sep: ","
+        # where a job ran and where its data lives do not change what it computes (and paths
+        # would nest the folder name)
+        # resume, progress and the logger only say how a job is run and tracked (dcomm/runs.py)
+        exclude_keys: [data.root, data.seed_dir, resume, progress, logger, logger.mode]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import shutil
 import sys
@@ -11,8 +12,11 @@ from typing import Any
 import hydra
 from omegaconf import DictConfig
 
+from dcomm.checkpoint import CheckpointError
 from dcomm.config import ConfigError, register_schemas, to_objects
 from dcomm.data import DataError, prepare_raw
+from dcomm.runs import RUN_INFO, ResumeError, start_job
+from dcomm.tracking import disable_telemetry
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 log = logging.getLogger("dcomm")
@@ -114,17 +118,29 @@ def objective_values(metrics: dict[str, Any], objectives: list[str] | None) -> A
     return [float(metrics[k]) for k in objectives]
 
 
+def _remove_if_new(run_dir: Path) -> None:
+    """Remove ``run_dir`` if it holds only what this launch wrote before failing (never a run's work)."""
+    if run_dir.is_dir() and all(p.name in (".hydra", RUN_INFO) or p.suffix == ".log" for p in run_dir.iterdir()):
+        shutil.rmtree(run_dir, ignore_errors=True)
+
+
 def run_job(cfg: DictConfig) -> Any:
-    """Hydra's task function: validate, dispatch to the task, report."""
+    """Hydra's task function: validate, skip / resume / start the run (dcomm.runs), dispatch, report."""
     from dcomm.tasks import get_task
 
-    out_dir = _output_dir()
+    out_dir = run_dir = _output_dir()
     try:
         objs = to_objects(cfg)
         runner = get_task(objs["task"].name)
-        metrics = runner(objs, out_dir, int(cfg.seed))
-    except (ConfigError, DataError) as exc:
-        shutil.rmtree(out_dir, ignore_errors=True)
+        job = start_job(cfg, out_dir)
+        run_dir = job.run_dir
+        if job.action == "skip":
+            metrics = json.loads((run_dir / "metrics.json").read_text())
+        else:
+            metrics = runner(objs, run_dir, int(cfg.seed), resume=job.action == "resume", info=job.info,
+                             progress=cfg.get("progress"))
+    except (ConfigError, DataError, ResumeError, CheckpointError) as exc:
+        _remove_if_new(run_dir)
         sys.stderr.write(f"dcomm: error: {exc}\n")
         sys.exit(2)
     summary = " ".join(f"{k}={metrics[k]:.4g}" if isinstance(metrics[k], float) else f"{k}={metrics[k]}"
@@ -132,7 +148,7 @@ def run_job(cfg: DictConfig) -> Any:
                                  "payload_bits_per_edge", "wire_bits_per_edge", "env_steps", "steps_to_target",
                                  "eval_success_rate", "eval_len_over_oracle", "eval_payload_bits_per_message")
                        if k in metrics)
-    log.info("%s -> %s", summary, out_dir)
+    log.info("%s -> %s", summary, run_dir)
     try:
         return objective_values(metrics, list(cfg.objectives) if cfg.get("objectives") else None)
     except ConfigError as exc:
@@ -147,6 +163,7 @@ def _hydra_main(cfg: DictConfig) -> Any:
 
 def main() -> None:
     """Entry point of the ``dcomm`` console script."""
+    disable_telemetry()
     register_schemas()
     argv = sys.argv[1:]
     if not any(a in ("--help", "-h", "--hydra-help", "--cfg", "-c", "--info", "-i") for a in argv):

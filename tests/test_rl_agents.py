@@ -121,7 +121,7 @@ def _objs(channel_cfg, algo: str = "a2c", lam: float = 0.0, **train_over):
                               "gamma": 0.95, "lmbda": 0.95, "lr": 2e-3, "entropy_coeff": 0.01,
                               "critic_coeff": 1.0, "max_grad_norm": 0.0, "normalize_advantage": False,
                               "ppo_epochs": 2, "clip_epsilon": 0.2, "eval_every": 64, "threads": 0,
-                              **train_over})
+                              "checkpoint_every": 0, **train_over})
     return {"env": env_cfg(), "model": model_cfg(), "train": train, "channel": channel_cfg,
             "loss": LengthLossConfig("length", lam)}
 

@@ -21,3 +21,5 @@ ppo_epochs: 4           # algo=ppo only: gradient steps per batch
 clip_epsilon: 0.2       # algo=ppo only
 eval_every: 51200       # env steps between rows of train.csv (stats of the episodes ended since)
 threads: 0              # torch CPU threads (0: torch's default)
+checkpoint_every: 25    # save checkpoint.pt (model, critic, optimizer, env and its RNG, collector, RNG)
+                        # every N updates (0: never); 25 updates of 2048 steps = one eval_every

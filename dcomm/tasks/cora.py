@@ -6,17 +6,20 @@ import logging
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Optional
 
 import torch
 import torch.nn.functional as F
 
 from dcomm.channels import Channel, RealChannel, build_channel
+from dcomm.checkpoint import (CHECKPOINT, Every, channel_state, load_checkpoint, rng_state, save_checkpoint,
+                              set_channel_state, set_rng_state)
 from dcomm.channels.real import FLOAT_BITS
 from dcomm.coding import decode_stream, encode_stream
 from dcomm.data import load_planetoid
 from dcomm.gnn import ChannelGAT
 from dcomm.io import CsvWriter, write_json
+from dcomm.tracking import Tracker, postfix, progress_bar
 
 log = logging.getLogger(__name__)
 EVAL_SEED = 12345  # evaluations reuse one dither draw, so they are comparable across epochs
@@ -93,8 +96,32 @@ def measure_bits(model: ChannelGAT, data, channel: Channel) -> dict[str, float]:
     return out
 
 
-def run(objs: dict[str, Any], out_dir: Path, seed: int) -> dict[str, Any]:
-    """Train and evaluate one configuration; write ``train.csv`` and ``metrics.json``."""
+def train_epoch(model: ChannelGAT, opt: torch.optim.Optimizer, data, lam: float) -> tuple[float, float, float]:
+    """One full-batch Adam step; returns (loss, task loss, penalty)."""
+    model.train()
+    opt.zero_grad()
+    logits = model(data.x, data.edge_index)
+    task_loss = F.cross_entropy(logits[data.train_mask], data.y[data.train_mask])
+    if lam:
+        penalty = model.penalty()
+        loss = task_loss + lam * penalty
+    else:  # logged (a bits proxy) but kept out of the graph
+        with torch.no_grad():
+            penalty = model.penalty()
+        loss = task_loss
+    loss.backward()
+    opt.step()
+    return loss.item(), task_loss.item(), penalty.item()
+
+
+def run(objs: dict[str, Any], out_dir: Path, seed: int, *, resume: bool = False,
+        info: Optional[dict[str, Any]] = None, progress: Optional[bool] = None) -> dict[str, Any]:
+    """Train and evaluate one configuration; write ``train.csv``, logs and ``metrics.json``.
+
+    Every ``train.checkpoint_every`` epochs the whole training state goes to ``checkpoint.pt``;
+    ``resume=True`` continues from it (``train.csv`` cut back to its epoch), bit for bit on CPU.
+    ``info`` is the run's record for the loggers, ``progress`` forces the bar on or off.
+    """
     task, chan_cfg, loss_cfg, model_cfg, train = (objs[k] for k in ("task", "channel", "loss", "model", "train"))
     if train.threads:
         torch.set_num_threads(train.threads)
@@ -106,42 +133,57 @@ def run(objs: dict[str, Any], out_dir: Path, seed: int) -> dict[str, Any]:
     fields = ["epoch", "loss", "task_loss", "penalty", "train_acc", "val_loss", "val_acc", "test_acc"]
     best: dict[str, Any] = {"val_acc": -1.0, "epoch": 0}
     stopper = EarlyStopping(train.patience)
-    t0 = time.perf_counter()
-    with CsvWriter(out_dir / "train.csv", fields) as csv:
-        for epoch in range(1, train.epochs + 1):
-            model.train()
-            opt.zero_grad()
-            logits = model(data.x, data.edge_index)
-            task_loss = F.cross_entropy(logits[data.train_mask], data.y[data.train_mask])
-            if loss_cfg.lam:
-                penalty = model.penalty()
-                loss = task_loss + loss_cfg.lam * penalty
-            else:  # logged (a bits proxy) but kept out of the graph
-                with torch.no_grad():
-                    penalty = model.penalty()
-                loss = task_loss
-            loss.backward()
-            opt.step()
-            ev = evaluate(model, data)
-            csv.write(epoch=epoch, loss=loss.item(), task_loss=task_loss.item(), penalty=penalty.item(),
-                      train_acc=ev.train_acc, val_loss=ev.loss, val_acc=ev.val_acc, test_acc=ev.test_acc)
-            if ev.val_acc > best["val_acc"]:
-                best = {"epoch": epoch, "val_acc": ev.val_acc, "test_acc": ev.test_acc,
-                        "state": {k: v.clone() for k, v in model.state_dict().items()}}
-            if stopper.stop(ev):
-                log.info("early stop at epoch %d: no val improvement for %d epochs", epoch, train.patience)
-                break
-            if train.log_every and epoch % train.log_every == 0:
-                log.info("epoch %d/%d loss %.4f val_acc %.4f (best %.4f @ %d)", epoch, train.epochs,
-                         loss.item(), ev.val_acc, best["val_acc"], best["epoch"])
-    model.load_state_dict(best.pop("state"))
-    metrics = {
-        "task": task.name, "dataset": task.dataset, "channel": chan_cfg.name,
-        "levels": getattr(chan_cfg, "levels", None), "lam": loss_cfg.lam, "seed": seed,
-        "best_epoch": best["epoch"], "epochs_run": epoch, "val_acc": best["val_acc"], "test_acc": best["test_acc"],
-        **measure_bits(model, data, channel),
-        "train_seconds": time.perf_counter() - t0,
-        "config": {"model": asdict(model_cfg), "train": asdict(train)},
-    }
+    start, elapsed = 0, 0.0
+    state = load_checkpoint(out_dir / CHECKPOINT, "cora") if resume and (out_dir / CHECKPOINT).is_file() else None
+    if state is not None:
+        model.load_state_dict(state["model"])
+        opt.load_state_dict(state["optimizer"])
+        best, start, elapsed = state["best"], state["epoch"], state["seconds"]
+        stopper.wait, stopper.best_acc, stopper.best_loss = state["stopper"]
+        set_channel_state(channel, state["channel"])
+        set_rng_state(state["rng"])  # last: building the model above drew from the generator
+        log.info("resuming %s at epoch %d (best val_acc %.4f @ %d)", out_dir, start, best["val_acc"], best["epoch"])
+    with Tracker(objs.get("logger"), out_dir, info, state["tracker"] if state else None) as tracker:
+        every = Every(train.checkpoint_every)
+        epoch = start
+        t0 = time.perf_counter() - elapsed
+        with CsvWriter(out_dir / "train.csv", fields, keep_rows=start if state else None) as csv, \
+                progress_bar(progress, total=train.epochs, initial=start, desc=f"cora {chan_cfg.name}",
+                             unit="epoch") as bar:
+            for epoch in range(start + 1, train.epochs + 1):
+                loss, task_loss, penalty = train_epoch(model, opt, data, loss_cfg.lam)
+                ev = evaluate(model, data)
+                row = dict(epoch=epoch, loss=loss, task_loss=task_loss, penalty=penalty, train_acc=ev.train_acc,
+                           val_loss=ev.loss, val_acc=ev.val_acc, test_acc=ev.test_acc)
+                csv.write(**row)
+                tracker.log(row, step=epoch)
+                if ev.val_acc > best["val_acc"]:
+                    best = {"epoch": epoch, "val_acc": ev.val_acc, "test_acc": ev.test_acc,
+                            "state": {k: v.clone() for k, v in model.state_dict().items()}}
+                bar.update(1)
+                bar.set_postfix_str(postfix(val=ev.val_acc, best=best["val_acc"]), refresh=False)
+                if stopper.stop(ev):
+                    log.info("early stop at epoch %d: no val improvement for %d epochs", epoch, train.patience)
+                    break
+                if train.log_every and epoch % train.log_every == 0:
+                    log.info("epoch %d/%d loss %.4f val_acc %.4f (best %.4f @ %d)", epoch, train.epochs,
+                             loss, ev.val_acc, best["val_acc"], best["epoch"])
+                if every.due(epoch):
+                    save_checkpoint(out_dir / CHECKPOINT, {
+                        "kind": "cora", "epoch": epoch, "seconds": time.perf_counter() - t0,
+                        "model": model.state_dict(), "optimizer": opt.state_dict(), "best": best,
+                        "stopper": (stopper.wait, stopper.best_acc, stopper.best_loss),
+                        "channel": channel_state(channel), "rng": rng_state(), "tracker": tracker.state_dict()})
+        model.load_state_dict(best.pop("state"))
+        metrics = {
+            "task": task.name, "dataset": task.dataset, "channel": chan_cfg.name,
+            "levels": getattr(chan_cfg, "levels", None), "lam": loss_cfg.lam, "seed": seed,
+            "best_epoch": best["epoch"], "epochs_run": epoch, "val_acc": best["val_acc"], "test_acc": best["test_acc"],
+            **measure_bits(model, data, channel),
+            "train_seconds": time.perf_counter() - t0,
+            "config": {"model": asdict(model_cfg), "train": asdict(train)},
+        }
+        tracker.log_final(metrics)
     write_json(out_dir / "metrics.json", metrics)
+    (out_dir / CHECKPOINT).unlink(missing_ok=True)  # finished: metrics.json is the record now
     return metrics

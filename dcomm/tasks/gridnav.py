@@ -27,11 +27,14 @@ from torchrl.objectives import A2CLoss, ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from dcomm.channels import build_channel
+from dcomm.checkpoint import (CHECKPOINT, Every, channel_state, load_checkpoint, rng_state, save_checkpoint,
+                              set_channel_state, set_rng_state)
 from dcomm.io import CsvWriter, write_json
 from dcomm.rl.agents import ACTION, MSG_BITS, VALUE, CommModelConfig, FreshNoise, make_agents, message_length
 from dcomm.coding import decode_stream, encode_stream
 from dcomm.msgcode import MessageCodebook
 from dcomm.rl.env import GROUP, GridNavConfig, GridNavEnv, oracle_return
+from dcomm.tracking import Tracker, postfix, progress_bar
 
 log = logging.getLogger(__name__)
 EVAL_SEED_OFFSET = 10_000  # final evaluation episodes come from env seed (seed + offset)
@@ -71,12 +74,13 @@ class A2CTrainConfig:
     clip_epsilon: float
     eval_every: int
     threads: int
+    checkpoint_every: int
 
     def __post_init__(self) -> None:
         if self.algo not in ("a2c", "ppo"):
             raise ValueError(f"train.algo must be one of a2c, ppo; got {self.algo!r}")
         for key, low in (("env_steps", 1), ("steps_per_update", 1), ("ppo_epochs", 1), ("eval_every", 1),
-                         ("threads", 0)):
+                         ("threads", 0), ("checkpoint_every", 0)):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise ValueError(f"train.{key} must be an integer >= {low}, got {value}")
@@ -98,6 +102,8 @@ _KEYS = dict(reward=(GROUP, "reward"), done=(GROUP, "done"), terminated=(GROUP, 
 class EpisodeStats:
     """Team return, length, success and oracle ratio of the episodes that ended, per window."""
 
+    _WINDOW = ("returns", "lengths", "success", "oracle", "bits")
+
     def __init__(self, num_envs: int) -> None:
         self.ret = torch.zeros(num_envs)
         self.clear()
@@ -108,6 +114,14 @@ class EpisodeStats:
         self.success: list[torch.Tensor] = []
         self.oracle: list[torch.Tensor] = []
         self.bits: list[torch.Tensor] = []
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"ret": self.ret.clone(), **{k: list(getattr(self, k)) for k in self._WINDOW}}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.ret = state["ret"].clone()
+        for key in self._WINDOW:
+            setattr(self, key, list(state[key]))
 
     def update(self, data: TensorDictBase) -> None:
         """``data``: one collector batch ``(N, T)``."""
@@ -253,8 +267,39 @@ def update(batch: TensorDictBase, comm, loss_module, gae: GAE, opt, train: A2CTr
             "entropy": float(out.get("entropy", math.nan)), "penalty": float(penalty.detach())}
 
 
-def run(objs: dict[str, Any], out_dir: Path, seed: int) -> dict[str, Any]:
-    """Train one configuration; write ``train.csv`` (one row per evaluation point) and ``metrics.json``."""
+def _snapshot(loop: dict[str, Any], t0: float, env: GridNavEnv, collector: Collector, channel, loss_module,
+              opt, stats: EpisodeStats, tracker: Tracker) -> dict[str, Any]:
+    """Everything a resumed run needs to continue this one exactly (see :func:`_restore`)."""
+    return {"kind": "gridnav", "loop": {**loop, "seconds": time.perf_counter() - t0},
+            "model": loss_module.state_dict(), "optimizer": opt.state_dict(), "stats": stats.state_dict(),
+            "env": env.state_dict(), "env_rng": env._rng.get_state(), "collector": collector.state_dict(),
+            # the collector's next observation (the episodes in flight); TorchRL keeps it in _carrier
+            "carrier": collector._carrier.clone(), "channel": channel_state(channel), "rng": rng_state(),
+            "tracker": tracker.state_dict()}
+
+
+def _restore(state: dict[str, Any], env: GridNavEnv, collector: Collector, channel, loss_module, opt,
+             stats: EpisodeStats) -> dict[str, Any]:
+    loss_module.load_state_dict(state["model"])
+    opt.load_state_dict(state["optimizer"])
+    stats.load_state_dict(state["stats"])
+    env.load_state_dict(state["env"])
+    env._rng.set_state(state["env_rng"])
+    collector.load_state_dict(state["collector"], strict=False)
+    collector._carrier = state["carrier"]
+    set_channel_state(channel, state["channel"])
+    set_rng_state(state["rng"])  # last: building the agents and the collector drew from it
+    return dict(state["loop"])
+
+
+def run(objs: dict[str, Any], out_dir: Path, seed: int, *, resume: bool = False,
+        info: Optional[dict[str, Any]] = None, progress: Optional[bool] = None) -> dict[str, Any]:
+    """Train one configuration; write ``train.csv`` (one row per evaluation point), logs and ``metrics.json``.
+
+    Every ``train.checkpoint_every`` updates the whole state (agents, optimizer, env and its
+    generator, the episodes in flight, episode statistics, RNG, counters) goes to
+    ``checkpoint.pt``; ``resume=True`` continues from it.
+    """
     task: GridNavTaskConfig = objs["task"]
     train: A2CTrainConfig = objs["train"]
     chan_cfg, env_cfg, model_cfg, lam = objs["channel"], objs["env"], objs["model"], objs["loss"].lam
@@ -266,59 +311,78 @@ def run(objs: dict[str, Any], out_dir: Path, seed: int) -> dict[str, Any]:
     collector = Collector(env, FreshNoise(actor), frames_per_batch=frames, total_frames=-1,
                           auto_register_policy_transforms=False)
     stats = EpisodeStats(env_cfg.num_envs)
-    steps, updates, next_eval, steps_to_target = 0, 0, train.eval_every, None
-    first_hit: Optional[int] = None
-    last: dict[str, Any] = {}
-    t0 = time.perf_counter()
+    loop: dict[str, Any] = {"steps": 0, "updates": 0, "next_eval": train.eval_every, "steps_to_target": None,
+                            "first_hit": None, "last": {}, "rows": 0, "seconds": 0.0}
+    ckpt = out_dir / CHECKPOINT
+    state = load_checkpoint(ckpt, "gridnav") if resume and ckpt.is_file() else None
+    if state is not None:
+        loop = _restore(state, env, collector, channel, loss_module, opt, stats)
+        log.info("resuming %s at %d env steps (%d updates)", out_dir, loop["steps"], loop["updates"])
+    every = Every(train.checkpoint_every)
+    t0 = time.perf_counter() - loop["seconds"]
     log.info("gridnav: channel=%s message=%d elements, %d envs x %d steps per update, %d env steps",
              chan_cfg.name, comm.n, env_cfg.num_envs, train.steps_per_update, train.env_steps)
-    with CsvWriter(out_dir / "train.csv", FIELDS) as csv:
-        for batch in collector:
-            stats.update(batch)
-            losses = update(batch, comm, loss_module, gae, opt, train, lam)
-            steps += frames
-            updates += 1
-            if steps >= next_eval or steps >= train.env_steps:
-                next_eval += train.eval_every
-                row = {"env_steps": steps, "updates": updates, **stats.summary(), **losses,
-                       "seconds": time.perf_counter() - t0}
-                stats.clear()
-                csv.write(**row)
-                last = row
-                # The target must hold at two evaluation points in a row, counted only once every
-                # env has had time for a full episode (earlier rows see only short episodes).
-                ok = (row["episodes"] and row["len_over_oracle"] <= task.target_ratio
-                      and steps >= env_cfg.num_envs * env_cfg.max_steps)
-                if steps_to_target is None and ok and first_hit is not None:
-                    steps_to_target = first_hit
-                first_hit = (first_hit or steps) if ok else None
-                log.info("steps %d: return %.3f length %.2f success %.3f len/oracle %.3f bits/msg %.2f "
-                         "entropy %.3f (%.0f steps/s)", steps, row["mean_return"], row["mean_length"],
-                         row["success_rate"], row["len_over_oracle"], row["payload_bits_per_message"],
-                         row["entropy"], steps / row["seconds"])
-            if steps >= train.env_steps:
-                break
-    collector.shutdown()
-    seconds = time.perf_counter() - t0
-    eval_env = GridNavEnv(env_cfg, seed=seed + EVAL_SEED_OFFSET)
-    sample = evaluate(eval_env, actor, ExplorationType.RANDOM, comm)
-    greedy = evaluate(eval_env, actor, ExplorationType.DETERMINISTIC)
-    if "symbols" in sample:  # fit the message code on other episodes than those it is measured on
-        fit = evaluate(GridNavEnv(env_cfg, seed=seed + FIT_SEED_OFFSET), actor, ExplorationType.RANDOM, comm)
-        sample.update(wire_bits(fit["symbols"], sample.pop("symbols"), getattr(channel, "levels", 2)))
-    metrics = {
-        "task": task.name, "channel": chan_cfg.name, "levels": getattr(chan_cfg, "levels", None),
-        "message_size": comm.n, "lam": lam, "seed": seed, "algo": train.algo,
-        "env_steps": steps, "updates": updates, "target_ratio": task.target_ratio,
-        "steps_to_target": steps_to_target,
-        **{f"final_{k}": v for k, v in last.items() if k not in ("env_steps", "updates", "seconds")},
-        **{f"eval_{k}": v for k, v in sample.items()},
-        **{f"greedy_{k}": v for k, v in greedy.items()},
-        "train_seconds": seconds, "env_steps_per_s": steps / seconds,
-        "config": {"env": asdict(env_cfg), "model": asdict(model_cfg), "train": asdict(train),
-                   "channel": asdict(chan_cfg)},
-    }
+    tracker = Tracker(objs.get("logger"), out_dir, info, state["tracker"] if state else None)
+    with tracker:
+        with CsvWriter(out_dir / "train.csv", FIELDS, keep_rows=loop["rows"] if state else None) as csv, \
+                progress_bar(progress, total=train.env_steps, initial=min(loop["steps"], train.env_steps),
+                             desc=f"gridnav {chan_cfg.name}", unit="step", unit_scale=True) as bar:
+            for batch in (collector if loop["steps"] < train.env_steps else ()):
+                stats.update(batch)
+                losses = update(batch, comm, loss_module, gae, opt, train, lam)
+                loop["steps"] += frames
+                loop["updates"] += 1
+                steps = loop["steps"]
+                bar.update(min(frames, train.env_steps - bar.n))
+                if steps >= loop["next_eval"] or steps >= train.env_steps:
+                    loop["next_eval"] += train.eval_every
+                    row = {"env_steps": steps, "updates": loop["updates"], **stats.summary(), **losses,
+                           "seconds": time.perf_counter() - t0}
+                    stats.clear()
+                    csv.write(**row)
+                    tracker.log(row, step=steps)
+                    loop["rows"] += 1
+                    loop["last"] = row
+                    # The target must hold at two evaluation points in a row, counted only once every
+                    # env has had time for a full episode (earlier rows see only short episodes).
+                    ok = (row["episodes"] and row["len_over_oracle"] <= task.target_ratio
+                          and steps >= env_cfg.num_envs * env_cfg.max_steps)
+                    if loop["steps_to_target"] is None and ok and loop["first_hit"] is not None:
+                        loop["steps_to_target"] = loop["first_hit"]
+                    loop["first_hit"] = (loop["first_hit"] or steps) if ok else None
+                    bar.set_postfix_str(postfix(len_oracle=row["len_over_oracle"], ret=row["mean_return"]),
+                                        refresh=False)
+                    log.info("steps %d: return %.3f length %.2f success %.3f len/oracle %.3f bits/msg %.2f "
+                             "entropy %.3f (%.0f steps/s)", steps, row["mean_return"], row["mean_length"],
+                             row["success_rate"], row["len_over_oracle"], row["payload_bits_per_message"],
+                             row["entropy"], steps / row["seconds"])
+                if every.due(loop["updates"]):
+                    save_checkpoint(ckpt, _snapshot(loop, t0, env, collector, channel, loss_module, opt, stats, tracker))
+                if steps >= train.env_steps:
+                    break
+        collector.shutdown()
+        seconds = time.perf_counter() - t0
+        eval_env = GridNavEnv(env_cfg, seed=seed + EVAL_SEED_OFFSET)
+        sample = evaluate(eval_env, actor, ExplorationType.RANDOM, comm)
+        greedy = evaluate(eval_env, actor, ExplorationType.DETERMINISTIC)
+        if "symbols" in sample:  # fit the message code on other episodes than those it is measured on
+            fit = evaluate(GridNavEnv(env_cfg, seed=seed + FIT_SEED_OFFSET), actor, ExplorationType.RANDOM, comm)
+            sample.update(wire_bits(fit["symbols"], sample.pop("symbols"), getattr(channel, "levels", 2)))
+        metrics = {
+            "task": task.name, "channel": chan_cfg.name, "levels": getattr(chan_cfg, "levels", None),
+            "message_size": comm.n, "lam": lam, "seed": seed, "algo": train.algo,
+            "env_steps": loop["steps"], "updates": loop["updates"], "target_ratio": task.target_ratio,
+            "steps_to_target": loop["steps_to_target"],
+            **{f"final_{k}": v for k, v in loop["last"].items() if k not in ("env_steps", "updates", "seconds")},
+            **{f"eval_{k}": v for k, v in sample.items()},
+            **{f"greedy_{k}": v for k, v in greedy.items()},
+            "train_seconds": seconds, "env_steps_per_s": loop["steps"] / seconds,
+            "config": {"env": asdict(env_cfg), "model": asdict(model_cfg), "train": asdict(train),
+                       "channel": asdict(chan_cfg)},
+        }
+        tracker.log_final(metrics)
     write_json(out_dir / "metrics.json", metrics)
+    ckpt.unlink(missing_ok=True)  # finished: metrics.json is the record now
     return metrics
 
 
