@@ -1,0 +1,290 @@
+"""The report's figures (matplotlib, Agg): thesis Figs. 5 and 6 for Cora, Figs. 3 and 4 for the grid task."""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter  # noqa: E402
+import numpy as np  # noqa: E402
+
+from dcomm import reference  # noqa: E402
+from dcomm.report.arms import Arm, series_key  # noqa: E402
+from dcomm.report.collect import Sweep  # noqa: E402
+from dcomm.report.stats import Band, band, pareto_mask  # noqa: E402
+
+log = logging.getLogger(__name__)
+DPI = 150
+MIN_BAND = 3  # with 2 runs the t interval is 12.7 standard errors wide: drawn, it hides every curve
+RAGGED_NOTE = ("Mean over the runs still going at each point (runs stop at different epochs under early "
+               "stopping); the line thins once any run of the arm has stopped. The band is the 95% Student-t CI "
+               f"over the runs still going, drawn only where at least {MIN_BAND} remain.")
+
+
+@dataclass
+class Figure:
+    path: Path
+    title: str
+    caption: str
+
+
+def _steps_label(v: float, _pos=None) -> str:
+    return f"{v / 1e6:g}M" if abs(v) >= 1e6 else (f"{v / 1e3:g}k" if abs(v) >= 1e3 else f"{v:g}")
+
+
+def palette(arms: Sequence[Arm]) -> dict[tuple, tuple]:
+    """One colour per series (the arms of one λ curve share it), the same in every figure of a report."""
+    keys = list(dict.fromkeys(series_key(a) for a in arms))
+    cmap = plt.get_cmap("tab10" if len(keys) <= 10 else "tab20")
+    by_series = {k: cmap(i % cmap.N) for i, k in enumerate(keys)}
+    return {a.key: by_series[series_key(a)] for a in arms}
+
+
+def _colors(arms: Sequence[Arm], colors: Optional[dict]) -> list:
+    colors = colors or palette(arms)
+    return [colors[a.key] for a in arms]
+
+
+def _draw(ax, b: Band, full: int, color, label: str) -> None:
+    """Mean line (thick while all ``full`` runs go on, thin once one has ended) and the CI band."""
+    fin = np.isfinite(b.mean)
+    if not fin.any():
+        return
+    x, y, whole = b.x[fin], b.mean[fin], (b.alive >= full)[fin]
+    k = int(whole.sum())  # runs end, they do not restart: the thick part is a prefix
+    if k:
+        ax.plot(x[:k], y[:k], color=color, lw=1.6, label=label)
+    if k < len(x):
+        ax.plot(x[max(k - 1, 0):], y[max(k - 1, 0):], color=color, lw=0.8, alpha=0.7, label=None if k else label)
+    ok = np.isfinite(b.lo) & (b.n >= MIN_BAND)
+    if ok.any():
+        ax.fill_between(b.x, b.lo, b.hi, where=ok, color=color, alpha=0.18, lw=0)
+
+
+def _label_n(arm: Arm) -> str:
+    n, u = len(arm.finished), len(arm.unfinished)
+    return f"{arm.label} (n={n}{f'+{u} unfinished' if u else ''})"
+
+
+def curves(arms: Sequence[Arm], x: str, panels: Sequence[tuple[str, str]], path: Path, title: str,
+           xlabel: str, colors: Optional[dict] = None) -> Optional[Path]:
+    """One panel per ``(column, ylabel)`` of train.csv against ``x``, one band per arm."""
+    arms = [a for a in arms if a.series(panels[0][0], x)]
+    if not arms:
+        return None
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.2 * len(panels), 4.4), squeeze=False)
+    for ax, (col, ylabel) in zip(axes[0], panels):
+        for arm, color in zip(arms, _colors(arms, colors)):
+            series = arm.series(col, x)
+            _draw(ax, band(series), len(series), color, _label_n(arm))
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+        if x == "env_steps":
+            ax.xaxis.set_major_formatter(FuncFormatter(_steps_label))
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    ncol = min(5 if len(labels) <= 5 else 4, len(labels))
+    fig.legend(handles, labels, loc="lower center", ncol=ncol, fontsize=8, frameon=False)
+    fig.suptitle(title, fontsize=11)
+    rows = math.ceil(len(labels) / ncol)
+    fig.tight_layout(rect=(0, 0.04 + 0.045 * rows, 1, 1))
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return path
+
+
+def fig5(arms: Sequence[Arm], out: Path, colors: Optional[dict] = None) -> Optional[Figure]:
+    """Thesis Fig. 5: training loss and validation accuracy against epoch, one band per arm."""
+    path = curves(arms, "epoch", [("loss", "training loss"), ("val_acc", "validation accuracy")],
+                  out / "fig5_cora_curves.png", "Cora: training loss and validation accuracy by M", "epoch", colors)
+    if path is None:
+        return None
+    return Figure(path, "Fig. 5: training curves by M (λ = 0)",
+                  "Training loss (the optimized objective; cross-entropy at λ = 0, with dropout) and validation "
+                  f"accuracy (eval mode, fixed dither draw) per epoch. {RAGGED_NOTE}")
+
+
+def fig_rl(arms: Sequence[Arm], out: Path, name: str, title: str, colors: Optional[dict] = None
+           ) -> Optional[Figure]:
+    """Thesis Figs. 3/4: mean episode length and return against env steps, one band per arm."""
+    path = curves(arms, "env_steps", [("mean_length", "mean episode length"), ("mean_return", "mean team return")],
+                  out / f"{name}.png", title, "env steps", colors)
+    if path is None:
+        return None
+    return Figure(path, title, "Training episodes that ended between evaluation points (train.csv), by env steps; "
+                  "a window in which no episode of a run ended (NaN) leaves that run out of the mean there. "
+                  + RAGGED_NOTE.replace("epochs under early stopping", "points when unfinished"))
+
+
+def split_rl(arms: Sequence[Arm]) -> tuple[list[Arm], list[Arm]]:
+    """(Fig. 3 arms: channel types, Fig. 4 arms: capacity = levels x message length)."""
+    grid = [a for a in arms if a.desc.task == "gridnav"]
+    discrete = [a for a in grid if a.desc.channel == "discrete"]
+    capacity = [a for a in grid if a.desc.channel in ("discrete", "real")]
+    fig4 = capacity if len({(a.desc.levels, a.desc.message_size) for a in discrete}) >= 2 else []
+    other = any(a.desc.channel not in ("discrete", "real") for a in grid)
+    fig3 = grid if (other or not fig4) else []
+    return fig3, fig4
+
+
+def pareto_fronts(sweeps: Sequence[Sweep]) -> tuple[list[tuple[str, str, np.ndarray, str]], list[str]]:
+    """Pareto fronts of the Optuna sweeps: (x key, y key, points (n, 2), source); notes on those skipped."""
+    fronts, notes = [], []
+    for s in sweeps:
+        if s.sweeper != "optuna":
+            continue
+        obj, dirs = s.objectives, s.directions
+        if not obj or len(obj) != 2 or len(dirs) != 2:
+            notes.append(f"{s.path}: Optuna objectives {obj} / directions {dirs} are not (accuracy, bits); "
+                         "no Pareto front drawn")
+            continue
+        xi = next((i for i, o in enumerate(obj) if "bits" in o), None)
+        yi = next((i for i, o in enumerate(obj) if "acc" in o), None)
+        if xi is None or yi is None or xi == yi:
+            notes.append(f"{s.path}: objectives {obj} are not one accuracy and one bits key; no Pareto front drawn")
+            continue
+        if s.results and isinstance(s.results.get("solutions"), list):
+            pts = np.array([[float(sol["values"][xi]), float(sol["values"][yi])] for sol in s.results["solutions"]])
+            source = "optimization_results.yaml"
+        else:
+            done = [r for r in s.runs if r.status == "finished" and all(o in r.metrics for o in obj)]
+            if not done:
+                continue
+            raw = np.array([[float(r.metrics[obj[xi]]), float(r.metrics[obj[yi]])] for r in done])
+            pts = raw[pareto_mask(raw, [dirs[xi] == "maximize", dirs[yi] == "maximize"])]
+            source = f"computed from {len(done)} finished trials (no optimization_results.yaml)"
+        fronts.append((obj[xi], obj[yi], pts[np.argsort(pts[:, 0])], source))
+    return fronts, notes
+
+
+def fig6(arms: Sequence[Arm], sweeps: Sequence[Sweep], out: Path, with_thesis: bool,
+         colors: Optional[dict] = None) -> Optional[Figure]:
+    """Thesis Fig. 6: accuracy against bits per edge (log x), one curve per M across λ, real as points."""
+    cora = [a for a in arms if a.desc.task == "cora" and a.finished]
+    if not any(a.desc.channel != "real" for a in cora):
+        return None
+    fronts, notes = pareto_fronts(sweeps)
+    xkey = fronts[0][0] if fronts else "expected_bits_per_edge"
+    series: dict[tuple, list[Arm]] = {}
+    for a in cora:
+        if a.desc.channel != "real":
+            series.setdefault(series_key(a), []).append(a)
+    reals = [a for a in cora if a.desc.channel == "real"]
+    colors = colors or palette(cora)
+    fig, axes = plt.subplots(1, 3 if with_thesis else 2, figsize=(16.5 if with_thesis else 12, 4.8), squeeze=False)
+    axes = list(axes[0])
+    axes[1].sharex(axes[0])
+    for ax, ykey, ylabel in ((axes[0], "val_acc", "validation accuracy"), (axes[1], "test_acc", "test accuracy")):
+        for members in series.values():
+            members = sorted(members, key=lambda a: a.desc.lam or 0.0)
+            color = colors[members[0].key]
+            xs, ys = [a.summary(xkey) for a in members], [a.summary(ykey) for a in members]
+            name = members[0].label.split(" λ=")[0]
+            ns = sorted({s.n for s in ys})
+            ax.plot([s.mean for s in xs], [s.mean for s in ys], color=color, lw=1.1, marker="o", ms=0,
+                    label=f"{name} (n={'-'.join(map(str, (ns[0], ns[-1]) if len(ns) > 1 else ns))} per point)")
+            for rank, (a, sx, sy) in enumerate(zip(members, xs, ys)):
+                size = 3.5 + 5.5 * rank / (len(members) - 1) if len(members) > 1 else 7.0
+                _point(ax, a, xkey, ykey, sx, sy, color, "o", size)
+                if ax is axes[0] and len(members) > 1 and rank in (0, len(members) - 1):
+                    ax.annotate(f"λ={a.desc.lam:g}", (sx.mean, sy.mean), textcoords="offset points",
+                                xytext=(5, 4 if rank else -9), fontsize=7, color=color)
+        for a in reals:
+            color = colors[a.key]
+            sx, sy = a.summary(xkey), a.summary(ykey)
+            _point(ax, a, xkey, ykey, sx, sy, color, "*", 12)
+            ax.plot([], [], "*", color=color, ms=10, label=f"{a.label}, 32-bit (n={sy.n})")
+        for fx, fy, pts, source in fronts:
+            if fy == ykey:
+                ax.step(pts[:, 0], pts[:, 1], where="post", color="k", lw=1.0, ls="--")
+                ax.plot(pts[:, 0], pts[:, 1], "kD", ms=4, label=f"Optuna Pareto front ({source.split(' (')[0]})")
+        ax.margins(x=0.08)  # room for the λ labels at the ends
+        _log_x(ax)
+        ax.set_xlabel(f"{xkey.replace('_', ' ')} (log scale)")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3, which="both")
+    axes[0].set_title("validation accuracy (the thesis's measure)", fontsize=10)
+    axes[1].set_title("test accuracy", fontsize=10)
+    if with_thesis:
+        firsts = [min(m, key=lambda a: a.desc.lam or 0.0) for m in series.values()]
+        _thesis_points(axes[2], [a.desc.levels for a in firsts], [colors[a.key] for a in firsts])
+        _log_x(axes[2])
+        axes[2].set_xlabel("thesis bits per edge (its own accounting, log scale)")
+        axes[2].set_ylabel("validation accuracy")
+        axes[2].set_title("thesis Table 3 (for comparison)", fontsize=10)
+        axes[2].grid(alpha=0.3, which="both")
+    handles: dict = {}
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(lab, h)
+    fig.legend(list(handles.values()), list(handles.keys()), loc="lower center", ncol=3, fontsize=8, frameon=False)
+    fig.suptitle("Cora: accuracy against bits per edge", fontsize=11)
+    rows = math.ceil(len(handles) / 3)
+    fig.tight_layout(rect=(0, 0.04 + 0.045 * rows, 1, 1))
+    path = out / "fig6_acc_vs_bits.png"
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    caption = (f"Accuracy (y) against {xkey} (x, log scale): one curve per M through the means of its λ values, "
+               "in λ order (marker size grows with λ; the smallest and largest λ are labelled on the left panel), "
+               "the real-valued 32-bit baselines as stars. Faint dots: the single seeds. Error bars: 95% "
+               f"Student-t CI over seeds, drawn where an arm has at least {MIN_BAND} finished seeds.")
+    if with_thesis:
+        caption += (" Right panel: the thesis's Table 3 (validation accuracy against its own bits accounting, in "
+                    "which the real 8-per-head baseline costs 3840 bits), for the M values present here.")
+    for fx, fy, pts, source in fronts:
+        caption += f" Black diamonds/dashed steps: Optuna Pareto front ({fy} vs {fx}), {source}."
+    if notes:
+        caption += " " + " ".join(notes)
+    return Figure(path, "Fig. 6: accuracy against bits per edge", caption)
+
+
+def _log_x(ax) -> None:
+    """Log x with plain-number labels, as many as the range has room for (call after plotting)."""
+    ax.set_xscale("log")
+    lo, hi = ax.get_xlim()
+    decades = math.log10(hi / lo) if lo > 0 and hi > lo else 3.0
+    if decades < 0.5:  # a narrow range: evenly spaced plain ticks read better than sparse log ones
+        ax.xaxis.set_major_locator(MaxNLocator(5))
+    else:
+        subs = (1.0, 1.5, 2.0, 3.0, 5.0, 7.0) if decades < 1.2 else ((1.0, 2.0, 5.0) if decades < 3.5 else (1.0,))
+        ax.xaxis.set_major_locator(LogLocator(base=10, subs=subs))
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.xaxis.set_minor_formatter(NullFormatter())
+
+
+def _point(ax, arm: Arm, xkey: str, ykey: str, sx, sy, color, marker: str, ms: float) -> None:
+    """One arm: its seeds as faint dots, its mean as a marker, CI bars when it has enough seeds."""
+    seeds = [(x, y) for x, y in zip(arm.values(xkey), arm.values(ykey)) if x is not None and y is not None]
+    if seeds:
+        ax.plot(*zip(*seeds), ".", color=color, alpha=0.35, ms=4)
+    if sx.n >= MIN_BAND:
+        lo = min(sx.ci, 0.95 * sx.mean)  # a log axis has no room below zero
+        ax.errorbar([sx.mean], [sy.mean], xerr=[[lo], [sx.ci]], yerr=[[sy.ci], [sy.ci]], color=color, lw=0,
+                    elinewidth=1.0, capsize=2)
+    ax.plot([sx.mean], [sy.mean], marker, color=color, ms=ms, mec="white" if marker == "o" else color, mew=0.5)
+
+
+def _thesis_points(ax, levels: Sequence, colors: Sequence) -> None:
+    rows = reference.load("table3")
+    for m, color in zip(levels, colors):
+        pts = [(float(r["bits_per_edge"]), float(r["val_accuracy"]), r["lambda"]) for r in rows
+               if r["channel"] == "discrete" and r["levels"] == str(m)]
+        if pts:
+            xs, ys, lams = zip(*pts)
+            ax.plot(xs, ys, ls=":", color=color, marker="o", mfc="none", ms=4, lw=1.0, label=f"thesis M={m}")
+            for i in (0, len(pts) - 1):
+                ax.annotate(f"λ={lams[i]}", (xs[i], ys[i]), textcoords="offset points", xytext=(5, 4 if i else -9),
+                            fontsize=7, color=color)
+    for r in rows:
+        if r["channel"] == "real":
+            ax.plot([float(r["bits_per_edge"])], [float(r["val_accuracy"])], "*", color="0.4", mfc="none", ms=10,
+                    label="thesis real (8 and 1 per head)")
+            ax.annotate(f"{r['message_length']}/head", (float(r["bits_per_edge"]), float(r["val_accuracy"])),
+                        textcoords="offset points", xytext=(-8, -12), fontsize=7, color="0.4")

@@ -1,0 +1,224 @@
+"""The report's tables (thesis Tables 2 and 3, RL steps to target) as CSV rows and Markdown."""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Optional
+
+from dcomm import reference
+from dcomm.report.arms import Arm, Descriptor, series_key
+from dcomm.report.stats import Summary, median_or_none
+
+CORA_METRICS = ("val_acc", "test_acc", "expected_bits_per_edge", "payload_bits_per_edge", "wire_bits_per_edge",
+                "best_epoch", "epochs_run")
+RL_METRICS = ("eval_success_rate", "eval_len_over_oracle", "eval_mean_length", "eval_mean_return",
+              "eval_payload_bits_per_message")
+NOT_REACHED = "not reached"
+
+
+@dataclass
+class Table:
+    """Rows of raw values (written to CSV) and the Markdown view of them."""
+
+    name: str
+    title: str
+    caption: str
+    rows: list[dict[str, Any]]
+    markdown: list[tuple[str, Callable[[dict[str, Any]], str]]] = field(default_factory=list)
+
+    @property
+    def columns(self) -> list[str]:
+        cols: list[str] = []
+        for row in self.rows:
+            cols += [k for k in row if k not in cols and not k.startswith("_")]
+        return cols
+
+    def write_csv(self, path: Path) -> None:
+        with open(path, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=self.columns, restval="")
+            w.writeheader()
+            for row in self.rows:
+                w.writerow({k: _csv_value(v) for k, v in row.items() if not k.startswith("_")})
+
+    def to_markdown(self) -> str:
+        head = "| " + " | ".join(h for h, _ in self.markdown) + " |"
+        rule = "|" + "|".join("---" for _ in self.markdown) + "|"
+        body = ["| " + " | ".join(fn(row) for _, fn in self.markdown) + " |" for row in self.rows]
+        return "\n".join([head, rule, *body])
+
+
+def _csv_value(v: Any) -> Any:
+    if isinstance(v, float):
+        return "" if math.isnan(v) else repr(v)
+    return "" if v is None else v
+
+
+def fmt_summary(s: Summary, digits: int) -> str:
+    if s.n == 0:
+        return "–"
+    if s.n == 1 or math.isnan(s.ci):
+        return f"{s.mean:.{digits}f}"
+    return f"{s.mean:.{digits}f} ± {s.ci:.{digits}f}"
+
+
+def fmt_steps(v: Optional[float]) -> str:
+    if v is None:
+        return NOT_REACHED
+    if v >= 1e6:
+        return f"{v / 1e6:.3g}M"
+    if v >= 1e4:
+        return f"{v / 1e3:.3g}k"
+    return f"{v:.0f}"
+
+
+def _num(v: float) -> str:
+    return "–" if v is None or math.isnan(v) else f"{v:.0f}"
+
+
+def _summaries(arm: Arm, keys: tuple[str, ...], prefix: str = "") -> dict[str, Any]:
+    row: dict[str, Any] = {}
+    for key in keys:
+        s = arm.summary(key)
+        row[f"{prefix}{key}_mean"], row[f"{prefix}{key}_ci95"] = s.mean, s.ci
+        row[f"_{key}"] = s
+    return row
+
+
+def _arm_row(arm: Arm) -> dict[str, Any]:
+    d = arm.desc
+    return {"arm": arm.label, "channel": d.channel, "levels": d.levels, "hidden": d.hidden, "norm": d.norm,
+            "lam": d.lam, "n": len(arm.finished), "seeds": " ".join(str(r.seed) for r in arm.finished),
+            "unfinished": len(arm.unfinished), "overrides": " ".join(arm.overrides)}
+
+
+def split_cora(arms: list[Arm]) -> tuple[list[Arm], list[Arm]]:
+    """(Table 2 arms, Table 3 arms). A discrete series with any lambda > 0 goes to Table 3, the
+    lambda = 0 arms of other series to Table 2; real-valued arms are the baselines of both."""
+    cora = [a for a in arms if a.desc.task == "cora"]
+    real = [a for a in cora if a.desc.channel == "real"]
+    penalized = {series_key(a) for a in cora if a.desc.channel != "real" and (a.desc.lam or 0) > 0}
+    t3 = [a for a in cora if a.desc.channel != "real" and series_key(a) in penalized]
+    t2 = [a for a in cora if a.desc.channel != "real" and series_key(a) not in penalized]
+    t3 = sorted(t3, key=lambda a: (-(a.desc.levels or 0), a.desc.norm or False, a.desc.lam or 0.0))
+    if t3:
+        t3 = t3 + real
+    if t2 or (cora and not t3):
+        t2 = real + t2
+    return t2, t3
+
+
+def _thesis2() -> dict[str, float]:
+    return {r["levels"]: float(r["val_accuracy"]) for r in reference.load("table2")}
+
+
+def _thesis3_match(d: Descriptor) -> Optional[dict[str, str]]:
+    for r in reference.load("table3"):
+        if r["channel"] != d.channel or d.hidden is None or int(r["message_length"]) != int(d.hidden):
+            continue
+        if d.channel == "real":
+            return r
+        if r["levels"] and d.levels == int(r["levels"]) and d.lam is not None \
+                and math.isclose(float(r["lambda"]), d.lam, rel_tol=1e-9, abs_tol=1e-15):
+            return r
+    return None
+
+
+def _cora_markdown(thesis_bits: bool) -> list[tuple[str, Callable[[dict[str, Any]], str]]]:
+    cols: list[tuple[str, Callable[[dict[str, Any]], str]]] = [
+        ("arm", lambda r: r["arm"]),
+        ("n", lambda r: f"{r['n']}" + (f" (+{r['unfinished']} unfinished)" if r["unfinished"] else "")),
+        ("val acc", lambda r: fmt_summary(r["_val_acc"], 4)),
+        ("thesis val acc", lambda r: "–" if r["thesis_val_acc"] is None else f"{r['thesis_val_acc']:.4f}"),
+        ("test acc", lambda r: fmt_summary(r["_test_acc"], 4)),
+        ("expected bits/edge", lambda r: fmt_summary(r["_expected_bits_per_edge"], 1)),
+    ]
+    if thesis_bits:
+        cols.append(("thesis bits/edge",
+                     lambda r: "–" if r["thesis_bits_per_edge"] is None else f"{r['thesis_bits_per_edge']:g}"))
+    cols += [("payload bits/edge", lambda r: fmt_summary(r["_payload_bits_per_edge"], 1)),
+             ("wire bits/edge", lambda r: fmt_summary(r["_wire_bits_per_edge"], 1)),
+             ("epochs (best)", lambda r: f"{_num(r['epochs_run_mean'])} ({_num(r['best_epoch_mean'])})")]
+    return cols
+
+
+def table2(arms: list[Arm]) -> Optional[Table]:
+    """Thesis Table 2: accuracy by message levels M (and the real channel), thesis values beside."""
+    if not arms:
+        return None
+    thesis = _thesis2()
+    rows = []
+    for a in arms:
+        key = "real" if a.desc.channel == "real" and a.desc.hidden == 8 else (
+            str(a.desc.levels) if a.desc.channel == "discrete" and (a.desc.lam or 0) == 0 else None)
+        rows.append({**_arm_row(a), **_summaries(a, CORA_METRICS), "thesis_val_acc": thesis.get(key)})
+    caption = ("Mean ± 95% Student-t CI over the finished seeds (n). Accuracy at the epoch of best validation "
+               "accuracy. The thesis reports validation accuracy only (thesis Table 2, "
+               "`dcomm.reference.load('table2')`); its real row is matched to 8 features per head. "
+               "Bits per edge summed over both layers' message elements.")
+    return Table("table2_cora_levels", "Table 2: Cora accuracy by message levels M", caption, rows,
+                 _cora_markdown(thesis_bits=False))
+
+
+def table3(arms: list[Arm]) -> Optional[Table]:
+    """Thesis Table 3: accuracy and bits by lambda and M, thesis values beside."""
+    if not arms:
+        return None
+    rows = []
+    for a in arms:
+        ref = _thesis3_match(a.desc)
+        rows.append({**_arm_row(a), **_summaries(a, CORA_METRICS),
+                     "thesis_val_acc": float(ref["val_accuracy"]) if ref else None,
+                     "thesis_bits_per_edge": float(ref["bits_per_edge"]) if ref else None})
+    caption = ("Mean ± 95% Student-t CI over the finished seeds (n). Thesis columns: thesis Table 3 "
+               "(`dcomm.reference.load('table3')`, validation accuracy, its own bits accounting: its real "
+               "baseline is 3840 bits per edge where ours is 32 x 71 = 2272), matched on M, lambda and "
+               "features per head; – where the thesis has no such row.")
+    return Table("table3_cora_penalty", "Table 3: Cora accuracy and bits per edge by λ and M", caption, rows,
+                 _cora_markdown(thesis_bits=True))
+
+
+def rl_table(arms: list[Arm]) -> Optional[Table]:
+    """Env steps to the target length ratio per arm: per seed and the median, plus final evaluation."""
+    grid = [a for a in arms if a.desc.task == "gridnav"]
+    if not grid:
+        return None
+    seeds = sorted({r.seed for a in grid for r in a.runs if r.seed is not None})
+    rows = []
+    for a in grid:
+        per_seed: dict[int, Optional[float]] = {}
+        cells: list[str] = []
+        for r in sorted(a.runs, key=lambda r: (r.seed is None, r.seed)):
+            if r.status == "finished":
+                v = r.metrics.get("steps_to_target")
+                per_seed[r.seed] = v
+                cells.append(f"s{r.seed}: {fmt_steps(v)}")
+            else:
+                cells.append(f"s{r.seed}: (unfinished, {r.rows} rows)")
+        ratios = {r.metrics.get("target_ratio") for r in a.finished}
+        med = median_or_none(list(per_seed.values())) if per_seed else None
+        base = {k: v for k, v in _arm_row(a).items() if k not in ("hidden", "norm")}
+        row = {**base, "message_size": a.desc.message_size,
+               "target_ratio": ratios.pop() if len(ratios) == 1 else None,
+               "env_steps": max((r.metrics.get("env_steps", 0) for r in a.finished), default=None),
+               "median_steps_to_target": (NOT_REACHED if med is None else med) if per_seed else None,
+               **{f"steps_to_target_seed{s}": (NOT_REACHED if per_seed[s] is None else per_seed[s])
+                  for s in seeds if s in per_seed},
+               **_summaries(a, RL_METRICS), "_cells": cells, "_median": med}
+        rows.append(row)
+    md: list[tuple[str, Callable[[dict[str, Any]], str]]] = [
+        ("arm", lambda r: r["arm"]),
+        ("median steps to target", lambda r: fmt_steps(r["_median"]) if r["n"] else "–"),
+        ("per seed", lambda r: "; ".join(r["_cells"])),
+        ("env steps", lambda r: fmt_steps(r["env_steps"]) if r["env_steps"] else "–"),
+        ("eval success", lambda r: fmt_summary(r["_eval_success_rate"], 3)),
+        ("eval length / oracle", lambda r: fmt_summary(r["_eval_len_over_oracle"], 3)),
+        ("eval payload bits/msg", lambda r: fmt_summary(r["_eval_payload_bits_per_message"], 1)),
+    ]
+    caption = ("Steps to target: metrics.json `steps_to_target`, the first evaluation point at which mean "
+               "episode length <= target_ratio x the oracle length held at two evaluations in a row; "
+               f"'{NOT_REACHED}' where it never did (a seed not reached counts as above every number for the "
+               "median). Final evaluation (eval_*): one sampled episode per env, mean ± 95% t-CI over seeds.")
+    return Table("rl_steps_to_target", "RL: env steps to target per channel arm", caption, rows, md)
