@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import shutil
@@ -122,6 +123,8 @@ def _remove_if_new(run_dir: Path) -> None:
     """Remove ``run_dir`` if it holds only what this launch wrote before failing (never a run's work)."""
     if run_dir.is_dir() and all(p.name in (".hydra", RUN_INFO) or p.suffix == ".log" for p in run_dir.iterdir()):
         shutil.rmtree(run_dir, ignore_errors=True)
+        with contextlib.suppress(OSError):
+            run_dir.parent.rmdir()  # a date folder that only this launch created (rmdir: only if empty)
 
 
 def run_job(cfg: DictConfig) -> Any:

@@ -95,7 +95,6 @@ def test_sigkilled_cora_run_resumes_to_the_uninterrupted_result(tmp_path, seed_d
     finds the interrupted timestamped run dir, cuts train.csv back and ends bit-identical."""
     runs = tmp_path / "runs"
     pattern = f"hydra.run.dir='{runs}/${{now:%Y-%m-%d}}/${{now:%H-%M-%S}}_${{hydra.job.override_dirname}}'"
-    ref = _start(tmp_path, seed_dir, *CORA, f"hydra.run.dir={tmp_path}/ref")  # concurrently: 2 cores
     victim = _start(tmp_path, seed_dir, *CORA, pattern)
     run = _kill_after_checkpoint(victim, lambda: next(iter(runs.glob("*/*")), None))
     killed_rows = len(_rows(run / "train.csv"))
@@ -103,10 +102,15 @@ def test_sigkilled_cora_run_resumes_to_the_uninterrupted_result(tmp_path, seed_d
     assert not (run / "metrics.json").exists()
     assert killed_rows > ckpt_epoch  # rows past the checkpoint that the resume must drop
 
-    out = _finish(_start(tmp_path, seed_dir, *CORA, pattern, "resume=true"))
+    resume = _start(tmp_path, seed_dir, *CORA, pattern, "resume=true")
+    threads = torch.get_num_threads()
+    try:  # meanwhile, on the other core, the uninterrupted reference run of the same config
+        cora.run(_objs(tmp_path / "ref", *CORA, f"data.seed_dir={seed_dir}"), tmp_path / "ref", seed=0)
+    finally:
+        torch.set_num_threads(threads)
+    out = _finish(resume)
     assert f"continuing {run}" in out, out
     assert list(runs.glob("*/*")) == [run]  # the new empty run dir is gone
-    _finish(ref)
 
     expected = json.loads((tmp_path / "ref" / "metrics.json").read_text())
     resumed = json.loads((run / "metrics.json").read_text())
@@ -133,7 +137,7 @@ def test_resume_true_without_an_interrupted_run_is_one_line(tmp_path, seed_dir):
 
 def test_sweep_relaunch_skips_finished_jobs_and_resumes_the_interrupted_one(tmp_path, seed_dir):
     sweep = tmp_path / "sweep"
-    args = ["-m", "seed=0,1,2", "train.epochs=12", "train.patience=0", "model.heads=2", "train.checkpoint_every=4",
+    args = ["-m", "seed=0,1,2", "train.epochs=9", "train.patience=0", "model.heads=2", "train.checkpoint_every=3",
             "train.threads=1", "train.log_every=0", "logger=csv", f"hydra.sweep.dir={sweep}"]
     job = lambda n: next(iter(sweep.glob(f"{n}_*")), None)  # noqa: E731
     _kill_after_checkpoint(_start(tmp_path, seed_dir, *args), lambda: job(2))
@@ -143,8 +147,8 @@ def test_sweep_relaunch_skips_finished_jobs_and_resumes_the_interrupted_one(tmp_
     out = _finish(_start(tmp_path, seed_dir, *args))
     assert {n: (job(n) / "metrics.json").stat().st_mtime_ns for n in (0, 1)} == done  # not rerun
     assert out.count("skipping") == 2 and f"resuming {job(2)}" in out, out
-    assert [int(r["epoch"]) for r in _rows(job(2) / "train.csv")] == list(range(1, 13))
-    assert json.loads((job(2) / "metrics.json").read_text())["epochs_run"] == 12
+    assert [int(r["epoch"]) for r in _rows(job(2) / "train.csv")] == list(range(1, 10))
+    assert json.loads((job(2) / "metrics.json").read_text())["epochs_run"] == 9
     info = json.loads((job(2) / "run_info.json").read_text())
     assert [s["resumed"] for s in info["sessions"]] == [False, True]
     assert info["group"] == "sweep" and info["job"] == {"name": "cli", "mode": "MULTIRUN", "num": 2}
