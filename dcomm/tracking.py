@@ -106,13 +106,6 @@ class WandbLoggerConfig:
         return logger
 
 
-LOGGERS: dict[str, tuple[type[Logger], type]] = {
-    "csv": (CSVLogger, CsvLoggerConfig),
-    "tensorboard": (TensorboardLogger, TensorboardLoggerConfig),
-    "wandb": (WandbLogger, WandbLoggerConfig),
-}
-
-
 class ResumableTensorboardLogger(TensorboardLogger):
     """TorchRL's TensorBoard logger whose writer drops events at or after ``purge_step`` (resume)."""
 
@@ -124,6 +117,14 @@ class ResumableTensorboardLogger(TensorboardLogger):
         from torch.utils.tensorboard import SummaryWriter
 
         return SummaryWriter(log_dir=os.path.join(self.log_dir, self.exp_name), purge_step=self._purge_step)
+
+
+# The logger group: registry key = conf/logger/<name>.yaml = <name>_schema -> (TorchRL class, config).
+LOGGERS: dict[str, tuple[type[Logger], type]] = {
+    "csv": (CSVLogger, CsvLoggerConfig),
+    "tensorboard": (ResumableTensorboardLogger, TensorboardLoggerConfig),
+    "wandb": (WandbLogger, WandbLoggerConfig),
+}
 
 
 def _flat(obj: Any, prefix: str = "") -> dict[str, Any]:
