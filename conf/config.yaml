@@ -12,8 +12,9 @@ defaults:
   - arm: null           # a named (channel, model, loss) combination used by sweep presets
   - grid_arm: null      # the same for task=gridnav presets
   - logger: wandb       # tracking: wandb (CSV + wandb, offline) | tensorboard (CSV + TensorBoard) | csv
+  - launcher: local     # how sweep jobs run: local (one after another) | joblib | ray | slurm
   - _self_
-  - experiment: null    # a sweep preset: cora_levels | cora_penalty | grid_channels | grid_capacity
+  - experiment: null    # a sweep preset: cora_levels | cora_penalty | cora_optuna | grid_channels | grid_capacity
 
 seed: 0                 # seeds torch; the same seed gives the same metrics on CPU
 objectives: null        # metrics.json keys returned to an optimizing sweeper (experiment=cora_optuna),
@@ -44,4 +45,4 @@ hydra:
         # where a job ran and where its data lives do not change what it computes (and paths
         # would nest the folder name)
         # resume, progress and the logger only say how a job is run and tracked (dcomm/runs.py)
-        exclude_keys: [data.root, data.seed_dir, resume, progress, logger, logger.mode]
+        exclude_keys: [launcher, data.root, data.seed_dir, resume, progress, logger, logger.mode]

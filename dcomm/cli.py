@@ -17,6 +17,7 @@ from dcomm.checkpoint import CheckpointError
 from dcomm.config import ConfigError, register_schemas, to_objects
 from dcomm.data import DataError, prepare_raw
 from dcomm.runs import RUN_INFO, ResumeError, start_job
+from dcomm.sweeps import SweepError, sweep_configs
 from dcomm.tracking import disable_telemetry
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
@@ -41,23 +42,6 @@ def _overrides(argv: list[str]) -> list[str]:
     return out
 
 
-def _variants(overrides: list[str]) -> list[list[str]]:
-    """One override list per value of each sweep override (others at their first value)."""
-    from hydra.core.override_parser.overrides_parser import OverridesParser
-
-    try:
-        parsed = OverridesParser.create().parse_overrides(overrides)
-    except Exception as exc:
-        raise UserError(f"bad override: {str(exc).splitlines()[0]}") from exc
-    choices = [[o.input_line] if not o.is_sweep_override() else
-               [f"{o.get_key_element()}={v}" for v in o.sweep_string_iterator()] for o in parsed]
-    base = [c[0] for c in choices]
-    variants = [base]
-    for i, c in enumerate(choices):
-        variants += [base[:i] + [v] + base[i + 1:] for v in c[1:]]
-    return variants
-
-
 def _explain(exc: BaseException) -> str:
     """One line from a Hydra/OmegaConf composition error."""
     cause = exc.__cause__ or exc
@@ -75,17 +59,25 @@ def _explain(exc: BaseException) -> str:
 
 
 def preflight(argv: list[str]) -> None:
-    """Compose every variant of the command line and check it, before Hydra writes anything."""
+    """Compose every value of every sweep (command line and preset, see dcomm.sweeps) and check it,
+    before Hydra writes anything."""
     from hydra import compose, initialize_config_dir
+
+    def compose_or_explain(overrides: list[str]) -> DictConfig:
+        try:
+            return compose("config", overrides=overrides, return_hydra_config=True)
+        except Exception as exc:
+            raise UserError(_explain(exc)) from exc
 
     register_schemas()
     datasets: dict[tuple, None] = {}  # ordered set of (dataset, root, seed_dir, verify)
     with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
-        for overrides in _variants(_overrides(argv)):
-            try:
-                cfg = compose("config", overrides=overrides)
-            except Exception as exc:
-                raise UserError(_explain(exc)) from exc
+        try:
+            multirun = bool({"-m", "--multirun"} & set(argv))
+            configs = sweep_configs(_overrides(argv), compose_or_explain, multirun)
+        except SweepError as exc:
+            raise UserError(str(exc)) from exc
+        for cfg in configs:
             try:
                 objs = to_objects(cfg)
             except ConfigError as exc:
