@@ -31,10 +31,25 @@ class LengthLossConfig:
 
     name: str
     lam: float
+    delay: int
+    ramp: int
 
     def __post_init__(self) -> None:
         if not self.lam >= 0:
             raise ValueError(f"loss.lam must be a float >= 0, got {self.lam}")
+        for key in ("delay", "ramp"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(f"loss.{key} must be an integer >= 0, got {value}")
+
+    def weight(self, progress: int) -> float:
+        """Penalty weight after ``progress`` epochs (Cora) or env steps (RL): 0 for ``delay``,
+        then linear up to ``lam`` over ``ramp``."""
+        if progress < self.delay:
+            return 0.0
+        if self.ramp == 0:
+            return self.lam
+        return self.lam * min(1.0, (progress - self.delay) / self.ramp)
 
 
 @dataclass

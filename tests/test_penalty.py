@@ -129,3 +129,13 @@ def test_penalty_is_differentiable(M: int) -> None:
     g = z.grad
     assert g is not None and torch.isfinite(g).all() and torch.all(g > 0)
     assert torch.allclose(g, M / ((M * z.detach() + 1) * math.log(2)))
+
+
+def test_penalty_schedule_delay_then_linear_ramp():
+    from dcomm.config import LengthLossConfig
+
+    cfg = LengthLossConfig("length", 0.4, delay=100, ramp=50)
+    assert [cfg.weight(p) for p in (0, 99, 100, 125, 150, 10_000)] == [0.0, 0.0, 0.0, 0.2, 0.4, 0.4]
+    assert LengthLossConfig("length", 0.4, 0, 0).weight(0) == 0.4
+    with pytest.raises(ValueError, match="loss.delay"):
+        LengthLossConfig("length", 0.4, -1, 0)

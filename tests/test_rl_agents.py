@@ -123,7 +123,7 @@ def _objs(channel_cfg, algo: str = "a2c", lam: float = 0.0, **train_over):
                               "ppo_epochs": 2, "clip_epsilon": 0.2, "eval_every": 64, "threads": 0,
                               "checkpoint_every": 0, **train_over})
     return {"env": env_cfg(), "model": model_cfg(), "train": train, "channel": channel_cfg,
-            "loss": LengthLossConfig("length", lam)}
+            "loss": LengthLossConfig("length", lam, 0, 0)}
 
 
 @pytest.mark.parametrize("algo", ["a2c", "ppo"])

@@ -151,7 +151,7 @@ def run(objs: dict[str, Any], out_dir: Path, seed: int, *, resume: bool = False,
                 progress_bar(progress, total=train.epochs, initial=start, desc=f"cora {chan_cfg.name}",
                              unit="epoch") as bar:
             for epoch in range(start + 1, train.epochs + 1):
-                loss, task_loss, penalty = train_epoch(model, opt, data, loss_cfg.lam)
+                loss, task_loss, penalty = train_epoch(model, opt, data, loss_cfg.weight(epoch - 1))
                 ev = evaluate(model, data)
                 row = dict(epoch=epoch, loss=loss, task_loss=task_loss, penalty=penalty, train_acc=ev.train_acc,
                            val_loss=ev.loss, val_acc=ev.val_acc, test_acc=ev.test_acc)

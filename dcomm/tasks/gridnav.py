@@ -329,7 +329,7 @@ def run(objs: dict[str, Any], out_dir: Path, seed: int, *, resume: bool = False,
                              desc=f"gridnav {chan_cfg.name}", unit="step", unit_scale=True) as bar:
             for batch in (collector if loop["steps"] < train.env_steps else ()):
                 stats.update(batch)
-                losses = update(batch, comm, loss_module, gae, opt, train, lam)
+                losses = update(batch, comm, loss_module, gae, opt, train, objs["loss"].weight(loop["steps"]))
                 loop["steps"] += frames
                 loop["updates"] += 1
                 steps = loop["steps"]
