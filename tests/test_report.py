@@ -34,14 +34,10 @@ GRID = ["task=gridnav", "env.size=5", "env.max_steps=8", "env.num_envs=16", "tra
         "train.eval_every=512", "train.threads=1"]
 
 
-def _quiet() -> list[str]:
-    # the CSV-only logger skips wandb's offline files (seconds per run); only where that group exists
-    return ["logger=csv"] if (REPO / "conf" / "logger" / "csv.yaml").is_file() else []
-
-
 def _dcomm(args: list[str]) -> subprocess.CompletedProcess:
     env = {**os.environ, "WANDB_MODE": "disabled"}
-    return subprocess.run([str(BIN / "dcomm"), *args, *_quiet()], cwd=REPO, env=env, capture_output=True,
+    # logger=csv: no wandb offline files (seconds per run)
+    return subprocess.run([str(BIN / "dcomm"), *args, "logger=csv"], cwd=REPO, env=env, capture_output=True,
                           text=True, timeout=900)
 
 
