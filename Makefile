@@ -2,10 +2,13 @@
 VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
-export WANDB_MODE ?= offline
+DCOMM := $(VENV)/bin/dcomm
+REPORT := $(VENV)/bin/dcomm-report
+# wandb is offline unless logger.mode=online (dcomm sets WANDB_MODE=offline when it is unset)
 
 .DEFAULT_GOAL := help
-.PHONY: help install run test test-slow bench sweep-levels sweep-penalty grid clean
+.PHONY: help install run test test-slow bench sweep-levels sweep-penalty sweep-optuna grid grid-channels \
+	grid-capacity report resume tensorboard reproduce reproduce-quick clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-14s %s\n", $$1, $$2}'
@@ -20,7 +23,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP) ## create .venv and install dcomm with its dev extra
 
 run: $(STAMP) ## train the default experiment (discrete channel, M=16, Cora)
-	$(VENV)/bin/dcomm $(ARGS)
+	$(DCOMM) $(ARGS)
 
 test: $(STAMP) ## run the default test suite (excludes slow tests)
 	$(PY) -m pytest -q
@@ -28,18 +31,59 @@ test: $(STAMP) ## run the default test suite (excludes slow tests)
 test-slow: $(STAMP) ## run the slow end-to-end tests only
 	$(PY) -m pytest -q -m slow
 
-bench: $(STAMP) ## benchmarks: channel GAT vs GATConv, channel cost per 1M elements, grid env vs plain torch
+bench: $(STAMP) ## benchmarks: channel GAT vs GATConv, channel cost, grid env vs plain torch, joblib vs local sweep
 	$(PY) -m dcomm.bench
 	$(PY) -m dcomm.bench.rl
+	$(PY) -m dcomm.bench.sweep
 
 sweep-levels: $(STAMP) ## thesis Table 2 sweep (real and M in 16,8,4,2; 5 seeds)
-	$(VENV)/bin/dcomm experiment=cora_levels
+	$(DCOMM) experiment=cora_levels $(ARGS)
 
 sweep-penalty: $(STAMP) ## thesis Table 3 sweep (M in 16,8 x lambda; real 8 and 1; 5 seeds)
-	$(VENV)/bin/dcomm experiment=cora_penalty
+	$(DCOMM) experiment=cora_penalty $(ARGS)
+
+sweep-optuna: $(STAMP) ## multi-objective Optuna search over log-lambda and M (val acc vs bits per edge)
+	$(DCOMM) experiment=cora_optuna launcher=joblib train.threads=1 $(ARGS)
 
 grid: $(STAMP) ## train the two-robot gridworld with discrete messages (M=16 x 10)
-	$(VENV)/bin/dcomm task=gridnav channel=discrete channel.levels=16 $(ARGS)
+	$(DCOMM) task=gridnav channel=discrete channel.levels=16 $(ARGS)
+
+grid-channels: $(STAMP) ## thesis Fig. 3 on the grid: real, M=16, RCL 40 bits, gumbel, none; 3 seeds
+	$(DCOMM) experiment=grid_channels launcher=joblib train.threads=1 $(ARGS)
+
+grid-capacity: $(STAMP) ## thesis Fig. 4 on the grid: levels x message length; 3 seeds
+	$(DCOMM) experiment=grid_capacity launcher=joblib train.threads=1 $(ARGS)
+
+report: $(STAMP) ## tables and figures of a sweep or run: make report SWEEP=outputs/sweeps/cora_levels
+	$(REPORT) $(or $(SWEEP),outputs/sweeps)
+
+resume: $(STAMP) ## continue the newest interrupted run of the same overrides: make resume ARGS="seed=1"
+	$(DCOMM) resume=true $(ARGS)
+
+tensorboard: $(STAMP) ## serve runs logged with logger=tensorboard on 127.0.0.1:6006
+	$(VENV)/bin/tensorboard --logdir outputs --host 127.0.0.1 --port 6006
+
+# Every thesis preset at full scale, two jobs at a time (joblib), then one report over all sweeps.
+# Relaunching skips finished jobs and resumes interrupted ones. Time on 2 cores: see README.
+reproduce: $(STAMP) ## all thesis presets at full scale (hours), then dcomm-report outputs/sweeps
+	$(DCOMM) experiment=cora_levels launcher=joblib train.threads=1
+	$(DCOMM) experiment=cora_penalty launcher=joblib train.threads=1
+	$(DCOMM) experiment=grid_channels launcher=joblib train.threads=1
+	$(DCOMM) experiment=grid_capacity launcher=joblib train.threads=1
+	$(REPORT) outputs/sweeps
+
+# The same presets cut down (fewer seeds and arms, short training, a 5x5 grid) into outputs/quick/.
+QUICK := launcher=joblib train.threads=1 logger=csv
+QUICK_CORA := $(QUICK) train.epochs=60 train.patience=0 train.log_every=0
+QUICK_GRID := $(QUICK) env.size=5 env.num_envs=64 env.max_steps=20 train.env_steps=150000 train.eval_every=10240
+reproduce-quick: $(STAMP) ## the same presets at a small scale (minutes), then their report
+	$(DCOMM) experiment=cora_levels $(QUICK_CORA) hydra.sweep.dir=outputs/quick/cora_levels \
+	  'hydra.sweeper.params.seed="range(2)"'
+	$(DCOMM) experiment=cora_penalty $(QUICK_CORA) hydra.sweep.dir=outputs/quick/cora_penalty \
+	  'hydra.sweeper.params.arm="m8_lam0,m8_lam0.3,m8_lam1,real8"' 'hydra.sweeper.params.seed="range(1)"'
+	$(DCOMM) experiment=grid_channels $(QUICK_GRID) hydra.sweep.dir=outputs/quick/grid_channels \
+	  'hydra.sweeper.params.seed="range(1)"'
+	$(REPORT) outputs/quick
 
 clean: ## remove runs and sweeps under outputs/ (keeps the data cache)
-	rm -rf outputs/runs outputs/sweeps
+	rm -rf outputs/runs outputs/sweeps outputs/quick
