@@ -151,8 +151,9 @@ def test_joblib_sweep_equals_local(tmp_path, data_args, local_metrics):
     assert _metrics(tmp_path / "sweep") == local_metrics
 
 
-def _ray_listeners(root: int) -> dict[int, tuple[str, set[str]]]:
-    """``{pid: (name, listening addresses)}`` of the dcomm process and everything below it."""
+def _ray_listeners(root: int, telemetry: dict[str, str | None]) -> dict[int, tuple[str, set[str]]]:
+    """``{pid: (name, listening addresses)}`` of the dcomm process and everything below it; records
+    each process's RAY_USAGE_STATS_ENABLED in ``telemetry`` by name."""
     try:
         procs = [psutil.Process(root), *psutil.Process(root).children(recursive=True)]
     except psutil.NoSuchProcess:
@@ -162,6 +163,7 @@ def _ray_listeners(root: int) -> dict[int, tuple[str, set[str]]]:
         try:
             addrs = {c.laddr.ip for c in p.net_connections(kind="inet") if c.status == psutil.CONN_LISTEN}
             out[p.pid] = (p.name(), addrs)
+            telemetry.setdefault(p.name(), p.environ().get("RAY_USAGE_STATS_ENABLED"))
         except (psutil.NoSuchProcess, psutil.ZombieProcess, psutil.AccessDenied):
             pass
     return out
@@ -187,9 +189,10 @@ def test_ray_sweep_equals_local_on_localhost_and_stops(tmp_path, data_args, loca
     with open(tmp_path / "out.log", "w") as log:
         proc = subprocess.Popen(cmd, cwd=tmp_path / "cwd", env=env, stdout=log, stderr=subprocess.STDOUT)
         seen: dict[int, tuple[str, set[str]]] = {}
+        telemetry: dict[str, str | None] = {}
         deadline = time.monotonic() + 300
         while proc.poll() is None and time.monotonic() < deadline:
-            for pid, (name, addrs) in _ray_listeners(proc.pid).items():
+            for pid, (name, addrs) in _ray_listeners(proc.pid, telemetry).items():
                 seen[pid] = (name, seen.get(pid, (name, set()))[1] | addrs)
             time.sleep(0.2)
         if proc.poll() is None:
@@ -202,6 +205,7 @@ def test_ray_sweep_equals_local_on_localhost_and_stops(tmp_path, data_args, loca
     assert {"raylet", "gcs_server"} <= listening, seen  # the sampling saw Ray's servers up
     outward = {(pid, name): addrs - LOOPBACK for pid, (name, addrs) in seen.items() if addrs - LOOPBACK}
     assert outward == {}, outward
+    assert telemetry["raylet"] == telemetry["gcs_server"] == "0"  # usage stats off (unset in the test's env)
     # Ray was shut down with the sweep: none of its processes, nothing using its session folder, is left
     left = [p for p in map(_alive, seen) if p is not None]
     assert left == [], left

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -27,18 +28,24 @@ def sweep_args(epochs: int, arms: str, seeds: str) -> list[str]:
             "train.log_every=0"]
 
 
-def run_sweep(launcher: list[str], jobs: list[str], data: list[str], out: Path) -> float:
-    """Wall-clock seconds of one ``dcomm -m`` sweep into ``out`` (raises with the tail of its output on failure)."""
+def run_sweep(launcher: list[str], jobs: list[str], data: list[str], out: Path) -> tuple[float, float]:
+    """Wall-clock and CPU seconds (user + system, the command and the workers it waited for) of one
+    ``dcomm -m`` sweep into ``out``; raises with the tail of its output on failure."""
     env = {**os.environ, "WANDB_MODE": "disabled", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
            "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))}
     cmd = [sys.executable, "-m", "dcomm.cli", "-m", *launcher, *jobs, *data, f"hydra.sweep.dir={out}"]
     out.parent.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
+    cpu0, t0 = _children_cpu(), time.perf_counter()
     proc = subprocess.run(cmd, cwd=out.parent, env=env, capture_output=True, text=True)
-    seconds = time.perf_counter() - t0
+    seconds, cpu = time.perf_counter() - t0, _children_cpu() - cpu0
     if proc.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}):\n{(proc.stdout + proc.stderr)[-3000:]}")
-    return seconds
+    return seconds, cpu
+
+
+def _children_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
 
 
 def metrics(sweep_dir: Path) -> dict[str, dict]:
@@ -74,15 +81,18 @@ def main(argv: list[str] | None = None) -> None:
         load_before = _load()
         sides = {"local": ["launcher=local"], f"joblib ({args.n_jobs} jobs)":
                  ["launcher=joblib", f"hydra.launcher.n_jobs={args.n_jobs}"]}
-        seconds = {name: run_sweep(launcher, jobs, data, out / name.split()[0]) for name, launcher in sides.items()}
+        measured = {name: run_sweep(launcher, jobs, data, out / name.split()[0]) for name, launcher in sides.items()}
         same = metrics(out / "local") == metrics(out / "joblib")
         found = len(metrics(out / "local"))
+    seconds = {name: wall for name, (wall, _) in measured.items()}
+    cpu = {name: c for name, (_, c) in measured.items()}
     rate = {name: 60 * n / s for name, s in seconds.items()}
     local, joblib = rate.values()
     print(f"Cora sweep, {n} jobs ({' '.join(jobs)}), wall clock of the whole dcomm -m command:")
     for name in sides:
-        print(f"  {name:16s} {seconds[name]:7.1f} s  {rate[name]:6.2f} jobs/min")
-    print(f"  ratio joblib/local = {joblib / local:.2f}x (target >= 1.7x)")
+        print(f"  {name:16s} {seconds[name]:7.1f} s  {rate[name]:6.2f} jobs/min  (CPU {cpu[name]:6.1f} s)")
+    print(f"  ratio joblib/local = {joblib / local:.2f}x (target >= 1.7x); CPU joblib/local = "
+          f"{cpu[list(sides)[1]] / cpu['local']:.2f} (the workers' start-up; wall clock needs an idle machine)")
     print(f"  same metrics on both sides: {'yes' if same and found == n else 'NO'} ({found} jobs)")
     print(f"  load average (1, 5, 15 min) before: {load_before}; after: {_load()}; cores: {os.cpu_count()}")
 
