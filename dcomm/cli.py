@@ -15,9 +15,9 @@ from omegaconf import DictConfig
 
 from dcomm.checkpoint import CheckpointError
 from dcomm.config import ConfigError, register_schemas, to_objects
-from dcomm.data import DataError, prepare_raw
+from dcomm.data import DataError, load_planetoid, prepare_raw
 from dcomm.runs import RUN_INFO, ResumeError, start_job
-from dcomm.sweeps import SweepError, sweep_configs
+from dcomm.sweeps import SweepError, is_multirun, sweep_configs
 from dcomm.tracking import disable_telemetry
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
@@ -87,9 +87,12 @@ def preflight(argv: list[str]) -> None:
             if hasattr(task, "dataset"):
                 datasets[(task.dataset, data.root, data.seed_dir, data.verify)] = None
     # Data last: a bad config in any sweep variant fails before anything is copied under data.root.
+    # A sweep also processes the dataset here, once: parallel jobs (joblib, ray) would otherwise
+    # each write PyG's processed files into the same folder at the same time.
+    prepare = load_planetoid if multirun or any(is_multirun(c) for c in configs) else prepare_raw
     for dataset, root, seed_dir, verify in datasets:
         try:
-            prepare_raw(dataset, root, seed_dir, verify)
+            prepare(dataset, root, seed_dir, verify)
         except (DataError, OSError) as exc:
             raise UserError(str(exc)) from exc
 

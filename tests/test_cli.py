@@ -129,3 +129,15 @@ def test_tiny_run_writes_metrics_and_train_csv(tmp_path, seed_dir):
         rows = list(csv.DictReader(f))
     assert len(rows) == 3
     assert [int(r["epoch"]) for r in rows] == [1, 2, 3]
+
+
+def test_preflight_processes_the_dataset_once_for_a_sweep_only(tmp_path, seed_dir):
+    """Parallel sweep jobs must find Cora processed already (no two workers writing it at once)."""
+    from dcomm.cli import preflight
+
+    single, sweep = tmp_path / "single", tmp_path / "sweep"
+    preflight([f"data.root={single}", f"data.seed_dir={seed_dir}"])
+    assert (single / "Cora" / "raw").is_dir() and not (single / "Cora" / "processed").exists()
+    preflight(["-m", "seed=0,1", f"data.root={sweep}", f"data.seed_dir={seed_dir}"])
+    assert sorted(p.name for p in (sweep / "Cora" / "processed").iterdir()) == ["data.pt", "pre_filter.pt",
+                                                                               "pre_transform.pt"]
