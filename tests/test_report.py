@@ -54,7 +54,7 @@ def runs(tmp_path_factory, seed_dir) -> dict[str, Path]:
         "cora": ["-m", "arm=real8,m2", "seed=0,1", *CORA, *data("cora"), f"hydra.sweep.dir={root / 'cora'}"],
         "grid": ["-m", "grid_arm=m16,m2_n2", "seed=0,1", *GRID, "task.target_ratio=1.0",
                  f"hydra.sweep.dir={root / 'grid'}"],
-        "grid_single": ["grid_arm=rcl40", *GRID, "task.target_ratio=100", f"hydra.run.dir={root / 'grid_single'}"],
+        "grid_single": ["grid_arm=rcl40", *GRID, "task.target_ratio=100", "task.stop_at_target=true", f"hydra.run.dir={root / 'grid_single'}"],
         "optuna": ["-m", "hydra/sweeper=optuna", "hydra.sweeper.n_trials=3", "hydra.sweeper.n_jobs=1",
                    "hydra.sweeper.sampler.seed=0", "hydra.sweeper.direction=[maximize,minimize]",
                    "objectives=[val_acc,expected_bits_per_edge]", "loss.lam=choice(0,0.3,1,3)", "arm=m8_lam0",
@@ -224,6 +224,8 @@ def test_grid_single_run_reaches_its_target(runs, tmp_path):
     text = build_report(collect(runs["grid_single"]), tmp_path).read_text()
     m = json.loads((runs["grid_single"] / "metrics.json").read_text())
     assert m["channel"] == "bernoulli" and isinstance(m["steps_to_target"], int)  # ratio <= 100 always holds
+    # stop_at_target: training ends at the second eval point in a row that meets the target (of 1536 steps)
+    assert m["steps_to_target"] == 512 and m["env_steps"] == 1024 and m["final_len_over_oracle"] <= 100
     row = _csv(tmp_path / "rl_steps_to_target.csv")["RCL, 40 bits"]
     assert int(float(row["median_steps_to_target"])) == m["steps_to_target"]
     assert row["steps_to_target_seed0"] == str(m["steps_to_target"])

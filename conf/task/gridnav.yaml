@@ -13,5 +13,6 @@ task:
   name: gridnav
   target_ratio: 1.2     # metrics.steps_to_target: first eval point whose mean episode length is
                         # <= target_ratio x the mean oracle length (max Manhattan start-goal distance)
+  stop_at_target: false # end training (then evaluate) once the target has held at two eval points in a row
 env:
   num_envs: 256         # 256 envs x train.steps_per_update (8) = 2048 env steps per update

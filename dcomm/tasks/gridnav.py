@@ -49,6 +49,7 @@ class GridNavTaskConfig:
 
     name: str
     target_ratio: float
+    stop_at_target: bool = False
 
     def __post_init__(self) -> None:
         if not self.target_ratio >= 1.0:
@@ -358,7 +359,7 @@ def run(objs: dict[str, Any], out_dir: Path, seed: int, *, resume: bool = False,
                              row["entropy"], steps / row["seconds"])
                 if every.due(loop["updates"]):
                     save_checkpoint(ckpt, _snapshot(loop, t0, env, collector, channel, loss_module, opt, stats, tracker))
-                if steps >= train.env_steps:
+                if steps >= train.env_steps or (task.stop_at_target and loop["steps_to_target"] is not None):
                     break
         collector.shutdown()
         seconds = time.perf_counter() - t0
