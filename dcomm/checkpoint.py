@@ -21,6 +21,7 @@ from dcomm.channels import Channel
 from dcomm.channels.noise import SharedNoise
 
 CHECKPOINT = "checkpoint.pt"
+MODEL_FILE = "model.pt"  # a finished run's final model (load it with load_checkpoint(path, kind))
 VERSION = 1
 
 
@@ -104,5 +105,5 @@ class Every:
         return self.every > 0 and n % self.every == 0
 
 
-__all__ = ["CHECKPOINT", "CheckpointError", "Every", "channel_state", "load_checkpoint", "rng_state",
+__all__ = ["CHECKPOINT", "MODEL_FILE", "CheckpointError", "Every", "channel_state", "load_checkpoint", "rng_state",
            "save_checkpoint", "set_channel_state", "set_rng_state"]

@@ -126,4 +126,9 @@ def to_objects(cfg: DictConfig) -> dict[str, Any]:
             raise ConfigError(str(exc)) from exc
         except Exception as exc:  # OmegaConf's MissingMandatoryValue, ValidationError, ...
             raise ConfigError(f"{group}: {str(exc).splitlines()[0]}") from exc
+    train, loss = out.get("train"), out.get("loss")
+    if getattr(train, "name", None) == "cora" and loss is not None and loss.lam \
+            and loss.delay + loss.ramp >= train.epochs:
+        raise ConfigError(f"loss.delay + loss.ramp ({loss.delay + loss.ramp}) must be < train.epochs "
+                          f"({train.epochs}): models are selected among epochs at the full lambda")
     return out

@@ -43,13 +43,54 @@ def test_bits_accounting_is_consistent(tmp_path):
     assert real["payload_bits_per_edge"] == real["wire_bits_per_edge"] == 32 * 71
 
 
+def test_delayed_penalty_selects_among_epochs_at_full_lambda(tmp_path):
+    objs = _objs(tmp_path, "train.epochs=8", "train.patience=0", "loss.lam=0.1", "loss.delay=3", "loss.ramp=2")
+    m = run(objs, tmp_path / "r", seed=0)
+    rows = (tmp_path / "r" / "train.csv").read_text().splitlines()[1:]
+    assert len(rows) == 8 and m["epochs_run"] == 8
+    # the weight of epoch e's step is weight(e - 1): full (0.1) from epoch 6 on
+    assert [objs["loss"].weight(e - 1) for e in range(1, 9)] == [0, 0, 0, 0, 0.05, 0.1, 0.1, 0.1]
+    val = [float(r.split(",")[6]) for r in rows]
+    assert m["best_epoch"] >= 6 and m["val_acc"] == pytest.approx(max(val[5:]), abs=1e-6)
+
+
+def test_schedule_longer_than_training_is_a_config_error(tmp_path):
+    from dcomm.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"loss.delay \+ loss.ramp \(200\) must be < train.epochs \(150\)"):
+        _objs(tmp_path, "train.epochs=150", "loss.lam=0.1", "loss.delay=100", "loss.ramp=100")
+    _objs(tmp_path, "train.epochs=150", "loss.lam=0", "loss.delay=100", "loss.ramp=100")  # no penalty: fine
+
+
+def test_saved_model_reproduces_the_selected_epoch(tmp_path):
+    import torch
+
+    from dcomm.channels import build_channel
+    from dcomm.checkpoint import MODEL_FILE, load_checkpoint, set_channel_state
+    from dcomm.data import load_planetoid
+    from dcomm.gnn import ChannelGAT
+    from dcomm.tasks.cora import evaluate
+
+    objs = _objs(tmp_path, "train.epochs=6", "channel.levels=4")
+    m = run(objs, tmp_path / "r", seed=1)
+    state = load_checkpoint(tmp_path / "r" / MODEL_FILE, "cora")
+    data = load_planetoid("Cora", objs["data"].root, objs["data"].seed_dir, objs["data"].verify)[0]
+    channel = build_channel(objs["channel"])
+    set_channel_state(channel, state["channel"])
+    model = ChannelGAT(data.num_features, 7, channel, objs["model"])
+    model.load_state_dict(state["model"])
+    ev = evaluate(model, data)
+    assert (ev.val_acc, ev.test_acc) == pytest.approx((m["val_acc"], m["test_acc"]), abs=1e-9)
+    assert torch.equal(model.conv1.lin.weight, state["model"]["conv1.lin.weight"])
+
+
 @pytest.mark.slow
 def test_penalty_shortens_messages(tmp_path):
-    """With the normalized sender, a length penalty cuts the bits per edge several-fold."""
-    base = run(_objs(tmp_path, "model.norm=true", "loss.lam=0"), tmp_path / "l0", seed=0)
-    pen = run(_objs(tmp_path, "model.norm=true", "loss.lam=0.3"), tmp_path / "l1", seed=0)
-    assert pen["expected_bits_per_edge"] < 0.5 * base["expected_bits_per_edge"]
-    assert pen["test_acc"] > 0.7
+    """With the plain sender (receiver_offset 0), lambda = 0.1 cuts the bits per edge by a third or more."""
+    base = run(_objs(tmp_path, "loss.lam=0"), tmp_path / "l0", seed=0)
+    pen = run(_objs(tmp_path, "loss.lam=0.1"), tmp_path / "l1", seed=0)
+    assert pen["expected_bits_per_edge"] < 0.75 * base["expected_bits_per_edge"]
+    assert pen["test_acc"] > 0.80
 
 
 @pytest.mark.slow

@@ -126,7 +126,7 @@ def test_penalty_gradient_lowers_sender_bias(graph):
 
 def _cfg(**kw):
     base = dict(name="gat", hidden=8, heads=8, out_heads=1, dropout=0.6, dither="edge", sender_gain=10.0,
-                bias_gain=20.0, bias_init=0.0, receiver_gain=1.0, norm=False)
+                bias_gain=20.0, bias_init=0.0, receiver_gain=1.0, receiver_offset=0.5, norm=False)
     return GATConfig(**{**base, **kw})
 
 
@@ -162,3 +162,17 @@ def test_self_loops_anywhere_in_edge_index_bypass_the_channel(graph):
     head = conv(x, torch.cat([loops, ei], 1))
     torch.testing.assert_close(head, tail, rtol=0, atol=1e-6)
     assert torch.equal(conv.messages.payload_bits, bits_tail) and bits_tail.numel() == ei.shape[1]
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.5])
+def test_receiver_offset_sets_what_the_free_symbol_means(offset):
+    """k = 0 costs no bits; with offset 0 it reads as a silent element (mean 0 under the dither)."""
+    torch.manual_seed(0)
+    conv = ChannelGATConv(4, 8, DiscreteChannel(16), heads=2, sender_gain=1.0, receiver_gain=2.0,
+                          receiver_offset=offset)
+    z = torch.zeros(20000, 2, 8)  # a sender that is off
+    sent = conv.channel(z)
+    assert int(sent.symbols.max()) == 0 and float(conv.channel.payload_bits(sent).sum()) == 0.0
+    value = conv.receive(sent.value)
+    assert torch.allclose(value, 2.0 * (sent.value - offset))
+    assert abs(float(value.mean()) + 2.0 * offset) < 0.01

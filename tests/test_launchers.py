@@ -234,13 +234,14 @@ def test_optuna_pareto_front_equals_the_runs_metrics(tmp_path, data_args, local_
     # local_metrics: data.root is processed already
     sweep = tmp_path / "sweep"
     _sweep(tmp_path / "cwd", "experiment=cora_optuna", "hydra.sweeper.n_trials=4", "train.epochs=5",
+           "loss.delay=1", "loss.ramp=1",
            "train.patience=0", "train.threads=1", "train.log_every=0", *data_args, f"hydra.sweep.dir={sweep}")
     runs = []
     for path in sorted(sweep.glob("*/metrics.json")):
         overrides = dict(o.split("=", 1) for o in yaml.safe_load((path.parent / ".hydra" / "overrides.yaml").read_text()))
         metrics = json.loads(path.read_text())
         assert metrics["lam"] == float(overrides["loss.lam"]) and metrics["levels"] == int(overrides["channel.levels"])
-        assert metrics["config"]["model"]["norm"] is True
+        assert metrics["config"]["model"]["receiver_offset"] == 0.0 and metrics["best_epoch"] >= 0
         runs.append(((float(overrides["loss.lam"]), int(overrides["channel.levels"])),
                      (metrics["val_acc"], metrics["expected_bits_per_edge"])))
     assert len(runs) == 4 and len({params for params, _ in runs}) == 4

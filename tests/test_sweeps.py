@@ -95,7 +95,7 @@ def test_optuna_preset_checks_choices_and_interval_ends():
     configs = _configs("experiment=cora_optuna")
     got = [(c.loss.lam, c.channel.levels) for c in configs]
     assert got == [(1e-4, 2), (3.0, 2), (1e-4, 4), (1e-4, 8), (1e-4, 16)]
-    assert all(c.model.norm and c.model.sender_gain == 3.0 and c.model.hidden == 8 for c in configs)
+    assert all(not c.model.norm and c.model.receiver_offset == 0 and c.loss.delay == 100 for c in configs)
     assert list(configs[0].objectives) == ["val_acc", "expected_bits_per_edge"]
 
 

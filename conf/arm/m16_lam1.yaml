@@ -7,7 +7,7 @@ channel:
   levels: 16
 loss:
   lam: 1
+  delay: 100           # epochs at lambda = 0 first, then a linear ramp; model selection and early
+  ramp: 100            # stopping count only epochs at the full lambda (from the start, lambda >= 0.3 collapses)
 model:
   hidden: 8
-  norm: true
-  sender_gain: 3.0     # with norm, z = sigmoid(3 * standardized x + 20 b)

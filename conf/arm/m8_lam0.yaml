@@ -9,5 +9,3 @@ loss:
   lam: 0
 model:
   hidden: 8
-  norm: true
-  sender_gain: 3.0     # with norm, z = sigmoid(3 * standardized x + 20 b)

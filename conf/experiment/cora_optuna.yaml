@@ -1,8 +1,9 @@
 # @package _global_
 # Accuracy against bits, searched instead of gridded: a multi-objective Optuna study
 # (hydra-optuna-sweeper) over the penalty weight lambda (log scale) and the levels M, maximizing
-# validation accuracy and minimizing expected bits per edge. The sender is the normalized one of
-# cora_penalty (model.norm=true, sender_gain 3), with which bits fall as lambda grows. The Pareto
+# validation accuracy and minimizing expected bits per edge. Sender and schedule are those of
+# cora_penalty (plain sender, receiver_offset 0; the penalty starts after 100 epochs and ramps in
+# over 100, and models are selected among epochs at the full lambda). The Pareto
 # front (params and values of the non-dominated trials) lands in <sweep dir>/optimization_results.yaml,
 # each trial's run in <sweep dir>/<num>_<params>/ as usual.
 # Run: dcomm experiment=cora_optuna            (add launcher=joblib to run 2 trials at once)
@@ -14,16 +15,17 @@ defaults:
 objectives: [val_acc, expected_bits_per_edge]   # what each trial returns, in the order of the directions
 model:
   hidden: 8
-  norm: true
-  sender_gain: 3.0
+loss:
+  delay: 100
+  ramp: 100
 hydra:
   mode: MULTIRUN
   sweep:
     dir: outputs/sweeps/cora_optuna
   sweeper:
     direction: [maximize, minimize]
-    # With this sender and early stopping a trial took 25-75 s on one core here (120-240 epochs,
-    # cora_penalty runs), so 40 trials take about 35 minutes one at a time.
+    # With early stopping a trial takes about 50-150 s on one core here (300-700 epochs), so 40
+    # trials take about an hour one at a time.
     n_trials: 40
     n_jobs: 2           # trials asked for at once: what launcher=joblib (n_jobs 2) runs in parallel
     sampler:

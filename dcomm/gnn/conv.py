@@ -83,6 +83,7 @@ class ChannelGATConv(GATConv):
         bias_gain: float = 1.0,
         bias_init: float = 0.0,
         receiver_gain: float = 1.0,
+        receiver_offset: float = 0.5,
         norm: bool = False,
         **kwargs,
     ) -> None:
@@ -98,6 +99,7 @@ class ChannelGATConv(GATConv):
         self.sender_gain = sender_gain
         self.bias_gain = bias_gain
         self.receiver_gain = receiver_gain
+        self.receiver_offset = receiver_offset
         self.norm = (torch.nn.BatchNorm1d(heads * out_channels, affine=False, track_running_stats=False)
                      if norm and channel.input_kind != "real" else None)
         self.msg_bias = torch.nn.Parameter(torch.full((heads, out_channels), bias_init / bias_gain))
@@ -156,10 +158,10 @@ class ChannelGATConv(GATConv):
         return z, z
 
     def receive(self, zhat: Tensor) -> Tensor:
-        """Receiver's decoder: unit-interval values back to centred features."""
+        """Receiver's decoder: unit-interval values back to features, ``gain * (zhat - offset)``."""
         if self.channel.input_kind == "real":
             return zhat
-        return self.receiver_gain * (zhat - 0.5)
+        return self.receiver_gain * (zhat - self.receiver_offset)
 
     def _eps(self, shape: torch.Size, src: Tensor, device: torch.device) -> Optional[Tensor]:
         if self.dither == "edge" or not isinstance(self.channel, DiscreteChannel):

@@ -25,6 +25,7 @@ class GATConfig:
     bias_gain: float
     bias_init: float
     receiver_gain: float
+    receiver_offset: float
     norm: bool
 
     def __post_init__(self) -> None:
@@ -52,7 +53,8 @@ class ChannelGAT(nn.Module):
         super().__init__()
         self.dropout = cfg.dropout
         common = dict(channel=channel, dropout=cfg.dropout, dither=cfg.dither, sender_gain=cfg.sender_gain,
-                      bias_gain=cfg.bias_gain, bias_init=cfg.bias_init, receiver_gain=cfg.receiver_gain, norm=cfg.norm)
+                      bias_gain=cfg.bias_gain, bias_init=cfg.bias_init, receiver_gain=cfg.receiver_gain,
+                      receiver_offset=cfg.receiver_offset, norm=cfg.norm)
         self.conv1 = ChannelGATConv(in_channels, cfg.hidden, heads=cfg.heads, **common)
         self.conv2 = ChannelGATConv(cfg.hidden * cfg.heads, classes, heads=cfg.out_heads, concat=False, **common)
 

@@ -12,8 +12,8 @@ import torch
 import torch.nn.functional as F
 
 from dcomm.channels import Channel, RealChannel, build_channel
-from dcomm.checkpoint import (CHECKPOINT, Every, channel_state, load_checkpoint, rng_state, save_checkpoint,
-                              set_channel_state, set_rng_state)
+from dcomm.checkpoint import (CHECKPOINT, MODEL_FILE, Every, channel_state, load_checkpoint, rng_state,
+                              save_checkpoint, set_channel_state, set_rng_state)
 from dcomm.channels.real import FLOAT_BITS
 from dcomm.coding import decode_stream, encode_stream
 from dcomm.data import load_planetoid
@@ -157,12 +157,15 @@ def run(objs: dict[str, Any], out_dir: Path, seed: int, *, resume: bool = False,
                            val_loss=ev.loss, val_acc=ev.val_acc, test_acc=ev.test_acc)
                 csv.write(**row)
                 tracker.log(row, step=epoch)
-                if ev.val_acc > best["val_acc"]:
+                # Model selection and early stopping count only epochs trained at the full lambda
+                # (after loss.delay + loss.ramp), so a delayed penalty cannot select an unpenalized model.
+                full = loss_cfg.weight(epoch - 1) >= loss_cfg.lam
+                if full and ev.val_acc > best["val_acc"]:
                     best = {"epoch": epoch, "val_acc": ev.val_acc, "test_acc": ev.test_acc,
                             "state": {k: v.clone() for k, v in model.state_dict().items()}}
                 bar.update(1)
                 bar.set_postfix_str(postfix(val=ev.val_acc, best=best["val_acc"]), refresh=False)
-                if stopper.stop(ev):
+                if full and stopper.stop(ev):
                     log.info("early stop at epoch %d: no val improvement for %d epochs", epoch, train.patience)
                     break
                 if train.log_every and epoch % train.log_every == 0:
@@ -184,6 +187,9 @@ def run(objs: dict[str, Any], out_dir: Path, seed: int, *, resume: bool = False,
             "config": {"model": asdict(model_cfg), "train": asdict(train)},
         }
         tracker.log_final(metrics)
+    # the selected model (best validation epoch at the full lambda): load_checkpoint(path, "cora")
+    save_checkpoint(out_dir / MODEL_FILE, {"kind": "cora", "model": model.state_dict(),
+                                           "channel": channel_state(channel)})
     write_json(out_dir / "metrics.json", metrics)
     (out_dir / CHECKPOINT).unlink(missing_ok=True)  # finished: metrics.json is the record now
     return metrics

@@ -27,8 +27,8 @@ from torchrl.objectives import A2CLoss, ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from dcomm.channels import build_channel
-from dcomm.checkpoint import (CHECKPOINT, Every, channel_state, load_checkpoint, rng_state, save_checkpoint,
-                              set_channel_state, set_rng_state)
+from dcomm.checkpoint import (CHECKPOINT, MODEL_FILE, Every, channel_state, load_checkpoint, rng_state,
+                              save_checkpoint, set_channel_state, set_rng_state)
 from dcomm.io import CsvWriter, write_json
 from dcomm.rl.agents import ACTION, MSG_BITS, VALUE, CommModelConfig, FreshNoise, make_agents, message_length
 from dcomm.coding import decode_stream, encode_stream
@@ -382,6 +382,9 @@ def run(objs: dict[str, Any], out_dir: Path, seed: int, *, resume: bool = False,
                        "channel": asdict(chan_cfg)},
         }
         tracker.log_final(metrics)
+    # the final actor and critic (loss_module keys), for analysis: load_checkpoint(path, "gridnav")
+    save_checkpoint(out_dir / MODEL_FILE, {"kind": "gridnav", "model": loss_module.state_dict(),
+                                           "channel": channel_state(channel)})
     write_json(out_dir / "metrics.json", metrics)
     ckpt.unlink(missing_ok=True)  # finished: metrics.json is the record now
     return metrics
