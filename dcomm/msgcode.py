@@ -9,6 +9,12 @@ communicating, like the model's weights, so it is not sent), plus an escape code
 message never seen at fit time follows element by element in ``ceil(log2 M)`` bits. The code is
 prefix-free, so a stream of messages decodes without separators.
 
+With memory (``previous`` given to :meth:`~MessageCodebook.fit`, ``encode`` and ``decode``: each
+message's predecessor from the same sender, ``-1`` rows where there is none), one more codeword,
+:data:`REPEAT`, stands for "the same message as this sender's previous one". The receiver holds
+that message already (it decoded it a step earlier), so the code stays uniquely decodable; it is
+a code with memory, so its average may fall below the entropy of a single message.
+
 Stream layout (big-endian)::
 
     magic b"DM" | version u8 | count u64 | crc32 u32 | codeword bits, zero padded
@@ -33,6 +39,7 @@ VERSION = 1
 _HEADER = struct.Struct(">2sBQI")
 _PREFIX = struct.Struct(">2sBQ")
 HEADER_BITS = _HEADER.size * 8
+REPEAT = "repeat"  # codebook key of "same as the sender's previous message"
 
 
 def huffman_lengths(counts: dict) -> dict:
@@ -82,35 +89,50 @@ class MessageCodebook:
         self._decode = {word: key for key, word in codes.items()}
 
     @classmethod
-    def fit(cls, messages: Tensor, levels: int) -> "MessageCodebook":
-        """Huffman code for the frequencies of ``messages`` ``(..., length)``; escape weight 1."""
+    def fit(cls, messages: Tensor, levels: int, previous: Tensor | None = None) -> "MessageCodebook":
+        """Huffman code for the frequencies of ``messages`` ``(..., length)``; escape weight 1.
+        With ``previous`` (same shape), repeats of the predecessor count as :data:`REPEAT`."""
         flat = _rows(messages)
-        counts = Counter(map(tuple, flat.tolist()))
+        keys = _keys(flat, None if previous is None else _rows(previous, flat.shape[1]))
+        counts = Counter(keys)
         counts[None] = 1
+        if previous is not None:
+            counts[REPEAT] += 1  # always decodable, even if no repeat was seen at fit time
         return cls(levels, flat.shape[1], canonical_codes(huffman_lengths(counts)))
 
-    def _word(self, msg: tuple) -> str:
+    def _word(self, msg) -> str:
         word = self.codes.get(msg)
         if word is not None:
             return word
         return self.codes[None] + "".join(format(s, f"0{self.raw_bits}b") for s in msg)
 
-    def body_bits(self, messages: Tensor) -> int:
-        """Codeword bits of ``messages``, escapes included (no header, no padding)."""
-        return sum(len(self._word(m)) for m in map(tuple, _rows(messages, self.length).tolist()))
-
-    def encode(self, messages: Tensor) -> bytes:
+    def _message_keys(self, messages: Tensor, previous: Tensor | None) -> list:
         flat = _rows(messages, self.length)
         if flat.size and (flat.min() < 0 or flat.max() >= self.levels):
             raise ValueError(f"symbols must lie in 0..{self.levels - 1}")
-        bits = "".join(self._word(m) for m in map(tuple, flat.tolist()))
+        if previous is not None and REPEAT not in self.codes:
+            raise ValueError("this codebook has no memory (fit it with previous=...)")
+        return _keys(flat, None if previous is None else _rows(previous, self.length))
+
+    def body_bits(self, messages: Tensor, previous: Tensor | None = None) -> int:
+        """Codeword bits of ``messages``, escapes included (no header, no padding)."""
+        return sum(len(self._word(k)) for k in self._message_keys(messages, previous))
+
+    def encode(self, messages: Tensor, previous: Tensor | None = None) -> bytes:
+        """The stream of ``messages``; with ``previous`` (each one's predecessor, ``-1`` rows for
+        none), a message equal to its predecessor is sent as the :data:`REPEAT` codeword."""
+        keys = self._message_keys(messages, previous)
+        flat_count = len(keys)
+        bits = "".join(self._word(k) for k in keys)
         body = np.packbits(np.frombuffer(bits.encode(), dtype=np.uint8) - ord("0")).tobytes() if bits else b""
-        count = flat.shape[0]
+        count = flat_count
         crc = zlib.crc32(body, zlib.crc32(_PREFIX.pack(MAGIC, VERSION, count)))
         return _HEADER.pack(MAGIC, VERSION, count, crc) + body
 
-    def decode(self, data: bytes) -> Tensor:
-        """Messages ``(count, length)`` int64; ``ValueError`` on a bad, truncated or corrupt stream."""
+    def decode(self, data: bytes, previous: Tensor | None = None) -> Tensor:
+        """Messages ``(count, length)`` int64; ``ValueError`` on a bad, truncated or corrupt stream,
+        or on a :data:`REPEAT` whose predecessor the receiver does not hold (``previous``)."""
+        prev = None if previous is None else _rows(previous, self.length).tolist()
         if len(data) < _HEADER.size:
             raise ValueError(f"stream truncated: {len(data)} bytes, header needs {_HEADER.size}")
         magic, version, count, crc = _HEADER.unpack_from(data)
@@ -128,7 +150,11 @@ class MessageCodebook:
                     raise ValueError(f"stream truncated or corrupted inside message {len(out)} of {count}")
                 end += 1
             key, pos = self._decode[bits[pos:end]], end
-            if key is None:
+            if key == REPEAT:
+                if prev is None or len(out) >= len(prev) or min(prev[len(out)]) < 0:
+                    raise ValueError(f"message {len(out)} repeats a previous message the receiver does not hold")
+                key = tuple(prev[len(out)])
+            elif key is None:
                 raw = bits[pos: pos + self.raw_bits * self.length]
                 if len(raw) < self.raw_bits * self.length:
                     raise ValueError(f"stream truncated inside escaped message {len(out)} of {count}")
@@ -140,6 +166,17 @@ class MessageCodebook:
         if len(bits) - pos >= 8 or "1" in bits[pos:]:
             raise ValueError("stream corrupted: trailing data after the last message")
         return torch.tensor(out, dtype=torch.int64).reshape(count, self.length)
+
+
+def _keys(flat: np.ndarray, previous: np.ndarray | None) -> list:
+    """Codebook key of each message row: the tuple, or :data:`REPEAT` if it equals its predecessor."""
+    rows = list(map(tuple, flat.tolist()))
+    if previous is None:
+        return rows
+    if previous.shape != flat.shape:
+        raise ValueError(f"previous must have the messages' shape {flat.shape}, got {previous.shape}")
+    same = (previous == flat).all(axis=1).tolist()
+    return [REPEAT if rep else row for row, rep in zip(rows, same)]
 
 
 def _rows(messages: Tensor, length: int | None = None) -> np.ndarray:

@@ -98,3 +98,48 @@ def test_gridnav_wire_bits_encode_for_real_and_fit_on_held_out_messages():
     assert out["wire_bits_per_message_framed"] == 8 * len(encode_stream(test, 2)) / 300
     assert out["distinct_messages"] == int(torch.unique(test, dim=0).shape[0])
     assert out["wire_bits_per_message"] < math.log2(20) + 1 + HEADER_BITS / 300 + 0.2
+
+
+def _episodes(g: torch.Generator, vocab: torch.Tensor, episodes: int, steps: int, stay: float):
+    """Messages of senders that keep their message with probability ``stay`` per step."""
+    msgs, prev = [], []
+    for _ in range(episodes):
+        cur, last = vocab[torch.randint(0, len(vocab), (1,), generator=g)][0], None
+        for _ in range(steps):
+            if last is not None and torch.rand(1, generator=g).item() > stay:
+                cur = vocab[torch.randint(0, len(vocab), (1,), generator=g)][0]
+            msgs.append(cur.clone())
+            prev.append(torch.full_like(cur, -1) if last is None else last)
+            last = cur.clone()
+    return torch.stack(msgs), torch.stack(prev)
+
+
+def test_repeat_codeword_round_trips_and_costs_its_length():
+    from dcomm.msgcode import REPEAT
+
+    g = torch.Generator().manual_seed(5)
+    vocab = torch.randint(0, 4, (50, 6), generator=g)
+    fit, fit_prev = _episodes(g, vocab, 200, 10, stay=0.7)
+    test, test_prev = _episodes(g, vocab, 50, 10, stay=0.7)
+    book = MessageCodebook.fit(fit, 4, previous=fit_prev)
+    stream = book.encode(test, previous=test_prev)
+    assert torch.equal(book.decode(stream, previous=test_prev), test)
+    repeats = (test == test_prev).all(1)
+    assert 0.5 < float(repeats.float().mean()) < 0.8
+    memoryless = MessageCodebook.fit(fit, 4)
+    others = book.body_bits(test[~repeats])  # predecessor-free: every message by its own codeword
+    assert book.body_bits(test, previous=test_prev) == int(repeats.sum()) * len(book.codes[REPEAT]) + others
+    assert len(book.codes[REPEAT]) == 1  # the most frequent key
+    assert book.body_bits(test, previous=test_prev) < 0.6 * memoryless.body_bits(test)
+
+
+def test_repeat_without_the_predecessor_is_an_error():
+    book = MessageCodebook.fit(torch.tensor([[1, 2], [1, 2]]), 4, previous=torch.tensor([[-1, -1], [1, 2]]))
+    msgs, prev = torch.tensor([[1, 2], [1, 2]]), torch.tensor([[-1, -1], [1, 2]])
+    stream = book.encode(msgs, previous=prev)
+    with pytest.raises(ValueError, match="repeats a previous message"):
+        book.decode(stream)
+    with pytest.raises(ValueError, match="repeats a previous message"):
+        book.decode(stream, previous=torch.tensor([[-1, -1], [-1, -1]]))
+    with pytest.raises(ValueError, match="no memory"):
+        MessageCodebook.fit(msgs, 4).encode(msgs, previous=prev)

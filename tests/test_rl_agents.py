@@ -213,3 +213,25 @@ def test_discrete_messages_beat_no_messages():
     assert disc["eval_success_rate"] > none["eval_success_rate"] + 0.3, summary
     assert disc["eval_len_over_oracle"] < none["eval_len_over_oracle"] - 2.0, summary
     assert disc["eval_mean_return"] > none["eval_mean_return"] + 3.0, summary
+
+
+def test_evaluation_records_each_messages_predecessor():
+    from torchrl.envs.utils import ExplorationType
+
+    from dcomm.tasks.gridnav import evaluate, wire_bits
+
+    torch.manual_seed(0)
+    actor, comm, _ = make_agents(SIZE, DiscreteChannel(4, dither="none"), model_cfg())
+    out = evaluate(GridNavEnv(env_cfg(num_envs=8, max_steps=6), seed=3), actor, ExplorationType.RANDOM, comm)
+    sym, prev = out["symbols"], out["previous"]
+    assert sym.shape == prev.shape and sym.shape[1] == 6
+    first = (prev == -1).all(1)
+    assert int(first.sum()) == 16 and bool(first[:16].all())  # one episode start per sender, at t = 0
+    # at t = 1 every env is still running (6-step episodes, 5x5 grid: some start far from the goal
+    # or not); the predecessors are the t = 0 messages of the same senders, in the same order
+    n1 = min(16, len(sym) - 16)
+    known = {tuple(r) for r in sym[:16].tolist()}
+    assert all(tuple(r) in known for r in prev[16:16 + n1].tolist())
+    bits = wire_bits(sym, sym, 4, prev, prev)
+    assert bits["repeat_rate"] == float((sym == prev).all(1).float().mean())
+    assert bits["wire_bits_per_message_memory"] > 0

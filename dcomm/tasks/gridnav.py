@@ -39,6 +39,7 @@ from dcomm.tracking import Tracker, postfix, progress_bar
 log = logging.getLogger(__name__)
 EVAL_SEED_OFFSET = 10_000  # final evaluation episodes come from env seed (seed + offset)
 FIT_SEED_OFFSET = 20_000  # held-out episodes that the message code is fitted on
+FIT_ROUNDS = 4  # ... FIT_ROUNDS x num_envs of them (seeds FIT_SEED_OFFSET + 0, 1, ...)
 FIELDS = ["env_steps", "updates", "episodes", "mean_return", "mean_length", "success_rate", "len_over_oracle",
           "payload_bits_per_message", "entropy", "loss_objective", "loss_critic", "penalty", "seconds"]
 
@@ -158,7 +159,8 @@ def evaluate(env: GridNavEnv, actor, exploration: ExplorationType, comm=None) ->
     """One episode in each of the env's ``N`` slots (from its current seed), until all are done.
 
     ``return_over_oracle`` is the mean team return over the mean shortest-path return. With
-    ``comm`` given, ``"symbols"`` holds every message sent ``(messages, n)`` (discrete channels).
+    ``comm`` given, ``"symbols"`` holds every message sent ``(messages, n)`` (discrete channels)
+    and ``"previous"`` each one's predecessor from the same sender (``-1`` rows at episode start).
     """
     n = env.batch_size[0]
     td = env.reset()
@@ -166,13 +168,17 @@ def evaluate(env: GridNavEnv, actor, exploration: ExplorationType, comm=None) ->
     oracle = td["oracle_steps"][:, 0].float().clamp_min(1.0)
     best = oracle_return(env.loc, env.goal, env.weights)
     active = torch.ones(n, dtype=torch.bool)
-    bits, symbols = [], []
+    bits, symbols, previous, last = [], [], [], None
     with set_exploration_type(exploration):
         for _ in range(env.max_steps):
             td = actor(td.exclude(("agents", "msg_noise")))
             bits.append(td[MSG_BITS][active].reshape(-1))
             if comm is not None and comm.last_symbols is not None:
-                symbols.append(comm.last_symbols[active].reshape(-1, comm.last_symbols.shape[-1]))
+                sym = comm.last_symbols
+                before = torch.full_like(sym, -1) if last is None else last
+                symbols.append(sym[active].reshape(-1, sym.shape[-1]))
+                previous.append(before[active].reshape(-1, sym.shape[-1]))
+                last = sym.clone()
             nxt = env.step(td)["next"]
             ret += torch.where(active, nxt[GROUP, "reward"][:, 0, 0], 0.0)
             length += active.float()
@@ -189,14 +195,17 @@ def evaluate(env: GridNavEnv, actor, exploration: ExplorationType, comm=None) ->
         "payload_bits_per_message": float(torch.cat(bits).float().mean()),
     }
     if symbols:
-        out["symbols"] = torch.cat(symbols)
+        out["symbols"], out["previous"] = torch.cat(symbols), torch.cat(previous)
     return out
 
 
-def wire_bits(fit: torch.Tensor, test: torch.Tensor, levels: int) -> dict[str, float]:
+def wire_bits(fit: torch.Tensor, test: torch.Tensor, levels: int, fit_previous: Optional[torch.Tensor] = None,
+              test_previous: Optional[torch.Tensor] = None) -> dict[str, float]:
     """Wire bits per message on ``test`` messages: the element-framed stream of
     :func:`dcomm.coding.encode_stream`, and the whole-message Huffman code fitted on ``fit``
     (held-out episodes) of :class:`dcomm.msgcode.MessageCodebook`; both really encoded and decoded.
+    With the predecessors given, also ``wire_bits_per_message_memory``: the code with a repeat
+    codeword (the receiver holds the sender's previous message).
     """
     count = test.shape[0]
     framed = encode_stream(test, levels)
@@ -206,10 +215,18 @@ def wire_bits(fit: torch.Tensor, test: torch.Tensor, levels: int) -> dict[str, f
     coded = book.encode(test)
     if not torch.equal(book.decode(coded), test):
         raise RuntimeError("message-code round trip failed")
-    return {"wire_bits_per_message_framed": 8 * len(framed) / count,
-            "wire_bits_per_message": 8 * len(coded) / count,
-            "codebook_messages": len(book.codes) - 1,
-            "distinct_messages": int(torch.unique(test, dim=0).shape[0])}
+    out = {"wire_bits_per_message_framed": 8 * len(framed) / count,
+           "wire_bits_per_message": 8 * len(coded) / count,
+           "codebook_messages": len(book.codes) - 1,
+           "distinct_messages": int(torch.unique(test, dim=0).shape[0])}
+    if fit_previous is not None and test_previous is not None:
+        memory = MessageCodebook.fit(fit, levels, previous=fit_previous)
+        coded = memory.encode(test, previous=test_previous)
+        if not torch.equal(memory.decode(coded, previous=test_previous), test):
+            raise RuntimeError("message-code round trip failed")
+        out["wire_bits_per_message_memory"] = 8 * len(coded) / count
+        out["repeat_rate"] = float((test == test_previous).all(-1).float().mean())
+    return out
 
 
 def _make_loss(train: A2CTrainConfig, actor, critic):
@@ -367,8 +384,11 @@ def run(objs: dict[str, Any], out_dir: Path, seed: int, *, resume: bool = False,
         sample = evaluate(eval_env, actor, ExplorationType.RANDOM, comm)
         greedy = evaluate(eval_env, actor, ExplorationType.DETERMINISTIC)
         if "symbols" in sample:  # fit the message code on other episodes than those it is measured on
-            fit = evaluate(GridNavEnv(env_cfg, seed=seed + FIT_SEED_OFFSET), actor, ExplorationType.RANDOM, comm)
-            sample.update(wire_bits(fit["symbols"], sample.pop("symbols"), getattr(channel, "levels", 2)))
+            fits = [evaluate(GridNavEnv(env_cfg, seed=seed + FIT_SEED_OFFSET + r), actor, ExplorationType.RANDOM,
+                             comm) for r in range(FIT_ROUNDS)]
+            sample.update(wire_bits(torch.cat([f["symbols"] for f in fits]), sample.pop("symbols"),
+                                    getattr(channel, "levels", 2), torch.cat([f["previous"] for f in fits]),
+                                    sample.pop("previous")))
         metrics = {
             "task": task.name, "channel": chan_cfg.name, "levels": getattr(chan_cfg, "levels", None),
             "message_size": comm.n, "lam": lam, "seed": seed, "algo": train.algo,
