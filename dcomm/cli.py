@@ -144,7 +144,9 @@ def run_job(cfg: DictConfig) -> Any:
     summary = " ".join(f"{k}={metrics[k]:.4g}" if isinstance(metrics[k], float) else f"{k}={metrics[k]}"
                        for k in ("channel", "levels", "lam", "val_acc", "test_acc", "expected_bits_per_edge",
                                  "payload_bits_per_edge", "wire_bits_per_edge", "env_steps", "steps_to_target",
-                                 "eval_success_rate", "eval_len_over_oracle", "eval_payload_bits_per_message")
+                                 "eval_success_rate", "eval_len_over_oracle", "eval_return_over_oracle",
+                                 "eval_payload_bits_per_message", "eval_wire_bits_per_message",
+                                 "eval_wire_bits_per_message_memory")
                        if k in metrics)
     log.info("%s -> %s", summary, run_dir)
     try:

@@ -15,7 +15,8 @@ from dcomm.report.stats import Summary, median_or_none
 CORA_METRICS = ("val_acc", "test_acc", "expected_bits_per_edge", "payload_bits_per_edge", "wire_bits_per_edge",
                 "best_epoch", "epochs_run")
 RL_METRICS = ("eval_success_rate", "eval_len_over_oracle", "eval_mean_length", "eval_mean_return",
-              "eval_return_over_oracle", "eval_payload_bits_per_message", "eval_wire_bits_per_message")
+              "eval_return_over_oracle", "eval_payload_bits_per_message", "eval_wire_bits_per_message",
+              "eval_wire_bits_per_message_memory")
 NOT_REACHED = "not reached"
 
 
@@ -218,11 +219,13 @@ def rl_table(arms: list[Arm]) -> Optional[Table]:
         ("eval return / oracle", lambda r: fmt_summary(r["_eval_return_over_oracle"], 3)),
         ("eval payload bits/msg", lambda r: fmt_summary(r["_eval_payload_bits_per_message"], 1)),
         ("eval wire bits/msg", lambda r: fmt_summary(r["_eval_wire_bits_per_message"], 1)),
+        ("with memory", lambda r: fmt_summary(r["_eval_wire_bits_per_message_memory"], 1)),
     ]
     caption = ("Steps to target: metrics.json `steps_to_target`, the first evaluation point at which mean "
                "episode length <= target_ratio x the oracle length held at two evaluations in a row; "
                f"'{NOT_REACHED}' where it never did (a seed not reached counts as above every number for the "
                "median). Final evaluation (eval_*): one sampled episode per env, mean ± 95% t-CI over seeds; "
                "return / oracle is the team return over the shortest-path return; wire bits: the "
-               "whole-message Huffman code fitted on held-out episodes (discrete channels only).")
+               "whole-message Huffman code fitted on held-out episodes (discrete channels only); with memory: "
+               "the same code plus a codeword for 'same as the sender's previous message'.")
     return Table("rl_steps_to_target", "RL: env steps to target per channel arm", caption, rows, md)
