@@ -11,5 +11,5 @@ hydra:
     dir: outputs/sweeps/cora_penalty
   sweeper:
     params:
-      arm: m16_lam0,m16_lam1e-6,m16_lam1e-5,m16_lam1e-4,m16_lam1e-3,m16_lam5e-3,m16_lam1e-2,m16_lam5e-2,m16_lam1e-1,m16_lam0.3,m16_lam1,m16_lam3,m8_lam0,m8_lam1e-6,m8_lam1e-5,m8_lam1e-4,m8_lam1e-3,m8_lam5e-3,m8_lam1e-2,m8_lam5e-2,m8_lam1e-1,m8_lam0.3,m8_lam1,m8_lam3,real8,real1,m16_h4,m16_h2,m16_h4_lam1e-1,m16_h4_lam0.3
+      arm: m16_lam0,m16_lam1e-6,m16_lam1e-5,m16_lam1e-4,m16_lam1e-3,m16_lam5e-3,m16_lam1e-2,m16_lam5e-2,m16_lam1e-1,m16_lam0.3,m16_lam1,m16_lam3,m8_lam0,m8_lam1e-6,m8_lam1e-5,m8_lam1e-4,m8_lam1e-3,m8_lam5e-3,m8_lam1e-2,m8_lam5e-2,m8_lam1e-1,m8_lam0.3,m8_lam1,m8_lam3,real8,real1,m16_h4,m16_h2,m16_h4_lam1e-1,m16_h4_lam0.3,m16_h4_lam1
       seed: range(5)
