@@ -122,10 +122,9 @@ class MessageCodebook:
         """The stream of ``messages``; with ``previous`` (each one's predecessor, ``-1`` rows for
         none), a message equal to its predecessor is sent as the :data:`REPEAT` codeword."""
         keys = self._message_keys(messages, previous)
-        flat_count = len(keys)
         bits = "".join(self._word(k) for k in keys)
         body = np.packbits(np.frombuffer(bits.encode(), dtype=np.uint8) - ord("0")).tobytes() if bits else b""
-        count = flat_count
+        count = len(keys)
         crc = zlib.crc32(body, zlib.crc32(_PREFIX.pack(MAGIC, VERSION, count)))
         return _HEADER.pack(MAGIC, VERSION, count, crc) + body
 
