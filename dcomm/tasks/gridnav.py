@@ -212,21 +212,23 @@ def wire_bits(fit: torch.Tensor, test: torch.Tensor, levels: int, fit_previous: 
     if not torch.equal(decode_stream(framed)[0], test.reshape(-1)):
         raise RuntimeError("framed round trip failed")  # a bug, never a user error
     book = MessageCodebook.fit(fit, levels)
-    coded = book.encode(test)
-    if not torch.equal(book.decode(coded), test):
-        raise RuntimeError("message-code round trip failed")
     out = {"wire_bits_per_message_framed": 8 * len(framed) / count,
-           "wire_bits_per_message": 8 * len(coded) / count,
+           "wire_bits_per_message": _coded_bits(book, test, None) / count,
            "codebook_messages": len(book.codes) - 1,
            "distinct_messages": int(torch.unique(test, dim=0).shape[0])}
     if fit_previous is not None and test_previous is not None:
         memory = MessageCodebook.fit(fit, levels, previous=fit_previous)
-        coded = memory.encode(test, previous=test_previous)
-        if not torch.equal(memory.decode(coded, previous=test_previous), test):
-            raise RuntimeError("message-code round trip failed")
-        out["wire_bits_per_message_memory"] = 8 * len(coded) / count
+        out["wire_bits_per_message_memory"] = _coded_bits(memory, test, test_previous) / count
         out["repeat_rate"] = float((test == test_previous).all(-1).float().mean())
     return out
+
+
+def _coded_bits(book: MessageCodebook, test: torch.Tensor, previous: Optional[torch.Tensor]) -> int:
+    """Bits of ``test`` encoded with ``book``, after checking that the stream decodes back exactly."""
+    coded = book.encode(test, previous=previous)
+    if not torch.equal(book.decode(coded, previous=previous), test):
+        raise RuntimeError("message-code round trip failed")  # a bug, never a user error
+    return 8 * len(coded)
 
 
 def _make_loss(train: A2CTrainConfig, actor, critic):
