@@ -151,9 +151,10 @@ def test_joblib_sweep_equals_local(tmp_path, data_args, local_metrics):
     assert _metrics(tmp_path / "sweep") == local_metrics
 
 
-def _ray_listeners(root: int, telemetry: dict[str, str | None]) -> dict[int, tuple[str, set[str]]]:
-    """``{pid: (name, listening addresses)}`` of the dcomm process and everything below it; records
-    each process's RAY_USAGE_STATS_ENABLED in ``telemetry`` by name."""
+def _ray_listeners(root: int, telemetry: dict[str, set[str | None]]) -> dict[int, tuple[str, set[str]]]:
+    """``{pid: (name, listening addresses)}`` of the dcomm process and everything below it; adds
+    each process's RAY_USAGE_STATS_ENABLED to ``telemetry[name]``. An empty environment (read in
+    the instant of a process's exec, seen once on CI) is no reading and is skipped."""
     try:
         procs = [psutil.Process(root), *psutil.Process(root).children(recursive=True)]
     except psutil.NoSuchProcess:
@@ -163,7 +164,9 @@ def _ray_listeners(root: int, telemetry: dict[str, str | None]) -> dict[int, tup
         try:
             addrs = {c.laddr.ip for c in p.net_connections(kind="inet") if c.status == psutil.CONN_LISTEN}
             out[p.pid] = (p.name(), addrs)
-            telemetry.setdefault(p.name(), p.environ().get("RAY_USAGE_STATS_ENABLED"))
+            env = p.environ()
+            if env:
+                telemetry.setdefault(p.name(), set()).add(env.get("RAY_USAGE_STATS_ENABLED"))
         except (psutil.NoSuchProcess, psutil.ZombieProcess, psutil.AccessDenied):
             pass
     return out
@@ -189,7 +192,7 @@ def test_ray_sweep_equals_local_on_localhost_and_stops(tmp_path, data_args, loca
     with open(tmp_path / "out.log", "w") as log:
         proc = subprocess.Popen(cmd, cwd=tmp_path / "cwd", env=env, stdout=log, stderr=subprocess.STDOUT)
         seen: dict[int, tuple[str, set[str]]] = {}
-        telemetry: dict[str, str | None] = {}
+        telemetry: dict[str, set[str | None]] = {}
         deadline = time.monotonic() + 300
         while proc.poll() is None and time.monotonic() < deadline:
             for pid, (name, addrs) in _ray_listeners(proc.pid, telemetry).items():
@@ -205,7 +208,7 @@ def test_ray_sweep_equals_local_on_localhost_and_stops(tmp_path, data_args, loca
     assert {"raylet", "gcs_server"} <= listening, seen  # the sampling saw Ray's servers up
     outward = {(pid, name): addrs - LOOPBACK for pid, (name, addrs) in seen.items() if addrs - LOOPBACK}
     assert outward == {}, outward
-    assert telemetry["raylet"] == telemetry["gcs_server"] == "0"  # usage stats off (unset in the test's env)
+    assert telemetry["raylet"] == telemetry["gcs_server"] == {"0"}, telemetry  # usage stats off (unset in the test's env)
     # Ray was shut down with the sweep: none of its processes, nothing using its session folder, is left
     left = [p for p in map(_alive, seen) if p is not None]
     assert left == [], left
