@@ -62,6 +62,28 @@ def test_gradient_crosses_the_channel_only_when_differentiable(name):
     assert comm.encoder[0][0].weight.grad.abs().sum() > 0
 
 
+def test_goal_sender_ignores_the_senders_own_cell():
+    """message_from=goal: moving a robot leaves its message unchanged (it still changes its own
+    action logits), a different goal changes it, and the receiver's loss trains the goal encoder."""
+    torch.manual_seed(0)
+    _, comm, _ = make_agents(SIZE, RealChannel(), model_cfg(message_from="goal"))
+    env = GridNavEnv(env_cfg(num_envs=3), seed=0)
+    goal = torch.tensor([[4, 4], [1, 3]])
+    tds, u = [], []
+    for r in range(3):  # robot 0 at rows 0, 1, 2; the goals stay
+        tds.append(comm(env.set_state(torch.tensor([[r, 0], [2, 2]]), goal)))
+        u.append(comm.last_sender_input.detach())
+    assert torch.equal(u[0][:, 0], u[1][:, 0]) and torch.equal(u[0][:, 0], u[2][:, 0])  # robot 0 moved
+    assert not torch.equal(tds[0][LOGITS][:, 0], tds[1][LOGITS][:, 0])  # ... and acts differently
+    other = comm(env.set_state(torch.tensor([[0, 0], [2, 2]]), torch.tensor([[4, 4], [3, 1]])))
+    assert not torch.equal(comm.last_sender_input[:, 0].detach(), u[0][:, 0])  # robot 0 sees goal 1
+    comm.zero_grad()
+    other[LOGITS][:, 0].pow(2).sum().backward()  # robot 0's action depends on robot 1's message
+    assert comm.goal_encoder[0][0].weight.grad.abs().sum() > 0
+    with pytest.raises(ValueError, match="model.message_from must be one of observation, goal"):
+        model_cfg(message_from="cell")
+
+
 def test_rcl_trains_the_sender_through_the_message_log_prob():
     torch.manual_seed(0)
     actor, comm, _ = make_agents(SIZE, BernoulliChannel(12), model_cfg())

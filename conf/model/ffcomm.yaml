@@ -12,6 +12,10 @@ conv1: 16               # channels of the first 3x3 conv
 conv2: 32               # channels of the second 3x3 conv
 hidden: 128             # encoder features and action-head width
 critic_hidden: 128      # critic's hidden fully connected layer
+message_from: observation  # what the sender head reads: observation (the shared encoder of both planes,
+                        # as in the thesis) | goal (its own conv + fully connected encoder of the other
+                        # robot's goal plane only: the message cannot depend on the sender's cell, so a
+                        # memoryless code needs fewer wire bits, see README)
 # Codec of bounded channels (discrete, gumbel, bernoulli); real and none ignore it:
 #   z = sigmoid(sender_gain * sender head) (discrete only; gumbel/bernoulli take raw logits),
 #   action-head input = receiver_gain * (received value - 1/2).

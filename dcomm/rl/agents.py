@@ -10,7 +10,9 @@ Gumbel, Bernoulli) and ``r(m) = m`` for real and none. Without that centring and
 ``sigmoid'(0) = 1/4``) the discrete channel's messages start too faint to learn from: measured on a
 5x5 grid, 300k env steps, seed 0, M=16: success 0.05 with ``r(m) = m`` vs 0.95 with gain 4. All robots act at once,
 so the message of step ``t`` is computed from the observation of step ``t`` and used in the same
-step (as in the thesis's feed-forward set-up).
+step (as in the thesis's feed-forward set-up). With ``message_from="goal"`` the sender head reads a
+separate encoder of plane 1 alone (the other robot's goal), so ``u_i`` cannot depend on robot
+``i``'s own cell; the action head still reads ``h_i`` from both planes.
 
 Replay: whatever randomness the channel used (the dither ``eps`` of the discrete channel, the bits
 of the Bernoulli channel, the Gumbel noise) is written to ``("agents", "msg_noise")`` at collection
@@ -28,7 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Final
+from typing import Final, Literal
 
 import torch
 from tensordict import TensorDictBase
@@ -48,6 +50,9 @@ MSG_BITS: Final = (GROUP, "msg_bits")
 ACTION: Final = (GROUP, "action")
 VALUE: Final = (GROUP, "state_value")
 
+MessageFrom = Literal["observation", "goal"]
+MESSAGE_FROM: Final[tuple[str, ...]] = ("observation", "goal")
+
 
 @dataclass
 class CommModelConfig:
@@ -61,8 +66,11 @@ class CommModelConfig:
     critic_hidden: int
     sender_gain: float
     receiver_gain: float
+    message_from: str = "observation"  # MessageFrom; a str for OmegaConf
 
     def __post_init__(self) -> None:
+        if self.message_from not in MESSAGE_FROM:
+            raise ValueError(f"model.message_from must be one of {', '.join(MESSAGE_FROM)}; got {self.message_from!r}")
         for key in ("message_size", "conv1", "conv2", "hidden", "critic_hidden"):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -131,6 +139,13 @@ class CommPolicy(TensorDictModuleBase):
         self.encoder = nn.Sequential(
             _conv_stack(2, cfg.conv1, cfg.conv2), nn.Linear(cfg.conv2 * size * size, feat), nn.ReLU()
         )
+        self.message_from: MessageFrom = cfg.message_from  # type: ignore[assignment]
+        # "goal": the sender reads only the other robot's goal plane through its own encoder, so a
+        # message is a function of that goal (and the channel's noise), never of the sender's cell.
+        self.goal_encoder = (
+            nn.Sequential(_conv_stack(1, cfg.conv1, cfg.conv2), nn.Linear(cfg.conv2 * size * size, feat), nn.ReLU())
+            if self.message_from == "goal" else None
+        )
         self.sender = nn.Linear(feat, channel.input_size(self.n))
         self.action_head = nn.Sequential(nn.Linear(feat + self.n, feat), nn.ReLU(), nn.Linear(feat, NUM_ACTIONS))
         self.in_keys = [OBS, MSG_NOISE] if self.replays_noise else [OBS]
@@ -157,7 +172,10 @@ class CommPolicy(TensorDictModuleBase):
         lead = obs.shape[:-3]  # (..., 2)
         g = self.size
         h = self.encoder(obs.reshape(-1, 2, g, g)).view(*lead, -1)
-        u = self.sender_input(h)
+        if self.goal_encoder is None:
+            u = self.sender_input(h)
+        else:  # plane 1 of a robot's observation is the other robot's goal
+            u = self.sender_input(self.goal_encoder(obs[..., 1:2, :, :].reshape(-1, 1, g, g)).view(*lead, -1))
         noise = tensordict.get(MSG_NOISE, None) if self.replays_noise else None
         t = self.channel(u, eps=noise)
         received = self.receive(t.value).flip(-2)  # robot i hears robot 1 - i
