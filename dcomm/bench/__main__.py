@@ -13,6 +13,7 @@ from torch import nn
 from torch_geometric.nn import GATConv
 
 from dcomm.channels import DiscreteChannel, GumbelChannel, RealChannel
+from dcomm.config import register_schemas
 from dcomm.data import load_planetoid
 from dcomm.gnn.model import ChannelGAT, GATConfig
 
@@ -60,9 +61,22 @@ def _median_interleaved(fns: dict[str, Callable[[], float]], rounds: int) -> dic
     return {k: statistics.median(v) for k, v in times.items()}
 
 
-def bench_gat(rounds: int) -> None:
-    data = load_planetoid("Cora", "outputs/data")[0]
-    cfg = GATConfig("gat", 8, 8, 1, 0.6, "edge", 10.0, 20.0, 0.0, 1.0, False)
+def gat_defaults() -> GATConfig:
+    """The model of ``dcomm`` with no overrides (``conf/model/gat.yaml``: defaults live once, in YAML)."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from dcomm.cli import CONF_DIR
+
+    register_schemas()
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        cfg = compose("config", overrides=["task=cora"])
+    return OmegaConf.to_object(cfg.model)
+
+
+def bench_gat(rounds: int, root: str = "outputs/data") -> None:
+    data = load_planetoid("Cora", root)[0]
+    cfg = gat_defaults()
     torch.manual_seed(0)
     fns = {
         "GATConv (baseline)": _epoch_timer(PlainGAT(data.num_features, 7), data, 0.0),
@@ -98,17 +112,19 @@ def bench_channels(rounds: int, n: int = 1_000_000) -> None:
            "discrete M=16": timed(DiscreteChannel(16), z), "gumbel M=16": timed(GumbelChannel(16), g)}
     med = _median_interleaved(fns, rounds)
     base = med["sigmoid (baseline)"]
-    print(f"Channel forward+backward per million elements, median of {rounds}:")
+    print(f"Channel forward+backward per million elements ({n:,} timed), median of {rounds}:")
     for k, v in med.items():
-        print(f"  {k:28s} {1e3 * v:8.2f} ms   {v / base:5.2f}x")
+        print(f"  {k:28s} {1e9 * v / n:8.2f} ms   {v / base:5.2f}x")
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--rounds", type=int, default=30)
-    args = p.parse_args()
-    bench_gat(args.rounds)
-    bench_channels(max(5, args.rounds // 3))
+    p.add_argument("--elements", type=int, default=1_000_000, help="channel elements per timing")
+    p.add_argument("--data-root", default="outputs/data", help="writable data root (as data.root)")
+    args = p.parse_args(argv)
+    bench_gat(args.rounds, args.data_root)
+    bench_channels(max(5, args.rounds // 3), args.elements)
 
 
 if __name__ == "__main__":

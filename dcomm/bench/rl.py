@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None) -> None:
     actions = torch.randint(0, 5, (args.steps, args.envs, 2), generator=torch.Generator().manual_seed(1))
     fns = {"torchrl": torchrl_steps, "plain": plain_steps}
     for f in fns.values():  # warm-up
-        f(args.envs, args.size, 20, actions)
+        f(args.envs, args.size, min(20, args.steps), actions)
     times: dict[str, list[float]] = {k: [] for k in fns}
     for _ in range(args.rounds):
         for k, f in fns.items():

@@ -1,0 +1,42 @@
+"""The benchmarks build what the package runs today (a bench that no longer constructs its models
+is found here, not in ``make bench``); their timings are not tested."""
+
+from __future__ import annotations
+
+import re
+
+from omegaconf import OmegaConf
+
+from dcomm.bench.__main__ import gat_defaults
+from dcomm.bench.__main__ import main as bench_main
+from dcomm.bench.rl import main as bench_rl_main
+from dcomm.cli import CONF_DIR
+
+
+def test_gat_bench_uses_the_yaml_defaults():
+    yaml = OmegaConf.load(CONF_DIR / "model" / "gat.yaml")
+    cfg = gat_defaults()
+    for key, value in yaml.items():
+        if key != "defaults":
+            assert getattr(cfg, key) == value, key
+
+
+def _ratios(text: str) -> dict[str, float]:
+    return {m[1].strip(): float(m[2]) for m in re.finditer(r"^  (\S.*?)\s+[\d.]+ ms\s+([\d.]+)x$", text, re.M)}
+
+
+def test_gat_and_channel_bench_print_ratios_to_their_baselines(tmp_path, seed_dir, capsys):
+    bench_main(["--rounds", "1", "--elements", "20000", "--data-root", str(tmp_path / "data")])
+    ratios = _ratios(capsys.readouterr().out)
+    assert set(ratios) == {"GATConv (baseline)", "ChannelGAT real", "ChannelGAT discrete M=16",
+                           "sigmoid (baseline)", "real", "discrete M=16", "gumbel M=16"}
+    assert ratios["GATConv (baseline)"] == ratios["sigmoid (baseline)"] == 1.0
+    assert all(v > 0 for v in ratios.values())
+
+
+def test_env_bench_prints_both_rates_and_their_ratio(capsys):
+    bench_rl_main(["--envs", "32", "--steps", "5", "--rounds", "1"])
+    out = capsys.readouterr().out
+    rates = {m[1]: float(m[2].replace(",", "")) for m in re.finditer(r"^  (torchrl|plain)\s+([\d,]+) env steps/s", out, re.M)}
+    ratio = float(re.search(r"ratio torchrl/plain = ([\d.]+)", out)[1])
+    assert set(rates) == {"torchrl", "plain"} and abs(ratio - rates["torchrl"] / rates["plain"]) < 2e-3
