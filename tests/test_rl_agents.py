@@ -62,11 +62,13 @@ def test_gradient_crosses_the_channel_only_when_differentiable(name):
     assert comm.encoder[0][0].weight.grad.abs().sum() > 0
 
 
-def test_goal_sender_ignores_the_senders_own_cell():
-    """message_from=goal: moving a robot leaves its message unchanged (it still changes its own
-    action logits), a different goal changes it, and the receiver's loss trains the goal encoder."""
+@pytest.mark.parametrize("name", ["real", "discrete", "bernoulli", "gumbel"])
+def test_goal_sender_ignores_the_senders_own_cell(name):
+    """message_from=goal: moving a robot leaves its sender output unchanged (it still changes its
+    own action logits), a different goal changes it, and the receiver's loss trains the goal
+    encoder (through the channel, or through the message log-probability for RCL)."""
     torch.manual_seed(0)
-    _, comm, _ = make_agents(SIZE, RealChannel(), model_cfg(message_from="goal"))
+    _, comm, _ = make_agents(SIZE, CHANNELS[name](), model_cfg(message_from="goal"))
     env = GridNavEnv(env_cfg(num_envs=3), seed=0)
     goal = torch.tensor([[4, 4], [1, 3]])
     tds, u = [], []
@@ -78,7 +80,10 @@ def test_goal_sender_ignores_the_senders_own_cell():
     other = comm(env.set_state(torch.tensor([[0, 0], [2, 2]]), torch.tensor([[4, 4], [3, 1]])))
     assert not torch.equal(comm.last_sender_input[:, 0].detach(), u[0][:, 0])  # robot 0 sees goal 1
     comm.zero_grad()
-    other[LOGITS][:, 0].pow(2).sum().backward()  # robot 0's action depends on robot 1's message
+    if name == "bernoulli":  # no gradient crosses the channel: the sender learns from its log-probability
+        other[MSG_LOG_PROB].sum().backward()
+    else:  # robot 0's action depends on robot 1's message
+        other[LOGITS][:, 0].pow(2).sum().backward()
     assert comm.goal_encoder[0][0].weight.grad.abs().sum() > 0
     with pytest.raises(ValueError, match="model.message_from must be one of observation, goal"):
         model_cfg(message_from="cell")
