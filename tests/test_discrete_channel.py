@@ -97,7 +97,9 @@ def test_error_bound_and_symbol_formula_any_point(M: int, z: float, eps: float) 
     k = int(t.symbols)
     assert 0 <= k <= M - 1
     y = float(zt.double()) * (M - 1) + float(et.double())
-    assert abs(k - y) <= 0.5
+    # the channel rounds in float32: within one float32 ulp of a cell edge either neighbour is
+    # right (hypothesis found z = 0.5, eps = -2**-24, M = 4: y = 1.5 - 6e-8 is a float32 tie)
+    assert abs(k - y) <= 0.5 + 2.0**-23 * max(1.0, abs(y))
     assert abs(float(t.value.double()) - float(zt.double())) <= 0.5 / (M - 1) + 1e-6
 
 

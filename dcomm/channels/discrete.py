@@ -36,6 +36,18 @@ class DiscreteChannelConfig:
             raise ValueError(f"channel.out_of_range must be one of error, clamp; got {self.out_of_range!r}")
 
 
+class _StraightThrough(torch.autograd.Function):
+    """``value`` forward, ``d value / d u = 1`` backward (no kernel in either direction)."""
+
+    @staticmethod
+    def forward(ctx, u: Tensor, value: Tensor) -> Tensor:  # type: ignore[override]
+        return value.view_as(value)
+
+    @staticmethod
+    def backward(ctx, grad: Tensor) -> tuple[Tensor, None]:  # type: ignore[override]
+        return grad, None
+
+
 class DiscreteChannel(Channel):
     r"""Subtractively dithered uniform quantizer with ``M`` levels on ``[0, 1]``.
 
@@ -98,7 +110,7 @@ class DiscreteChannel(Channel):
             return torch.zeros(shape, device=device)
         if self.noise is not None:
             return self.noise.next(shape, device)
-        return torch.rand(shape, device=device) - 0.5
+        return torch.rand(shape, device=device).sub_(0.5)
 
     def _check(self, z: Tensor) -> Tensor:
         if self.out_of_range == "clamp":
@@ -131,10 +143,8 @@ class DiscreteChannel(Channel):
         k = self._round(z, eps)
         # Straight-through: the value is bit for bit the receiver's decode(k, eps), and
         # d value / d u = 1, also where "clamp" moved u (an infinite u stays finite).
-        ste = u - u.detach()
-        if self.out_of_range == "clamp":
-            ste = ste.nan_to_num(0.0)
-        return Transmission(value=self._reconstruct(k, eps) + ste, symbols=k.long(), eps=eps)
+        value = _StraightThrough.apply(u, self._reconstruct(k, eps))
+        return Transmission(value=value, symbols=k.long(), eps=eps)
 
     # -- accounting -----------------------------------------------------------------------
     def payload_bits(self, t: Transmission) -> Tensor:

@@ -161,7 +161,9 @@ class ChannelGATConv(GATConv):
         """Receiver's decoder: unit-interval values back to features, ``gain * (zhat - offset)``."""
         if self.channel.input_kind == "real":
             return zhat
-        return self.receiver_gain * (zhat - self.receiver_offset)
+        if self.receiver_offset:
+            zhat = zhat - self.receiver_offset
+        return zhat if self.receiver_gain == 1.0 else self.receiver_gain * zhat
 
     def _eps(self, shape: torch.Size, src: Tensor, device: torch.device) -> Optional[Tensor]:
         if self.dither == "edge" or not isinstance(self.channel, DiscreteChannel):
