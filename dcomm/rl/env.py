@@ -313,9 +313,12 @@ class GridNavEnv(EnvBase):
                   "truncated": per_agent(truncated)}
         if team_reward is not None:
             agents["reward"] = per_agent(team_reward)
-        return TensorDict(
+        # Every leaf is built here with its batch dims and on the env's device, so skip the
+        # constructor's checks, as TorchRL's own GymLikeEnv does (measured: 112 -> 55 us a step
+        # at N=1024); check_env_specs in the tests guards the shapes.
+        return TensorDict._new_unsafe(
             {
-                GROUP: TensorDict(agents, batch_size=(n, NUM_AGENTS), device=self.device),
+                GROUP: TensorDict._new_unsafe(agents, batch_size=torch.Size((n, NUM_AGENTS)), device=self.device),
                 "state": state,
                 "oracle_steps": self.oracle_steps.clone(),
                 "step_count": self.step_count.clone(),
@@ -323,7 +326,7 @@ class GridNavEnv(EnvBase):
                 "terminated": terminated,
                 "truncated": truncated,
             },
-            batch_size=(n,),
+            batch_size=torch.Size((n,)),
             device=self.device,
         )
 
