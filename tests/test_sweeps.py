@@ -6,7 +6,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from dcomm.cli import CONF_DIR, UserError, preflight
-from dcomm.config import register_schemas
+from dcomm.config import register_schemas, to_objects
 from dcomm.sweeps import SweepError, dimensions, job_values, one_at_a_time, parse, sweep_configs
 
 
@@ -84,6 +84,19 @@ def test_preset_params_are_expanded():
     got = [(c.hydra.runtime.choices.arm, c.seed) for c in configs]
     assert got == [("real8", 0), ("m16", 0), ("m8", 0), ("m4", 0), ("m2", 0),
                    ("real8", 1), ("real8", 2), ("real8", 3), ("real8", 4)]
+
+
+@pytest.mark.parametrize("group", ["arm", "grid_arm"])
+def test_every_named_arm_composes_and_validates(group):
+    task = ["task=gridnav"] if group == "grid_arm" else []
+    names = sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml"))
+    assert len(names) >= 10
+    for name in names:
+        (cfg,) = _configs(*task, f"{group}={name}")
+        objs = to_objects(cfg)
+        assert objs["task"].name == ("gridnav" if task else "cora"), name
+    wide = to_objects(_configs("arm=m2_wide")[0])["model"]
+    assert (wide.heads, wide.hidden, wide.out_heads) == (16, 8, 8)
 
 
 def test_command_line_fixes_a_preset_dimension():
