@@ -82,7 +82,7 @@ def _configs(*overrides: str, multirun: bool = False):
 def test_preset_params_are_expanded():
     configs = _configs("experiment=cora_levels")
     got = [(c.hydra.runtime.choices.arm, c.seed) for c in configs]
-    assert got == [("real8", 0), ("m16", 0), ("m8", 0), ("m4", 0), ("m2", 0),
+    assert got == [("real8", 0), ("m16", 0), ("m8", 0), ("m4", 0), ("m2", 0), ("m2_wide", 0),
                    ("real8", 1), ("real8", 2), ("real8", 3), ("real8", 4)]
 
 
