@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Final, Literal
+from typing import Final
 
 import torch
 from tensordict import TensorDictBase
@@ -50,8 +50,7 @@ MSG_BITS: Final = (GROUP, "msg_bits")
 ACTION: Final = (GROUP, "action")
 VALUE: Final = (GROUP, "state_value")
 
-MessageFrom = Literal["observation", "goal"]
-MESSAGE_FROM: Final[tuple[str, ...]] = ("observation", "goal")
+MESSAGE_FROM: Final[tuple[str, ...]] = ("observation", "goal")  # the values of model.message_from
 
 
 @dataclass
@@ -66,7 +65,7 @@ class CommModelConfig:
     critic_hidden: int
     sender_gain: float
     receiver_gain: float
-    message_from: str = "observation"  # MessageFrom; a str for OmegaConf
+    message_from: str = "observation"  # one of MESSAGE_FROM (a str for OmegaConf)
 
     def __post_init__(self) -> None:
         if self.message_from not in MESSAGE_FROM:
@@ -94,6 +93,12 @@ def _conv_stack(c_in: int, c1: int, c2: int) -> nn.Sequential:
         nn.Conv2d(c1, c2, 3, padding=1), nn.ReLU(),
         nn.Flatten(),
     )
+
+
+def _encoder(c_in: int, size: int, cfg: CommModelConfig) -> nn.Sequential:
+    """``(B, c_in, G, G)`` planes -> ``(B, cfg.hidden)`` features: conv stack + fully connected."""
+    return nn.Sequential(_conv_stack(c_in, cfg.conv1, cfg.conv2), nn.Linear(cfg.conv2 * size * size, cfg.hidden),
+                         nn.ReLU())
 
 
 class MessageCategorical(Categorical):
@@ -136,16 +141,10 @@ class CommPolicy(TensorDictModuleBase):
         self.n = message_length(channel, cfg)
         self.replays_noise = channel.input_kind != "real"  # discrete, gumbel, bernoulli draw noise
         feat = cfg.hidden
-        self.encoder = nn.Sequential(
-            _conv_stack(2, cfg.conv1, cfg.conv2), nn.Linear(cfg.conv2 * size * size, feat), nn.ReLU()
-        )
-        self.message_from: MessageFrom = cfg.message_from  # type: ignore[assignment]
+        self.encoder = _encoder(2, size, cfg)
         # "goal": the sender reads only the other robot's goal plane through its own encoder, so a
         # message is a function of that goal (and the channel's noise), never of the sender's cell.
-        self.goal_encoder = (
-            nn.Sequential(_conv_stack(1, cfg.conv1, cfg.conv2), nn.Linear(cfg.conv2 * size * size, feat), nn.ReLU())
-            if self.message_from == "goal" else None
-        )
+        self.goal_encoder = _encoder(1, size, cfg) if cfg.message_from == "goal" else None
         self.sender = nn.Linear(feat, channel.input_size(self.n))
         self.action_head = nn.Sequential(nn.Linear(feat + self.n, feat), nn.ReLU(), nn.Linear(feat, NUM_ACTIONS))
         self.in_keys = [OBS, MSG_NOISE] if self.replays_noise else [OBS]
