@@ -9,6 +9,7 @@ from omegaconf import OmegaConf
 
 from dcomm.bench.__main__ import gat_defaults
 from dcomm.bench.__main__ import main as bench_main
+from dcomm.bench.rl import gridnav_objects, training_seconds
 from dcomm.bench.rl import main as bench_rl_main
 from dcomm.cli import CONF_DIR
 
@@ -35,8 +36,22 @@ def test_gat_and_channel_bench_print_ratios_to_their_baselines(tmp_path, seed_di
 
 
 def test_env_bench_prints_both_rates_and_their_ratio(capsys):
-    bench_rl_main(["--envs", "32", "--steps", "5", "--rounds", "1"])
+    bench_rl_main(["--envs", "32", "--steps", "5", "--rounds", "1", "--batches", "0"])
     out = capsys.readouterr().out
     rates = {m[1]: float(m[2].replace(",", "")) for m in re.finditer(r"^  (torchrl|plain)\s+([\d,]+) env steps/s", out, re.M)}
     ratio = float(re.search(r"ratio torchrl/plain = ([\d.]+)", out)[1])
     assert set(rates) == {"torchrl", "plain"} and abs(ratio - rates["torchrl"] / rates["plain"]) < 2e-3
+    assert "gridnav training" not in out
+
+
+def test_training_bench_times_the_task_defaults_with_overrides(capsys):
+    objs = gridnav_objects(["env.num_envs=4", "train.steps_per_update=2"])
+    sec = training_seconds(objs, batches=2)
+    assert sec["frames"] == 4 * 2 * 2 and sec["collect"] > 0 and sec["update"] > 0
+    bench_rl_main(["--envs", "8", "--steps", "2", "--rounds", "1", "--batches", "1",
+                   "--train-override", "env.num_envs=4", "--train-override", "train.steps_per_update=2"])
+    out = capsys.readouterr().out
+    assert "N=4 envs x 2 steps per update, channel discrete 16, a2c" in out
+    rows = dict(re.findall(r"^  (env alone|collection|training) .*?([\d.]+)x$", out, re.M))
+    assert set(rows) == {"env alone", "collection", "training"} and float(rows["env alone"]) == 1.0
+    assert float(rows["training"]) < float(rows["collection"])

@@ -216,6 +216,12 @@ def test_auto_reset_rollout_on_small_grid():
     loc, goal = cells(obs[..., 0, :, :]), cells(obs[..., 1, :, :]).flip(-2)  # robot i sees goal of 1 - i
     expect, reward, _ = step_plain(loc, goal, r["agents", "action"], env.weights, size=g)
     assert torch.equal(cells(nxt[..., 0, :, :]), expect)
+    # the critic's state and the next planes agree with those cells in every stored step (no
+    # buffer the env reuses for partial resets leaks into the rollout)
+    assert torch.equal(r["state"], observe_plain(loc, goal, size=g)[1])
+    nloc, ngoal = cells(nxt[..., 0, :, :]), cells(nxt[..., 1, :, :]).flip(-2)
+    assert torch.equal(r["next", "state"], observe_plain(nloc, ngoal, size=g)[1])
+    assert torch.equal(ngoal, goal)
     assert torch.allclose(r["next", "agents", "reward"][..., 0, 0], reward.sum(-1))
 
 
@@ -236,16 +242,25 @@ def test_partial_reset_only_changes_masked_envs():
     assert out["step_count"][:, 0].tolist() == [0, 2, 0, 2]
     changed = (env.loc[mask] != loc[mask]).flatten(1).any(-1) | (env.goal[mask] != goal[mask]).flatten(1).any(-1)
     assert changed.all()
-    fresh_obs, _ = observe_plain(env.loc, env.goal, size=env.size)
-    assert torch.equal(out["agents", "observation"], fresh_obs)
-    # a per-agent reset flag resets its whole env
-    td = out.exclude("_reset")
+    fresh_obs, fresh_state = observe_plain(env.loc, env.goal, size=env.size)
+    assert torch.equal(out["agents", "observation"], fresh_obs) and torch.equal(out["state"], fresh_state)
+    # a second partial reset (the env reuses its reset buffers) leaves the first result intact
+    first = out.select(("agents", "observation"), "state").clone()
+    again = step_mdp(env.step(SeededPolicy(2)(out.exclude("_reset"))))
+    again.set("_reset", torch.tensor([[False], [True], [False], [False]]))
+    again = env.reset(again)
+    assert (out.select(*first.keys(True, True)) == first).all()
+    assert torch.equal(again["state"], observe_plain(env.loc, env.goal, size=env.size)[1])
+    # a per-agent reset flag resets its whole env, and every env's planes stay exact
+    td = again.exclude("_reset")
     agent_reset = torch.zeros(4, 2, 1, dtype=torch.bool)
     agent_reset[0, 1] = True
     td.set(("agents", "_reset"), agent_reset)
     loc = env.loc.clone()
-    env.reset(td)
+    out = env.reset(td)
     assert torch.equal(env.loc[1:], loc[1:]) and not torch.equal(env.loc[0], loc[0])
+    fresh_obs, fresh_state = observe_plain(env.loc, env.goal, size=env.size)
+    assert torch.equal(out["agents", "observation"], fresh_obs) and torch.equal(out["state"], fresh_state)
 
 
 def test_seeding_reproducible():

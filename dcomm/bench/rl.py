@@ -5,6 +5,10 @@ Both sides take the same random actions (pre-drawn) on ``N`` envs. ``plain`` cal
 i.e. the work any batched implementation must do; ``torchrl`` calls
 :meth:`GridNavEnv.step_and_maybe_reset` (specs, TensorDicts, ``step_mdp``, partial resets), as
 the collector does. The ratio is the TorchRL wrapper's overhead. No policy is run.
+
+Then training env steps/s of ``dcomm task=gridnav`` (the YAML defaults, plus any Hydra overrides
+given with ``--train-override``): collection (Collector: env + actor + channel) and the A2C
+update timed apart, against the env alone at the same ``N`` with random actions.
 """
 
 from __future__ import annotations
@@ -16,6 +20,8 @@ import time
 import torch
 
 from dcomm.rl import GROUP, GridNavConfig, GridNavEnv, manhattan, observe_plain, step_plain
+
+FIRST_BATCHES = 3  # training batches run before timing (warm-up)
 
 
 def _cfg(n: int, size: int) -> GridNavConfig:
@@ -56,6 +62,66 @@ def plain_steps(n: int, size: int, steps: int, actions: torch.Tensor) -> float:
     return time.perf_counter() - t0
 
 
+def gridnav_objects(overrides: list[str]) -> dict:
+    """The objects of ``dcomm task=gridnav <overrides>`` (defaults live once, in the YAML)."""
+    from hydra import compose, initialize_config_dir
+
+    from dcomm.cli import CONF_DIR
+    from dcomm.config import register_schemas, to_objects
+
+    register_schemas()
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        return to_objects(compose("config", overrides=["task=gridnav", *overrides]))
+
+
+def training_seconds(objs: dict, batches: int, seed: int = 0) -> dict[str, float]:
+    """Seconds spent collecting and updating over ``batches`` batches, after a warm-up."""
+    from torchrl.collectors import Collector
+
+    from dcomm.rl.agents import FreshNoise
+    from dcomm.tasks.gridnav import build, update
+
+    torch.manual_seed(seed)
+    env, _, actor, comm, _, loss_module, gae, opt = build(objs, seed)
+    train, lam = objs["train"], objs["loss"].lam
+    frames = objs["env"].num_envs * train.steps_per_update
+    collector = Collector(env, FreshNoise(actor), frames_per_batch=frames, total_frames=-1,
+                          auto_register_policy_transforms=False)
+    seconds = {"collect": 0.0, "update": 0.0, "frames": float(frames * batches)}
+    it = iter(collector)
+    try:
+        for i in range(FIRST_BATCHES + batches):
+            t0 = time.perf_counter()
+            batch = next(it)
+            t1 = time.perf_counter()
+            update(batch, comm, loss_module, gae, opt, train, lam)
+            if i >= FIRST_BATCHES:
+                seconds["collect"] += t1 - t0
+                seconds["update"] += time.perf_counter() - t1
+    finally:
+        collector.shutdown()
+    return seconds
+
+
+def bench_training(objs: dict, batches: int) -> None:
+    n, train = objs["env"].num_envs, objs["train"]
+    sec = training_seconds(objs, batches)
+    steps = max(train.steps_per_update * batches, 20)
+    actions = torch.randint(0, 5, (steps, n, 2), generator=torch.Generator().manual_seed(1))
+    env_rate = n * steps / torchrl_steps(n, objs["env"].size, steps, actions)
+    rate = {"env alone (random actions)": env_rate,
+            "collection (env + actor)": sec["frames"] / sec["collect"],
+            "training (collection + update)": sec["frames"] / (sec["collect"] + sec["update"])}
+    chan = objs["channel"]
+    print(f"gridnav training, task defaults: N={n} envs x {train.steps_per_update} steps per update, "
+          f"channel {chan.name} {getattr(chan, 'levels', '')}, {train.algo}, {batches} batches, "
+          f"{torch.get_num_threads()} thread(s):")
+    for k, v in rate.items():
+        print(f"  {k:32s} {v:10,.0f} env steps/s  {v / env_rate:.3f}x")
+    print(f"  time share: collection {sec['collect'] / (sec['collect'] + sec['update']):.0%}, "
+          f"update {sec['update'] / (sec['collect'] + sec['update']):.0%}")
+
+
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="python -m dcomm.bench.rl", description=__doc__.splitlines()[0])
     p.add_argument("--envs", type=int, default=1024, help="parallel envs N (default 1024)")
@@ -63,6 +129,9 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--steps", type=int, default=200, help="steps per timing round (default 200)")
     p.add_argument("--rounds", type=int, default=5, help="interleaved rounds; the median is reported")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    p.add_argument("--batches", type=int, default=30, help="timed training batches (0: skip training)")
+    p.add_argument("--train-override", action="append", default=[], metavar="KEY=VALUE",
+                   help="Hydra override for the training part (repeatable), e.g. env.num_envs=256")
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
     actions = torch.randint(0, 5, (args.steps, args.envs, 2), generator=torch.Generator().manual_seed(1))
@@ -79,7 +148,10 @@ def main(argv: list[str] | None = None) -> None:
     for k in fns:
         print(f"  {k:8s} {rate[k]:12,.0f} env steps/s")
     print(f"  ratio torchrl/plain = {rate['torchrl'] / rate['plain']:.3f} "
-          f"(TorchRL env overhead x{rate['plain'] / rate['torchrl']:.2f})")
+          f"(TorchRL env overhead x{rate['plain'] / rate['torchrl']:.2f}, "
+          f"{1e6 * args.envs * (1 / rate['torchrl'] - 1 / rate['plain']):.0f} us a step)")
+    if args.batches:
+        bench_training(gridnav_objects(args.train_override), args.batches)
 
 
 if __name__ == "__main__":

@@ -29,7 +29,6 @@ from dataclasses import dataclass
 from typing import Final, Literal, NamedTuple
 
 import torch
-import torch.nn.functional as F
 from tensordict import TensorDict, TensorDictBase
 from torch import Tensor
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
@@ -142,13 +141,15 @@ def observe_plain(loc: Tensor, goal: Tensor, *, size: int) -> tuple[Tensor, Tens
         ``state`` ``(..., 4, G, G)`` float32: planes ``loc_0, loc_1, goal_0, goal_1`` (the critic's
         full state).
     """
-    lead = loc.shape[:-2]
-    cells = torch.stack((loc, goal), dim=-3)  # (..., 2 [loc|goal], 2 robots, 2)
-    planes = F.one_hot(cells[..., 0] * size + cells[..., 1], size * size).to(torch.float32)
-    planes = planes.view(*lead, 2, 2, size, size)  # (..., loc|goal, robot, G, G)
-    state = planes.reshape(*lead, 4, size, size)
-    obs = torch.stack((planes[..., 0, :, :, :], planes[..., 1, :, :, :].flip(-3)), dim=-3)
-    return obs, state
+    lead, g2 = loc.shape[:-2], size * size
+    cell_loc = loc[..., 0] * size + loc[..., 1]  # (..., 2) flat cell index of each robot
+    cell_goal = goal[..., 0] * size + goal[..., 1]
+    # One scatter into zeros per output (3x faster than one_hot + float + stack + flip at N=1024).
+    obs_idx = torch.stack((cell_loc, cell_goal.flip(-1)), dim=-1)  # (..., robot, [own loc|other goal])
+    obs = loc.new_zeros(*lead, 2, 2, g2, dtype=torch.float32).scatter_(-1, obs_idx.unsqueeze(-1), 1.0)
+    state_idx = torch.cat((cell_loc, cell_goal), dim=-1)  # (..., 4): loc_0, loc_1, goal_0, goal_1
+    state = loc.new_zeros(*lead, 4, g2, dtype=torch.float32).scatter_(-1, state_idx.unsqueeze(-1), 1.0)
+    return obs.view(*lead, 2, 2, size, size), state.view(*lead, 4, size, size)
 
 
 def manhattan(a: Tensor, b: Tensor) -> Tensor:
@@ -195,8 +196,9 @@ class GridNavEnv(EnvBase):
         self.register_buffer("goal", torch.zeros(n, NUM_AGENTS, 2, dtype=torch.int64, device=dev))
         self.register_buffer("step_count", torch.zeros(n, 1, dtype=torch.int64, device=dev))
         self.register_buffer("oracle_steps", torch.zeros(n, 1, dtype=torch.int64, device=dev))
-        self._last_obs: Tensor | None = None  # planes of the last output, for partial resets
-        self._last_state: Tensor | None = None
+        # Output planes of partial resets (see _reset): rows outside the reset mask are stale.
+        self._reset_obs = torch.zeros(n, NUM_AGENTS, 2, g, g, device=dev)
+        self._reset_state = torch.zeros(n, 4, g, g, device=dev)
         self._make_specs(n, g)
         self.set_seed(seed)
 
@@ -248,26 +250,34 @@ class GridNavEnv(EnvBase):
         Reads ``"_reset"`` ``(N, 1)`` and/or ``("agents", "_reset")`` ``(N, 2, 1)`` (any agent
         flag resets its whole env). Fresh cells are drawn for all ``N`` envs and kept only where
         masked, so the generator advances by the same amount whatever the mask.
+
+        A partial reset flagged by the root ``"_reset"`` (as ``step_and_maybe_reset`` and the
+        collectors flag it) only computes the planes of the masked envs and writes them into
+        reused buffers: outside the mask its output holds stale planes, as TorchRL's stateless
+        envs hold fresh random states there, because :meth:`reset` keeps the input's values
+        outside that mask (``_update_during_reset`` copies out of the buffers). This skips a
+        full-size clone per reset: 1.3x more steps/s at N=1024. Flagged by the agents' flags
+        alone, TorchRL takes the whole output, so the planes of every env are recomputed.
         """
         mask = self._reset_mask(tensordict)
         n, g = self.batch_size[0], self.size
         cells = torch.randint(0, g, (2, n, NUM_AGENTS, 2), generator=self._rng).to(self.device)
         oracle = manhattan(cells[0], cells[1]).amax(-1, keepdim=True)  # (N, 1)
         false = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
-        if mask is None or self._last_obs is None:
-            mask = torch.ones(n, dtype=torch.bool, device=self.device) if mask is None else mask
-            self.loc.copy_(torch.where(mask.view(n, 1, 1), cells[0], self.loc))
-            self.goal.copy_(torch.where(mask.view(n, 1, 1), cells[1], self.goal))
-            self.oracle_steps.copy_(torch.where(mask.view(n, 1), oracle, self.oracle_steps))
-            self.step_count.masked_fill_(mask.view(n, 1), 0)
+        if mask is None or bool(mask.all()):
+            self.loc.copy_(cells[0])
+            self.goal.copy_(cells[1])
+            self.oracle_steps.copy_(oracle)
+            self.step_count.zero_()
             return self._output(false, false)
-        # Partial reset: only the masked envs' cells change, so only their planes are recomputed.
         idx = mask.nonzero().squeeze(-1)
         self.loc[idx] = cells[0][idx]
         self.goal[idx] = cells[1][idx]
         self.oracle_steps[idx] = oracle[idx]
         self.step_count[idx] = 0
-        obs, state = self._last_obs.clone(), self._last_state.clone()
+        if tensordict.get("_reset", None) is None:
+            return self._output(false, false)
+        obs, state = self._reset_obs, self._reset_state
         obs[idx], state[idx] = observe_plain(self.loc[idx], self.goal[idx], size=self.size)
         return self._output(false, false, obs=obs, state=state)
 
@@ -303,7 +313,6 @@ class GridNavEnv(EnvBase):
         n = self.batch_size[0]
         if obs is None or state is None:
             obs, state = observe_plain(self.loc, self.goal, size=self.size)
-        self._last_obs, self._last_state = obs, state  # never modified in place, only replaced
         done = terminated | truncated
 
         def per_agent(x: Tensor) -> Tensor:
