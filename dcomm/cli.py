@@ -42,7 +42,7 @@ def _overrides(argv: list[str]) -> list[str]:
     return out
 
 
-def _explain(exc: BaseException) -> str:
+def explain_config_error(exc: BaseException) -> str:
     """One line from a Hydra/OmegaConf composition error."""
     cause = exc.__cause__ or exc
     key = getattr(cause, "full_key", None)
@@ -67,7 +67,7 @@ def preflight(argv: list[str]) -> None:
         try:
             return compose("config", overrides=overrides, return_hydra_config=True)
         except Exception as exc:
-            raise UserError(_explain(exc)) from exc
+            raise UserError(explain_config_error(exc)) from exc
 
     register_schemas()
     datasets: dict[tuple, None] = {}  # ordered set of (dataset, root, seed_dir, verify)

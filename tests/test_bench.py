@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import re
 
+import pytest
+
 from omegaconf import OmegaConf
 
 from dcomm.bench.__main__ import gat_defaults
@@ -55,3 +57,12 @@ def test_training_bench_times_the_task_defaults_with_overrides(capsys):
     rows = dict(re.findall(r"^  (env alone|collection|training) .*?([\d.]+)x$", out, re.M))
     assert set(rows) == {"env alone", "collection", "training"} and float(rows["env alone"]) == 1.0
     assert float(rows["training"]) < float(rows["collection"])
+
+
+def test_training_bench_explains_a_bad_override_in_one_line(capsys):
+    with pytest.raises(SystemExit) as exc:
+        bench_rl_main(["--envs", "8", "--steps", "2", "--rounds", "1", "--train-override", "env.num_env=3"])
+    assert exc.value.code == 2
+    out, err = capsys.readouterr()
+    assert "grid env" not in out  # checked before any timing
+    assert "--train-override: env.num_env: Key 'num_env' not in 'GridNavConfig'" in err and "Traceback" not in err

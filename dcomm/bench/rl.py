@@ -122,6 +122,19 @@ def bench_training(objs: dict, batches: int) -> None:
           f"update {sec['update'] / (sec['collect'] + sec['update']):.0%}")
 
 
+def _objects_or_exit(parser: argparse.ArgumentParser, overrides: list[str]) -> dict:
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from dcomm.cli import explain_config_error
+    from dcomm.config import ConfigError
+
+    try:
+        return gridnav_objects(overrides)
+    except (HydraException, OmegaConfBaseException, ConfigError, ValueError) as exc:
+        parser.error(f"--train-override: {explain_config_error(exc)}")
+
+
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="python -m dcomm.bench.rl", description=__doc__.splitlines()[0])
     p.add_argument("--envs", type=int, default=1024, help="parallel envs N (default 1024)")
@@ -133,6 +146,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--train-override", action="append", default=[], metavar="KEY=VALUE",
                    help="Hydra override for the training part (repeatable), e.g. env.num_envs=256")
     args = p.parse_args(argv)
+    objs = _objects_or_exit(p, args.train_override) if args.batches else None  # fail before timing
     torch.set_num_threads(args.threads)
     actions = torch.randint(0, 5, (args.steps, args.envs, 2), generator=torch.Generator().manual_seed(1))
     fns = {"torchrl": torchrl_steps, "plain": plain_steps}
@@ -150,8 +164,8 @@ def main(argv: list[str] | None = None) -> None:
     print(f"  ratio torchrl/plain = {rate['torchrl'] / rate['plain']:.3f} "
           f"(TorchRL env overhead x{rate['plain'] / rate['torchrl']:.2f}, "
           f"{1e6 * args.envs * (1 / rate['torchrl'] - 1 / rate['plain']):.0f} us a step)")
-    if args.batches:
-        bench_training(gridnav_objects(args.train_override), args.batches)
+    if objs is not None:
+        bench_training(objs, args.batches)
 
 
 if __name__ == "__main__":
