@@ -31,7 +31,7 @@ test: $(STAMP) ## run the default test suite (excludes slow tests)
 test-slow: $(STAMP) ## run the slow end-to-end tests only
 	$(PY) -m pytest -q -m slow
 
-bench: $(STAMP) ## benchmarks: channel GAT vs GATConv, channel cost, grid env vs plain torch, joblib vs local sweep
+bench: $(STAMP) ## benchmarks: channel GAT vs GATConv, channel cost, grid env vs plain torch, gridnav training, joblib vs local sweep
 	$(PY) -m dcomm.bench
 	$(PY) -m dcomm.bench.rl
 	$(PY) -m dcomm.bench.sweep
