@@ -12,8 +12,8 @@ import torch.nn.functional as F
 from torch import nn
 from torch_geometric.nn import GATConv
 
+from dcomm.bench import compose_objects
 from dcomm.channels import DiscreteChannel, GumbelChannel, RealChannel
-from dcomm.config import register_schemas
 from dcomm.data import load_planetoid
 from dcomm.gnn.model import ChannelGAT, GATConfig
 
@@ -63,15 +63,7 @@ def _median_interleaved(fns: dict[str, Callable[[], float]], rounds: int) -> dic
 
 def gat_defaults() -> GATConfig:
     """The model of ``dcomm`` with no overrides (``conf/model/gat.yaml``: defaults live once, in YAML)."""
-    from hydra import compose, initialize_config_dir
-    from omegaconf import OmegaConf
-
-    from dcomm.cli import CONF_DIR
-
-    register_schemas()
-    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
-        cfg = compose("config", overrides=["task=cora"])
-    return OmegaConf.to_object(cfg.model)
+    return compose_objects(["task=cora"])["model"]
 
 
 def bench_gat(rounds: int, root: str = "outputs/data") -> None:

@@ -19,6 +19,7 @@ import time
 
 import torch
 
+from dcomm.bench import compose_objects
 from dcomm.rl import GROUP, GridNavConfig, GridNavEnv, manhattan, observe_plain, step_plain
 
 FIRST_BATCHES = 3  # training batches run before timing (warm-up)
@@ -63,15 +64,8 @@ def plain_steps(n: int, size: int, steps: int, actions: torch.Tensor) -> float:
 
 
 def gridnav_objects(overrides: list[str]) -> dict:
-    """The objects of ``dcomm task=gridnav <overrides>`` (defaults live once, in the YAML)."""
-    from hydra import compose, initialize_config_dir
-
-    from dcomm.cli import CONF_DIR
-    from dcomm.config import register_schemas, to_objects
-
-    register_schemas()
-    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
-        return to_objects(compose("config", overrides=["task=gridnav", *overrides]))
+    """The objects of ``dcomm task=gridnav <overrides>``."""
+    return compose_objects(["task=gridnav", *overrides])
 
 
 def training_seconds(objs: dict, batches: int, seed: int = 0) -> dict[str, float]:
