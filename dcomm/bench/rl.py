@@ -8,7 +8,7 @@ the collector does. The ratio is the TorchRL wrapper's overhead. No policy is ru
 
 Then training env steps/s of ``dcomm task=gridnav`` (the YAML defaults, plus any Hydra overrides
 given with ``--train-override``): collection (Collector: env + actor + channel) and the A2C
-update timed apart, against the env alone at the same ``N`` with random actions.
+update timed apart, against the env alone (the same env config) with random actions.
 """
 
 from __future__ import annotations
@@ -29,9 +29,9 @@ def _cfg(n: int, size: int) -> GridNavConfig:
     return GridNavConfig("gridnav", size, 2, 50, n, 1.0, 0.1, 0.1)
 
 
-def torchrl_steps(n: int, size: int, steps: int, actions: torch.Tensor) -> float:
-    """Seconds for ``steps`` calls of ``step_and_maybe_reset`` on ``n`` envs."""
-    env = GridNavEnv(_cfg(n, size), seed=0)
+def torchrl_steps(cfg: GridNavConfig, steps: int, actions: torch.Tensor) -> float:
+    """Seconds for ``steps`` calls of ``step_and_maybe_reset`` on ``cfg.num_envs`` envs."""
+    env = GridNavEnv(cfg, seed=0)
     td = env.reset()
     t0 = time.perf_counter()
     for t in range(steps):
@@ -40,9 +40,9 @@ def torchrl_steps(n: int, size: int, steps: int, actions: torch.Tensor) -> float
     return time.perf_counter() - t0
 
 
-def plain_steps(n: int, size: int, steps: int, actions: torch.Tensor) -> float:
+def plain_steps(cfg: GridNavConfig, steps: int, actions: torch.Tensor) -> float:
     """Seconds for the same dynamics on raw tensors (step, observe, partial reset)."""
-    cfg = _cfg(n, size)
+    n, size = cfg.num_envs, cfg.size
     g = torch.Generator().manual_seed(0)
     loc = torch.randint(0, size, (n, 2, 2), generator=g)
     goal = torch.randint(0, size, (n, 2, 2), generator=g)
@@ -102,12 +102,12 @@ def bench_training(objs: dict, batches: int) -> None:
     sec = training_seconds(objs, batches)
     steps = max(train.steps_per_update * batches, 20)
     actions = torch.randint(0, 5, (steps, n, 2), generator=torch.Generator().manual_seed(1))
-    env_rate = n * steps / torchrl_steps(n, objs["env"].size, steps, actions)
+    env_rate = n * steps / torchrl_steps(objs["env"], steps, actions)  # the same env config
     rate = {"env alone (random actions)": env_rate,
             "collection (env + actor)": sec["frames"] / sec["collect"],
             "training (collection + update)": sec["frames"] / (sec["collect"] + sec["update"])}
     chan = objs["channel"]
-    print(f"gridnav training, task defaults: N={n} envs x {train.steps_per_update} steps per update, "
+    print(f"gridnav training, task=gridnav + overrides: N={n} envs x {train.steps_per_update} steps per update, "
           f"channel {chan.name} {getattr(chan, 'levels', '')}, {train.algo}, {batches} batches, "
           f"{torch.get_num_threads()} thread(s):")
     for k, v in rate.items():
@@ -143,13 +143,14 @@ def main(argv: list[str] | None = None) -> None:
     objs = _objects_or_exit(p, args.train_override) if args.batches else None  # fail before timing
     torch.set_num_threads(args.threads)
     actions = torch.randint(0, 5, (args.steps, args.envs, 2), generator=torch.Generator().manual_seed(1))
+    cfg = _cfg(args.envs, args.size)
     fns = {"torchrl": torchrl_steps, "plain": plain_steps}
     for f in fns.values():  # warm-up
-        f(args.envs, args.size, min(20, args.steps), actions)
+        f(cfg, min(20, args.steps), actions)
     times: dict[str, list[float]] = {k: [] for k in fns}
     for _ in range(args.rounds):
         for k, f in fns.items():
-            times[k].append(f(args.envs, args.size, args.steps, actions))
+            times[k].append(f(cfg, args.steps, actions))
     rate = {k: args.envs * args.steps / statistics.median(v) for k, v in times.items()}
     print(f"grid env, N={args.envs}, G={args.size}, {args.steps} steps x {args.rounds} rounds, "
           f"{args.threads} thread(s), random actions, median:")
