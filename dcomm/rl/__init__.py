@@ -1,18 +1,16 @@
 """Reinforcement-learning experiment: the two-robot grid-navigation environment."""
 
-from dcomm.rl.env import (
+from dcomm.rl.dynamics import (
     ACTIONS,
-    GROUP,
     NUM_ACTIONS,
     NUM_AGENTS,
-    GridNavConfig,
-    GridNavEnv,
     RewardWeights,
     manhattan,
     observe_plain,
     oracle_return,
     step_plain,
 )
+from dcomm.rl.env import GROUP, GridNavConfig, GridNavEnv
 
 __all__ = [
     "ACTIONS",

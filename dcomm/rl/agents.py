@@ -40,7 +40,8 @@ from torch.distributions import Categorical
 from torchrl.modules import ProbabilisticActor
 
 from dcomm.channels import Channel
-from dcomm.rl.env import GROUP, NUM_ACTIONS
+from dcomm.rl.dynamics import NUM_ACTIONS
+from dcomm.rl.env import GROUP
 
 OBS: Final = (GROUP, "observation")
 LOGITS: Final = (GROUP, "logits")

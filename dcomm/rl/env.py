@@ -2,31 +2,17 @@
 
 Each of two robots must reach its own goal cell on a ``G x G`` grid, but a robot never sees its
 own goal: it sees its own location and the *other* robot's goal, so the team only does well if
-the robots tell each other where to go. The dynamics live in the plain-torch functions
-:func:`step_plain` and :func:`observe_plain`; :class:`GridNavEnv` wraps them in TorchRL's
-:class:`~torchrl.envs.EnvBase` (``batch_size [N]``, one group ``"agents"`` of 2 agents).
-
-Grid conventions: a cell is ``(row, col)``, both in ``[0, G)``; ``row`` grows downwards.
-Actions per robot: ``0`` stay, ``1`` up (row - 1), ``2`` down (row + 1), ``3`` left (col - 1),
-``4`` right (col + 1). A move off the grid leaves the robot where it is (walls block). Robots
-may share a cell (no collisions).
-
-Reward of robot ``i`` for one step (``d_i``: Manhattan distance to its goal)::
-
-    r_i = w_progress * (d_i(before) - d_i(after))
-          - w_step  * [robot i not at its goal after the move]
-          - w_stay  * [robot i chose stay while not at its goal before the move]
-
-The team reward ``r_0 + r_1`` is given to both agents. A robot at its goal may still move; if it
-leaves, it loses ``w_progress`` (and pays ``w_step``) like any step away from its goal, and the
-episode only terminates on a step after which *both* robots are at their goals.
+the robots tell each other where to go. The dynamics live in the plain-torch functions of
+:mod:`dcomm.rl.dynamics` (its docstring has the grid conventions and the reward);
+:class:`GridNavEnv` wraps them in TorchRL's :class:`~torchrl.envs.EnvBase` (``batch_size [N]``,
+one group ``"agents"`` of 2 agents).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Final, Literal, NamedTuple
+from typing import Final
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -34,14 +20,9 @@ from torch import Tensor
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-ActionName = Literal["stay", "up", "down", "left", "right"]
-ACTIONS: Final[dict[ActionName, int]] = {"stay": 0, "up": 1, "down": 2, "left": 3, "right": 4}
-NUM_ACTIONS: Final = 5
-NUM_AGENTS: Final = 2
-GROUP: Final = "agents"
+from dcomm.rl.dynamics import NUM_ACTIONS, NUM_AGENTS, RewardWeights, manhattan, observe_plain, step_plain
 
-# (row, col) displacement of each action, indexed by action id.
-_DELTAS: Final = ((0, 0), (-1, 0), (1, 0), (0, -1), (0, 1))
+GROUP: Final = "agents"
 
 
 @dataclass
@@ -74,87 +55,6 @@ class GridNavConfig:
     @property
     def weights(self) -> RewardWeights:
         return RewardWeights(float(self.w_progress), float(self.w_step), float(self.w_stay))
-
-
-class RewardWeights(NamedTuple):
-    """The three reward weights of :func:`step_plain` (see the module docstring)."""
-
-    progress: float
-    step: float
-    stay: float
-
-
-def step_plain(
-    loc: Tensor, goal: Tensor, action: Tensor, weights: RewardWeights | tuple[float, float, float], *, size: int
-) -> tuple[Tensor, Tensor, Tensor]:
-    """One step of the grid dynamics on raw tensors (no TorchRL); pure, inputs are not modified.
-
-    Args:
-        loc: ``(..., R, 2)`` int64 robot cells ``(row, col)`` before the move (``R`` robots).
-        goal: ``(..., R, 2)`` int64 goal cells.
-        action: ``(..., R)`` int64 action ids in ``[0, 5)``.
-        weights: ``(w_progress, w_step, w_stay)``.
-        size: grid side ``G``; moves are clamped to ``[0, G)`` (walls block).
-
-    Returns:
-        ``new_loc`` ``(..., R, 2)`` int64; ``reward`` ``(..., R)`` float32, each robot's own reward
-        (the environment gives the sum over robots to every agent); ``at_goal`` ``(..., R)`` bool,
-        whether each robot is at its goal after the move.
-    """
-    w_progress, w_step, w_stay = weights
-    deltas = torch.tensor(_DELTAS, dtype=loc.dtype, device=loc.device)
-    new_loc = (loc + deltas[action]).clamp_(0, size - 1)
-    dist_before = (loc - goal).abs().sum(-1)
-    dist_after = (new_loc - goal).abs().sum(-1)
-    at_goal = dist_after == 0
-    progress = (dist_before - dist_after).to(torch.float32)
-    reward = (
-        w_progress * progress
-        - w_step * (~at_goal).to(torch.float32)
-        - w_stay * ((action == ACTIONS["stay"]) & (dist_before > 0)).to(torch.float32)
-    )
-    return new_loc, reward, at_goal
-
-
-def oracle_return(loc: Tensor, goal: Tensor, weights: RewardWeights | tuple[float, float, float]) -> Tensor:
-    """Team return ``(...)`` of the shortest paths from ``loc`` to ``goal`` (both ``(..., R, 2)``).
-
-    A robot ``D`` steps away earns ``w_progress`` per step and pays ``w_step`` for the ``D - 1``
-    steps that end off its goal; then it stays (free at the goal). This is the most any policy
-    can earn, so ``return / oracle_return`` is the fraction of the best return achieved.
-    """
-    w_progress, w_step, _ = weights
-    dist = (loc - goal).abs().sum(-1).to(torch.float32)
-    return (w_progress * dist - w_step * (dist - 1).clamp_min(0)).sum(-1)
-
-
-def observe_plain(loc: Tensor, goal: Tensor, *, size: int) -> tuple[Tensor, Tensor]:
-    """One-hot observations of two robots on raw tensors.
-
-    Args:
-        loc, goal: ``(..., 2, 2)`` int64 cells ``(row, col)`` of robots 0 and 1 and of their goals.
-        size: grid side ``G``.
-
-    Returns:
-        ``obs`` ``(..., 2, 2, G, G)`` float32: for robot ``i``, plane 0 is its own location and
-        plane 1 the *other* robot's goal (a robot never sees its own goal);
-        ``state`` ``(..., 4, G, G)`` float32: planes ``loc_0, loc_1, goal_0, goal_1`` (the critic's
-        full state).
-    """
-    lead, g2 = loc.shape[:-2], size * size
-    cell_loc = loc[..., 0] * size + loc[..., 1]  # (..., 2) flat cell index of each robot
-    cell_goal = goal[..., 0] * size + goal[..., 1]
-    # One scatter into zeros per output (3x faster than one_hot + float + stack + flip at N=1024).
-    obs_idx = torch.stack((cell_loc, cell_goal.flip(-1)), dim=-1)  # (..., robot, [own loc|other goal])
-    obs = loc.new_zeros(*lead, 2, 2, g2, dtype=torch.float32).scatter_(-1, obs_idx.unsqueeze(-1), 1.0)
-    state_idx = torch.cat((cell_loc, cell_goal), dim=-1)  # (..., 4): loc_0, loc_1, goal_0, goal_1
-    state = loc.new_zeros(*lead, 4, g2, dtype=torch.float32).scatter_(-1, state_idx.unsqueeze(-1), 1.0)
-    return obs.view(*lead, 2, 2, size, size), state.view(*lead, 4, size, size)
-
-
-def manhattan(a: Tensor, b: Tensor) -> Tensor:
-    """``(..., 2)`` cells -> ``(...)`` int64 Manhattan distances."""
-    return (a - b).abs().sum(-1)
 
 
 class GridNavEnv(EnvBase):
@@ -200,6 +100,10 @@ class GridNavEnv(EnvBase):
         self._reset_obs = torch.zeros(n, NUM_AGENTS, 2, g, g, device=dev)
         self._reset_state = torch.zeros(n, 4, g, g, device=dev)
         self._make_specs(n, g)
+        # The planes the last step returned, or None after a reset (see maybe_reset). A list, so
+        # that updating it skips nn.Module.__setattr__ (12 us).
+        self._stepped: list[tuple[Tensor, Tensor] | None] = [None]
+        self._own_leaves = (*self.full_observation_spec.keys(True, True), *self.full_done_spec.keys(True, True))
         self.set_seed(seed)
 
     def _make_specs(self, n: int, g: int) -> None:
@@ -248,38 +152,72 @@ class GridNavEnv(EnvBase):
         """Redraw starts and goals of the envs in the ``"_reset"`` mask (all envs when absent).
 
         Reads ``"_reset"`` ``(N, 1)`` and/or ``("agents", "_reset")`` ``(N, 2, 1)`` (any agent
-        flag resets its whole env). Fresh cells are drawn for all ``N`` envs and kept only where
-        masked, so the generator advances by the same amount whatever the mask.
+        flag resets its whole env).
 
-        A partial reset flagged by the root ``"_reset"`` (as ``step_and_maybe_reset`` and the
-        collectors flag it) only computes the planes of the masked envs and writes them into
-        reused buffers: outside the mask its output holds stale planes, as TorchRL's stateless
-        envs hold fresh random states there, because :meth:`reset` keeps the input's values
-        outside that mask (``_update_during_reset`` copies out of the buffers). This skips a
-        full-size clone per reset: 1.3x more steps/s at N=1024. Flagged by the agents' flags
-        alone, TorchRL takes the whole output, so the planes of every env are recomputed.
+        A partial reset flagged by the root ``"_reset"`` only computes the planes of the masked
+        envs and writes them into reused buffers: outside the mask its output holds stale planes,
+        as TorchRL's stateless envs hold fresh random states there, because :meth:`reset` keeps the
+        input's values outside that mask. Flagged by the agents' flags alone, TorchRL takes the
+        whole output, so the planes of every env are recomputed. (Auto-resets during rollouts and
+        collection skip this method: see :meth:`maybe_reset`.)
         """
+        self._stepped[0] = None
         mask = self._reset_mask(tensordict)
-        n, g = self.batch_size[0], self.size
-        cells = torch.randint(0, g, (2, n, NUM_AGENTS, 2), generator=self._rng).to(self.device)
-        oracle = manhattan(cells[0], cells[1]).amax(-1, keepdim=True)  # (N, 1)
+        n = self.batch_size[0]
         false = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
         if mask is None or bool(mask.all()):
-            self.loc.copy_(cells[0])
-            self.goal.copy_(cells[1])
-            self.oracle_steps.copy_(oracle)
-            self.step_count.zero_()
+            self._redraw(None)
             return self._output(false, false)
-        idx = mask.nonzero().squeeze(-1)
-        self.loc[idx] = cells[0][idx]
-        self.goal[idx] = cells[1][idx]
-        self.oracle_steps[idx] = oracle[idx]
-        self.step_count[idx] = 0
+        idx = self._redraw(mask)
         if tensordict.get("_reset", None) is None:
             return self._output(false, false)
         obs, state = self._reset_obs, self._reset_state
         obs[idx], state[idx] = observe_plain(self.loc[idx], self.goal[idx], size=self.size)
         return self._output(false, false, obs=obs, state=state)
+
+    def maybe_reset(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Start new episodes in the envs flagged ``"done"`` in ``tensordict`` (a ``step_mdp`` output).
+
+        The result equals :meth:`EnvBase.maybe_reset`'s, leaf for leaf (tested): in the done envs
+        the env's own leaves start a new episode (done flags False) and every other leaf (actions,
+        policy outputs) is zeroed, as TorchRL pads; the other envs keep the input's values.
+
+        TorchRL merges each leaf of the reset output with a ``torch.where`` over all ``N`` envs.
+        Here, when the input's planes are the very tensors the env's last step returned (as in
+        ``step_and_maybe_reset``, rollouts and collectors), the planes of the current cells are
+        computed afresh, which is the same and cheaper; other inputs get copies of their planes with
+        the done rows overwritten. The input's tensors are never written in place: they may be the
+        rollout's ``"next"`` data. Inputs this method does not know (a missing env key, a
+        non-tensor leaf) and full resets go to TorchRL's version.
+        """
+        done = tensordict.get("done", None)
+        if done is None or not bool(done.any()):
+            return tensordict
+        mask = done.reshape(-1)
+        leaves = dict(tensordict.items(include_nested=True, leaves_only=True))
+        if bool(mask.all()) or not all(isinstance(v, Tensor) for v in leaves.values()) or any(
+                key not in leaves for key in self._own_leaves):
+            return super().maybe_reset(tensordict)
+        stepped, self._stepped[0] = self._stepped[0], None
+        fresh_planes = stepped is not None and (
+            leaves[(GROUP, "observation")] is stepped[0] and leaves["state"] is stepped[1])
+        idx = self._redraw(mask)
+        if fresh_planes:
+            obs, state = observe_plain(self.loc, self.goal, size=self.size)
+            fresh = {(GROUP, "observation"): obs, "state": state}
+        else:
+            obs, state = observe_plain(self.loc[idx], self.goal[idx], size=self.size)
+            fresh = {(GROUP, "observation"): leaves[(GROUP, "observation")].index_put((idx,), obs),
+                     "state": leaves["state"].index_put((idx,), state)}
+        fresh["oracle_steps"] = leaves["oracle_steps"].index_put((idx,), self.oracle_steps[idx])
+        fresh["step_count"] = leaves["step_count"].index_put((idx,), self.step_count[idx])
+        for key, value in leaves.items():
+            if key not in fresh:  # done flags (False after a reset) and every foreign leaf: zero padding
+                fresh[key] = value.masked_fill(mask.view(-1, *(1,) * (value.ndim - 1)), 0)
+        for key, value in fresh.items():  # every value has the input leaf's shape, dtype and device
+            tensordict._set_tuple(key if isinstance(key, tuple) else (key,), value, inplace=False,
+                                  validated=True, non_blocking=False)
+        return tensordict
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict.get((GROUP, "action")).to(torch.int64)
@@ -289,9 +227,41 @@ class GridNavEnv(EnvBase):
         terminated = at_goal.all(-1, keepdim=True)
         truncated = (self.step_count >= self.max_steps) & ~terminated
         team = reward.sum(-1, keepdim=True)  # (N, 1)
-        return self._output(terminated, truncated, team)
+        obs, state = observe_plain(new_loc, self.goal, size=self.size)
+        self._stepped[0] = (obs, state)  # see maybe_reset
+        return self._output(terminated, truncated, team, obs=obs, state=state)
+
+    @classmethod
+    def _complete_done(cls, done_spec: Composite, data: TensorDictBase) -> TensorDictBase:
+        """No-op: :meth:`_output` emits every done key in its full shape, so there is nothing to
+        complete (TorchRL's ``TransformedEnv`` skips this step the same way; a test checks that
+        ``EnvBase._complete_done`` leaves this env's outputs unchanged). Measured: 40 us less a step
+        at N=1024."""
+        return data
 
     # -- helpers -------------------------------------------------------------------------------
+
+    def _redraw(self, mask: Tensor | None) -> Tensor | None:
+        """New episodes in the envs of the ``(N,)`` bool ``mask`` (all when None); returns their indices.
+
+        Fresh cells are drawn for all ``N`` envs and kept only where masked, so the generator
+        advances by the same amount whatever the mask (episodes do not depend on the reset path).
+        """
+        n, g = self.batch_size[0], self.size
+        cells = torch.randint(0, g, (2, n, NUM_AGENTS, 2), generator=self._rng).to(self.device)
+        if mask is None:
+            self.loc.copy_(cells[0])
+            self.goal.copy_(cells[1])
+            self.oracle_steps.copy_(manhattan(cells[0], cells[1]).amax(-1, keepdim=True))
+            self.step_count.zero_()
+            return None
+        idx = mask.nonzero().squeeze(-1)
+        loc, goal = cells[:, idx]
+        self.loc[idx] = loc
+        self.goal[idx] = goal
+        self.oracle_steps[idx] = manhattan(loc, goal).amax(-1, keepdim=True)
+        self.step_count[idx] = 0
+        return idx
 
     def _reset_mask(self, tensordict: TensorDictBase | None) -> Tensor | None:
         """``(N,)`` bool mask of envs to reset, or None for all."""
@@ -358,6 +328,7 @@ class GridNavEnv(EnvBase):
         for name, cells in (("loc", loc), ("goal", goal)):
             if bool(((cells < 0) | (cells >= g)).any()):
                 raise ValueError(f"set_state: {name} cells must lie in [0, {g}), got {cells.tolist()}")
+        self._stepped[0] = None
         self.loc.copy_(loc)
         self.goal.copy_(goal)
         self.step_count.zero_()

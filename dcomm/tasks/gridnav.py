@@ -33,7 +33,8 @@ from dcomm.io import CsvWriter, write_json
 from dcomm.rl.agents import ACTION, MSG_BITS, VALUE, CommModelConfig, FreshNoise, make_agents, message_length
 from dcomm.coding import decode_stream, encode_stream
 from dcomm.msgcode import MessageCodebook
-from dcomm.rl.env import GROUP, GridNavConfig, GridNavEnv, oracle_return
+from dcomm.rl.dynamics import oracle_return
+from dcomm.rl.env import GROUP, GridNavConfig, GridNavEnv
 from dcomm.tracking import Tracker, postfix, progress_bar
 
 log = logging.getLogger(__name__)
