@@ -4,7 +4,9 @@ Both sides take the same random actions (pre-drawn) on ``N`` envs. ``plain`` cal
 :func:`~dcomm.rl.step_plain` and :func:`~dcomm.rl.observe_plain` with an in-place partial reset,
 i.e. the work any batched implementation must do; ``torchrl`` calls
 :meth:`GridNavEnv.step_and_maybe_reset` (specs, TensorDicts, ``step_mdp``, partial resets), as
-the collector does. The ratio is the TorchRL wrapper's overhead. No policy is run.
+the collector does. The ratio is the TorchRL wrapper's overhead. No policy is run. Each side
+keeps one batch of envs running through a warm-up and all its rounds, as a collector does, so
+the rounds see the steady-state mix of partial resets rather than the synchronized first episode.
 
 Then training env steps/s of ``dcomm task=gridnav`` (the YAML defaults, plus any Hydra overrides
 given with ``--train-override``): collection (Collector: env + actor + channel) and the A2C
@@ -16,6 +18,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from collections.abc import Callable
 
 import torch
 
@@ -29,38 +32,67 @@ def _cfg(n: int, size: int) -> GridNavConfig:
     return GridNavConfig("gridnav", size, 2, 50, n, 1.0, 0.1, 0.1)
 
 
-def torchrl_steps(cfg: GridNavConfig, steps: int, actions: torch.Tensor) -> float:
-    """Seconds for ``steps`` calls of ``step_and_maybe_reset`` on ``cfg.num_envs`` envs."""
-    env = GridNavEnv(cfg, seed=0)
+Loop = Callable[[torch.Tensor], float]
+
+
+def torchrl_loop(cfg: GridNavConfig, seed: int = 0) -> Loop:
+    """A timer of ``step_and_maybe_reset`` on one env: called with ``(T, N, 2)`` actions, it takes
+    ``T`` steps and returns the seconds. The env and its tensordict carry over between calls, as
+    in a collector, so rounds after a warm-up see the steady-state mix of partial resets."""
+    env = GridNavEnv(cfg, seed=seed)
     td = env.reset()
-    t0 = time.perf_counter()
-    for t in range(steps):
-        td.set((GROUP, "action"), actions[t])
-        _, td = env.step_and_maybe_reset(td)
-    return time.perf_counter() - t0
+
+    def run(actions: torch.Tensor) -> float:
+        nonlocal td
+        t0 = time.perf_counter()
+        for action in actions:
+            td.set((GROUP, "action"), action)
+            _, td = env.step_and_maybe_reset(td)
+        return time.perf_counter() - t0
+
+    return run
 
 
-def plain_steps(cfg: GridNavConfig, steps: int, actions: torch.Tensor) -> float:
-    """Seconds for the same dynamics on raw tensors (step, observe, partial reset)."""
+def plain_loop(cfg: GridNavConfig, seed: int = 0) -> Loop:
+    """The same dynamics on raw tensors (step, observe, partial reset), timed like :func:`torchrl_loop`."""
     n, size = cfg.num_envs, cfg.size
-    g = torch.Generator().manual_seed(0)
+    g = torch.Generator().manual_seed(seed)
     loc = torch.randint(0, size, (n, 2, 2), generator=g)
     goal = torch.randint(0, size, (n, 2, 2), generator=g)
     count = torch.zeros(n, dtype=torch.int64)
-    t0 = time.perf_counter()
-    for t in range(steps):
-        loc, reward, at_goal = step_plain(loc, goal, actions[t], cfg.weights, size=size)
-        count += 1
-        done = at_goal.all(-1) | (count >= cfg.max_steps)
-        cells = torch.randint(0, size, (2, n, 2, 2), generator=g)
-        loc = torch.where(done.view(n, 1, 1), cells[0], loc)
-        goal = torch.where(done.view(n, 1, 1), cells[1], goal)
-        count.masked_fill_(done, 0)
-        oracle = manhattan(loc, goal).amax(-1)
-        obs, state = observe_plain(loc, goal, size=size)
-        team = reward.sum(-1)
-    del obs, state, team, oracle
-    return time.perf_counter() - t0
+
+    def run(actions: torch.Tensor) -> float:
+        nonlocal loc, goal
+        t0 = time.perf_counter()
+        for action in actions:
+            loc, reward, at_goal = step_plain(loc, goal, action, cfg.weights, size=size)
+            count.add_(1)
+            done = at_goal.all(-1) | (count >= cfg.max_steps)
+            cells = torch.randint(0, size, (2, n, 2, 2), generator=g)
+            loc = torch.where(done.view(n, 1, 1), cells[0], loc)
+            goal = torch.where(done.view(n, 1, 1), cells[1], goal)
+            count.masked_fill_(done, 0)
+            oracle = manhattan(loc, goal).amax(-1)
+            obs, state = observe_plain(loc, goal, size=size)
+            team = reward.sum(-1)
+        del obs, state, team, oracle
+        return time.perf_counter() - t0
+
+    return run
+
+
+def env_rates(cfg: GridNavConfig, actions: torch.Tensor, rounds: int, warmup: int) -> dict[str, float]:
+    """Median env steps/s of both loops over ``rounds`` interleaved rounds of ``actions``, after
+    ``warmup`` untimed steps each."""
+    loops = {"torchrl": torchrl_loop(cfg), "plain": plain_loop(cfg)}
+    for loop in loops.values():
+        for start in range(0, warmup, len(actions)):
+            loop(actions[: warmup - start])
+    times: dict[str, list[float]] = {k: [] for k in loops}
+    for _ in range(rounds):
+        for k, loop in loops.items():
+            times[k].append(loop(actions))
+    return {k: actions.shape[0] * actions.shape[1] / statistics.median(v) for k, v in times.items()}
 
 
 def gridnav_objects(overrides: list[str]) -> dict:
@@ -102,7 +134,9 @@ def bench_training(objs: dict, batches: int) -> None:
     sec = training_seconds(objs, batches)
     steps = max(train.steps_per_update * batches, 20)
     actions = torch.randint(0, 5, (steps, n, 2), generator=torch.Generator().manual_seed(1))
-    env_rate = n * steps / torchrl_steps(objs["env"], steps, actions)  # the same env config
+    run = torchrl_loop(objs["env"])  # the same env config
+    run(actions)  # warm-up
+    env_rate = n * steps / run(actions)
     rate = {"env alone (random actions)": env_rate,
             "collection (env + actor)": sec["frames"] / sec["collect"],
             "training (collection + update)": sec["frames"] / (sec["collect"] + sec["update"])}
@@ -135,6 +169,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--size", type=int, default=10, help="grid side G (default 10)")
     p.add_argument("--steps", type=int, default=200, help="steps per timing round (default 200)")
     p.add_argument("--rounds", type=int, default=5, help="interleaved rounds; the median is reported")
+    p.add_argument("--warmup", type=int, default=100,
+                   help="untimed steps first (default 100: two 50-step episodes, so that resets are mixed)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument("--batches", type=int, default=30, help="timed training batches (0: skip training)")
     p.add_argument("--train-override", action="append", default=[], metavar="KEY=VALUE",
@@ -144,17 +180,10 @@ def main(argv: list[str] | None = None) -> None:
     torch.set_num_threads(args.threads)
     actions = torch.randint(0, 5, (args.steps, args.envs, 2), generator=torch.Generator().manual_seed(1))
     cfg = _cfg(args.envs, args.size)
-    fns = {"torchrl": torchrl_steps, "plain": plain_steps}
-    for f in fns.values():  # warm-up
-        f(cfg, min(20, args.steps), actions)
-    times: dict[str, list[float]] = {k: [] for k in fns}
-    for _ in range(args.rounds):
-        for k, f in fns.items():
-            times[k].append(f(cfg, args.steps, actions))
-    rate = {k: args.envs * args.steps / statistics.median(v) for k, v in times.items()}
-    print(f"grid env, N={args.envs}, G={args.size}, {args.steps} steps x {args.rounds} rounds, "
-          f"{args.threads} thread(s), random actions, median:")
-    for k in fns:
+    rate = env_rates(cfg, actions, args.rounds, args.warmup)
+    print(f"grid env, N={args.envs}, G={args.size}, {args.steps} steps x {args.rounds} rounds after "
+          f"{args.warmup} warm-up steps, {args.threads} thread(s), random actions, median:")
+    for k in rate:
         print(f"  {k:8s} {rate[k]:12,.0f} env steps/s")
     print(f"  ratio torchrl/plain = {rate['torchrl'] / rate['plain']:.3f} "
           f"(TorchRL env overhead x{rate['plain'] / rate['torchrl']:.2f}, "
