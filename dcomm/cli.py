@@ -16,6 +16,7 @@ from omegaconf import DictConfig
 from dcomm.checkpoint import CheckpointError
 from dcomm.config import ConfigError, register_schemas, to_objects
 from dcomm.data import DataError, load_planetoid, prepare_raw
+from dcomm.memory import keep_freed_memory
 from dcomm.runs import RUN_INFO, ResumeError, start_job
 from dcomm.sweeps import SweepError, is_multirun, sweep_configs
 from dcomm.tracking import disable_telemetry
@@ -126,6 +127,7 @@ def run_job(cfg: DictConfig) -> Any:
     """Hydra's task function: validate, skip / resume / start the run (dcomm.runs), dispatch, report."""
     from dcomm.tasks import get_task
 
+    keep_freed_memory()  # in every process that runs a job (local, joblib or Ray worker)
     out_dir = run_dir = _output_dir()
     try:
         objs = to_objects(cfg)

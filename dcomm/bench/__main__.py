@@ -16,6 +16,7 @@ from dcomm.bench import compose_objects
 from dcomm.channels import DiscreteChannel, GumbelChannel, RealChannel
 from dcomm.data import load_planetoid
 from dcomm.gnn.model import ChannelGAT, GATConfig
+from dcomm.memory import describe, keep_freed_memory
 
 
 class PlainGAT(nn.Module):
@@ -115,6 +116,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--elements", type=int, default=1_000_000, help="channel elements per timing")
     p.add_argument("--data-root", default="outputs/data", help="writable data root (as data.root)")
     args = p.parse_args(argv)
+    keep_freed_memory()  # as dcomm runs do
+    print(describe())
     bench_gat(args.rounds, args.data_root)
     bench_channels(max(5, args.rounds // 3), args.elements)
 

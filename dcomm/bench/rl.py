@@ -23,6 +23,7 @@ from collections.abc import Callable
 import torch
 
 from dcomm.bench import compose_objects
+from dcomm.memory import describe, keep_freed_memory
 from dcomm.rl import GROUP, GridNavConfig, GridNavEnv, manhattan, observe_plain, step_plain
 
 FIRST_BATCHES = 3  # training batches run before timing (warm-up)
@@ -177,12 +178,13 @@ def main(argv: list[str] | None = None) -> None:
                    help="Hydra override for the training part (repeatable), e.g. env.num_envs=256")
     args = p.parse_args(argv)
     objs = _objects_or_exit(p, args.train_override) if args.batches else None  # fail before timing
+    keep_freed_memory()  # as dcomm runs do; both sides share the process
     torch.set_num_threads(args.threads)
     actions = torch.randint(0, 5, (args.steps, args.envs, 2), generator=torch.Generator().manual_seed(1))
     cfg = _cfg(args.envs, args.size)
     rate = env_rates(cfg, actions, args.rounds, args.warmup)
     print(f"grid env, N={args.envs}, G={args.size}, {args.steps} steps x {args.rounds} rounds after "
-          f"{args.warmup} warm-up steps, {args.threads} thread(s), random actions, median:")
+          f"{args.warmup} warm-up steps, {args.threads} thread(s), random actions, {describe()}, median:")
     for k in rate:
         print(f"  {k:8s} {rate[k]:12,.0f} env steps/s")
     print(f"  ratio torchrl/plain = {rate['torchrl'] / rate['plain']:.3f} "
