@@ -4,8 +4,9 @@ By default glibc's ``malloc`` returns a large freed block to the kernel as soon 
 at the top of the heap passes its trim threshold (which it sets to twice the largest block it
 has seen). Training allocates and frees blocks of a few MB on every step (the grid env's one-hot
 planes, the network's activations and gradients), so the next step's fresh tensors page-fault all
-of that memory in again. Measured at N=1024 on this project's 2-core machine: 262 page faults per
-``step_and_maybe_reset`` (1045 us a step) by default, 0.7 with the thresholds below (869 us); the
+of that memory in again. Measured at N=1024 on this project's 2-core machine: by default 262 page
+faults per ``step_and_maybe_reset`` (1045 us a step; other runs 39-200, and once 4, as glibc's
+heuristics go), 0.7-11 with the thresholds below (869 us); the
 ``task=gridnav`` training defaults ran at 2,788 env steps/s by default and 3,493 with them (medians
 of three interleaved pairs of ``python -m dcomm.bench.rl``; a fourth pair came out even).
 

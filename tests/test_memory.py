@@ -1,4 +1,4 @@
-"""dcomm.memory: glibc keeps freed memory, so the grid env stops page-faulting its planes back in."""
+"""dcomm.memory: glibc keeps freed memory, so freed blocks are reused instead of page-faulted back in."""
 
 from __future__ import annotations
 
@@ -14,9 +14,29 @@ from dcomm import memory
 
 GLIBC = platform.system() == "Linux" and platform.libc_ver()[0] == "glibc"
 
+# malloc, touch and free three 8 MiB blocks, four times; prints the page faults of each round
+MALLOC_SCRIPT = """
+import ctypes, json, resource
+from dcomm.memory import keep_freed_memory
+outcome = keep_freed_memory()
+libc = ctypes.CDLL("libc.so.6")
+libc.malloc.restype = ctypes.c_void_p
+libc.free.argtypes = [ctypes.c_void_p]
+size, faults = 8 << 20, []
+for _ in range(4):
+    blocks = [libc.malloc(size) for _ in range(3)]
+    start = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for b in blocks:
+        ctypes.memset(b, 1, size)
+    faults.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - start)
+    for b in blocks:
+        libc.free(b)
+print(json.dumps({"outcome": outcome, "faults": faults}))
+"""
+
 # 150 auto-resetting steps of 1024 envs; prints the outcome and the minor page faults per step
 # over the last 100 (after the warm-up)
-SCRIPT = """
+ENV_SCRIPT = """
 import json, resource, torch
 from dcomm.memory import keep_freed_memory
 outcome = keep_freed_memory()
@@ -35,20 +55,33 @@ print(json.dumps({"outcome": outcome, "faults": faults}))
 """
 
 
-def _run(**env: str) -> dict:
+def _run(script: str, **env: str) -> dict:
     clean = {k: v for k, v in os.environ.items()
              if k not in ("DCOMM_KEEP_FREED_MEMORY", "MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_")}
-    out = subprocess.run([sys.executable, "-c", SCRIPT], env={**clean, **env}, capture_output=True,
+    out = subprocess.run([sys.executable, "-c", script], env={**clean, **env}, capture_output=True,
                          text=True, check=True, timeout=300)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 @pytest.mark.skipif(not GLIBC, reason="glibc's mallopt")
-def test_keeping_freed_memory_removes_the_env_page_faults():
-    kept, default = _run(), _run(DCOMM_KEEP_FREED_MEMORY="0")
+def test_freed_blocks_are_reused_instead_of_faulted_back_in():
+    """Three 8 MiB blocks, touched and freed, four times: by default glibc trims them and every
+    round page-faults all 6144 pages again; with the setting only the first round does."""
+    kept, default = _run(MALLOC_SCRIPT), _run(MALLOC_SCRIPT, DCOMM_KEEP_FREED_MEMORY="0")
     assert kept["outcome"] == "set" and default["outcome"] == "off"
-    assert default["faults"] > 20, default  # glibc trims the freed planes and faults them back in
-    assert kept["faults"] < default["faults"] / 10, (kept, default)
+    pages = 3 * (8 << 20) // 4096
+    assert all(f > 0.9 * pages for f in default["faults"]), default
+    assert kept["faults"][0] > 0.9 * pages and max(kept["faults"][1:]) < 0.01 * pages, kept
+
+
+@pytest.mark.skipif(not GLIBC, reason="glibc's mallopt")
+def test_the_env_hardly_page_faults_with_the_setting():
+    """By default the count varies from run to run with glibc's heuristics (4-200 faults a step
+    in seven runs), so only the setting's side is checked: a step allocates two sets of planes
+    (6.6 MB, 1600 pages), and fewer than 2% of those pages are faulted in (4-11 measured)."""
+    kept = _run(ENV_SCRIPT)
+    pages = 2 * 1024 * (2 * 2 + 4) * 100 * 4 // 4096
+    assert kept["outcome"] == "set" and kept["faults"] < 0.02 * pages, kept
 
 
 @pytest.mark.parametrize(("env", "expect"), [
