@@ -283,3 +283,10 @@ def test_stats_on_ragged_curves_and_unreached_medians():
     assert median_or_none([3, 5]) == 4 and median_or_none([None, None, 5]) is None
     mask = pareto_mask(np.array([[0.8, 100.0], [0.7, 50.0], [0.6, 60.0], [0.8, 100.0]]), [True, False])
     assert mask.tolist() == [True, True, False, True]
+
+
+def test_report_help_prints_a_single_percent_sign(capsys):
+    from dcomm.report.cli import _parser
+
+    _parser().print_help()
+    assert "95% t-CI" in capsys.readouterr().out

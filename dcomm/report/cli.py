@@ -37,7 +37,7 @@ def _log_to_stderr(level: int) -> None:
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="dcomm-report",
-        description="Tables (mean and 95%% t-CI over seeds, thesis numbers beside) and figures for a dcomm sweep "
+        description="Tables (mean and 95% t-CI over seeds, thesis numbers beside) and figures for a dcomm sweep "
                     "or run directory. Works on partly finished sweeps and says what is missing.")
     p.add_argument("path", type=Path, help="a sweep directory (or a folder of sweeps), or one run directory")
     p.add_argument("--out", type=Path, default=None, help="where to write the report (default: <path>/report)")
