@@ -6,6 +6,7 @@ from __future__ import annotations
 import re
 
 import pytest
+import torch
 
 from omegaconf import OmegaConf
 
@@ -66,3 +67,24 @@ def test_training_bench_explains_a_bad_override_in_one_line(capsys):
     out, err = capsys.readouterr()
     assert "grid env" not in out  # checked before any timing
     assert "--train-override: env.num_env: Key 'num_env' not in 'GridNavConfig'" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize(("flag", "value"), [("--steps", "0"), ("--warmup", "-1"), ("--envs", "0")])
+def test_env_bench_rejects_a_bad_count_in_one_line(capsys, flag, value):
+    with pytest.raises(SystemExit) as exc:
+        bench_rl_main([flag, value, "--batches", "0"])
+    assert exc.value.code == 2
+    out, err = capsys.readouterr()
+    assert out == "" and f"{flag} must be >= " in err and "Traceback" not in err
+
+
+def test_env_bench_loops_carry_their_envs_over_between_rounds():
+    """Two calls of 4 steps leave the TorchRL env where one call of 8 steps does: rounds continue
+    the episodes rather than starting new ones."""
+    from dcomm.bench.rl import TorchRLLoop, _cfg
+
+    actions = torch.randint(0, 5, (8, 16, 2), generator=torch.Generator().manual_seed(0))
+    split, whole = TorchRLLoop(_cfg(16, 10)), TorchRLLoop(_cfg(16, 10))
+    assert split(actions[:4]) > 0 and split(actions[4:]) > 0 and whole(actions) > 0
+    assert torch.equal(split.env.loc, whole.env.loc) and torch.equal(split.env.goal, whole.env.goal)
+    assert torch.equal(split.env.step_count, whole.env.step_count) and int(whole.env.step_count.max()) == 8

@@ -36,26 +36,28 @@ def _cfg(n: int, size: int) -> GridNavConfig:
 Loop = Callable[[torch.Tensor], float]
 
 
-def torchrl_loop(cfg: GridNavConfig, seed: int = 0) -> Loop:
+class TorchRLLoop:
     """A timer of ``step_and_maybe_reset`` on one env: called with ``(T, N, 2)`` actions, it takes
-    ``T`` steps and returns the seconds. The env and its tensordict carry over between calls, as
-    in a collector, so rounds after a warm-up see the steady-state mix of partial resets."""
-    env = GridNavEnv(cfg, seed=seed)
-    td = env.reset()
+    ``T`` steps and returns the seconds. The env (``.env``) and its tensordict carry over between
+    calls, as in a collector, so rounds after a warm-up see the steady-state mix of partial resets."""
 
-    def run(actions: torch.Tensor) -> float:
-        nonlocal td
+    def __init__(self, cfg: GridNavConfig, seed: int = 0) -> None:
+        self.env = GridNavEnv(cfg, seed=seed)
+        self.td = self.env.reset()
+
+    def __call__(self, actions: torch.Tensor) -> float:
+        env, td = self.env, self.td
         t0 = time.perf_counter()
         for action in actions:
             td.set((GROUP, "action"), action)
             _, td = env.step_and_maybe_reset(td)
-        return time.perf_counter() - t0
-
-    return run
+        seconds = time.perf_counter() - t0
+        self.td = td
+        return seconds
 
 
 def plain_loop(cfg: GridNavConfig, seed: int = 0) -> Loop:
-    """The same dynamics on raw tensors (step, observe, partial reset), timed like :func:`torchrl_loop`."""
+    """The same dynamics on raw tensors (step, observe, partial reset), timed like :class:`TorchRLLoop`."""
     n, size = cfg.num_envs, cfg.size
     g = torch.Generator().manual_seed(seed)
     loc = torch.randint(0, size, (n, 2, 2), generator=g)
@@ -85,7 +87,7 @@ def plain_loop(cfg: GridNavConfig, seed: int = 0) -> Loop:
 def env_rates(cfg: GridNavConfig, actions: torch.Tensor, rounds: int, warmup: int) -> dict[str, float]:
     """Median env steps/s of both loops over ``rounds`` interleaved rounds of ``actions``, after
     ``warmup`` untimed steps each."""
-    loops = {"torchrl": torchrl_loop(cfg), "plain": plain_loop(cfg)}
+    loops: dict[str, Loop] = {"torchrl": TorchRLLoop(cfg), "plain": plain_loop(cfg)}
     for loop in loops.values():
         for start in range(0, warmup, len(actions)):
             loop(actions[: warmup - start])
@@ -135,7 +137,7 @@ def bench_training(objs: dict, batches: int) -> None:
     sec = training_seconds(objs, batches)
     steps = max(train.steps_per_update * batches, 20)
     actions = torch.randint(0, 5, (steps, n, 2), generator=torch.Generator().manual_seed(1))
-    run = torchrl_loop(objs["env"])  # the same env config
+    run = TorchRLLoop(objs["env"])  # the same env config
     run(actions)  # warm-up
     env_rate = n * steps / run(actions)
     rate = {"env alone (random actions)": env_rate,
@@ -177,6 +179,10 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--train-override", action="append", default=[], metavar="KEY=VALUE",
                    help="Hydra override for the training part (repeatable), e.g. env.num_envs=256")
     args = p.parse_args(argv)
+    for name, low in (("envs", 1), ("size", 2), ("steps", 1), ("rounds", 1), ("warmup", 0), ("threads", 1),
+                      ("batches", 0)):
+        if getattr(args, name) < low:
+            p.error(f"--{name} must be >= {low}, got {getattr(args, name)}")
     objs = _objects_or_exit(p, args.train_override) if args.batches else None  # fail before timing
     keep_freed_memory()  # as dcomm runs do; both sides share the process
     torch.set_num_threads(args.threads)
