@@ -101,7 +101,7 @@ class GridNavEnv(EnvBase):
         self._reset_state = torch.zeros(n, 4, g, g, device=dev)
         self._make_specs(n, g)
         # The planes the last step returned, or None after a reset (see maybe_reset). A list, so
-        # that updating it skips nn.Module.__setattr__ (12 us).
+        # that updating it skips nn.Module.__setattr__ (12 us a call under cProfile).
         self._stepped: list[tuple[Tensor, Tensor] | None] = [None]
         self._own_leaves = (*self.full_observation_spec.keys(True, True), *self.full_done_spec.keys(True, True))
         self.set_seed(seed)
@@ -158,8 +158,8 @@ class GridNavEnv(EnvBase):
         envs and writes them into reused buffers: outside the mask its output holds stale planes,
         as TorchRL's stateless envs hold fresh random states there, because :meth:`reset` keeps the
         input's values outside that mask. Flagged by the agents' flags alone, TorchRL takes the
-        whole output, so the planes of every env are recomputed. (Auto-resets during rollouts and
-        collection skip this method: see :meth:`maybe_reset`.)
+        whole output, so the planes of every env are recomputed. (Partial auto-resets during
+        rollouts and collection skip this method, see :meth:`maybe_reset`; full ones come here.)
         """
         self._stepped[0] = None
         mask = self._reset_mask(tensordict)
