@@ -4,7 +4,7 @@ A checkpoint is one ``torch.save`` dict written to a temporary file, flushed to 
 over the old one, so a run killed at any instant leaves either the previous checkpoint or the new
 one, never a torn file. :func:`rng_state` / :func:`set_rng_state` capture torch's global generator
 (and Python's and NumPy's, which cost nothing to keep); tasks add their own generators (the
-grid env's) and counters.
+grid env's) and counters through :meth:`dcomm.tasks.base.Task.state_dict`.
 """
 
 from __future__ import annotations
@@ -17,12 +17,10 @@ from typing import Any
 import numpy as np
 import torch
 
-from dcomm.channels import Channel
-from dcomm.channels.noise import SharedNoise
 
 CHECKPOINT = "checkpoint.pt"
 MODEL_FILE = "model.pt"  # a finished run's final model (load it with load_checkpoint(path, kind))
-VERSION = 1
+VERSION = 2  # 2: one layout for every task (dcomm.runner: "task", "rng", "tracker", "rows", "seconds")
 
 
 class CheckpointError(ValueError):
@@ -78,23 +76,6 @@ def set_rng_state(state: dict[str, Any]) -> None:
         torch.cuda.set_rng_state_all(state["cuda"])
 
 
-def _noises(channel: Channel) -> list[SharedNoise]:
-    return [v for v in vars(channel).values() if isinstance(v, SharedNoise)]
-
-
-def channel_state(channel: Channel) -> list[int]:
-    """Stream positions of the channel's shared-noise sources (empty when it draws from torch)."""
-    return [noise.step for noise in _noises(channel)]
-
-
-def set_channel_state(channel: Channel, state: list[int]) -> None:
-    noises = _noises(channel)
-    if len(noises) != len(state):
-        raise CheckpointError(f"channel has {len(noises)} shared-noise streams, checkpoint {len(state)}")
-    for noise, step in zip(noises, state):
-        noise.step = int(step)
-
-
 class Every:
     """``due(n)``: whether counter value ``n`` (epochs, updates) is a checkpoint point; 0 is never."""
 
@@ -105,5 +86,5 @@ class Every:
         return self.every > 0 and n % self.every == 0
 
 
-__all__ = ["CHECKPOINT", "MODEL_FILE", "CheckpointError", "Every", "channel_state", "load_checkpoint", "rng_state",
-           "save_checkpoint", "set_channel_state", "set_rng_state"]
+__all__ = ["CHECKPOINT", "MODEL_FILE", "CheckpointError", "Every", "load_checkpoint", "rng_state", "save_checkpoint",
+           "set_rng_state"]

@@ -14,14 +14,12 @@ import hydra
 from omegaconf import DictConfig
 
 from dcomm.checkpoint import CheckpointError
-from dcomm.config import ConfigError, register_schemas, to_objects
-from dcomm.data import DataError, load_planetoid, prepare_raw
+from dcomm.config import CONF_DIR, ConfigError, register_schemas, to_objects
+from dcomm.data import DataError
 from dcomm.memory import keep_freed_memory
 from dcomm.runs import RUN_INFO, ResumeError, start_job
 from dcomm.sweeps import SweepError, is_multirun, sweep_configs
 from dcomm.tracking import disable_telemetry
-
-CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 log = logging.getLogger("dcomm")
 _FLAGS_WITH_VALUE = {"--config-path", "-cp", "--config-name", "-cn", "--config-dir", "-cd", "--cfg", "-c",
                      "--package", "-p", "--info", "-i", "--experimental-rerun"}
@@ -71,7 +69,7 @@ def preflight(argv: list[str]) -> None:
             raise UserError(explain_config_error(exc)) from exc
 
     register_schemas()
-    datasets: dict[tuple, None] = {}  # ordered set of (dataset, root, seed_dir, verify)
+    prepares: dict[str, tuple] = {}  # ordered set of (task config, data config) that need data
     with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
         try:
             multirun = bool({"-m", "--multirun"} & set(argv))
@@ -83,17 +81,15 @@ def preflight(argv: list[str]) -> None:
                 objs = to_objects(cfg)
             except ConfigError as exc:
                 raise UserError(str(exc)) from exc
-            task = objs["task"]
-            data = objs["data"]
-            if hasattr(task, "dataset"):
-                datasets[(task.dataset, data.root, data.seed_dir, data.verify)] = None
+            if hasattr(type(objs["task"]), "prepare"):
+                prepares.setdefault(repr((objs["task"], objs.get("data"))), (objs["task"], objs.get("data")))
     # Data last: a bad config in any sweep variant fails before anything is copied under data.root.
-    # A sweep also processes the dataset here, once: parallel jobs (joblib, ray) would otherwise
-    # each write PyG's processed files into the same folder at the same time.
-    prepare = load_planetoid if multirun or any(is_multirun(c) for c in configs) else prepare_raw
-    for dataset, root, seed_dir, verify in datasets:
+    # A sweep also processes the data here, once: parallel jobs (joblib, ray) would otherwise each
+    # write the processed files into the same folder at the same time.
+    processed = multirun or any(is_multirun(c) for c in configs)
+    for task, data in prepares.values():
         try:
-            prepare(dataset, root, seed_dir, verify)
+            task.prepare(data, processed)
         except (DataError, OSError) as exc:
             raise UserError(str(exc)) from exc
 
@@ -124,33 +120,26 @@ def _remove_if_new(run_dir: Path) -> None:
 
 
 def run_job(cfg: DictConfig) -> Any:
-    """Hydra's task function: validate, skip / resume / start the run (dcomm.runs), dispatch, report."""
-    from dcomm.tasks import get_task
+    """Hydra's task function: validate, skip / resume / start the run (dcomm.runs), run it (dcomm.runner)."""
+    from dcomm.runner import Experiment, summary
 
     keep_freed_memory()  # in every process that runs a job (local, joblib or Ray worker)
     out_dir = run_dir = _output_dir()
     try:
+        register_schemas()  # a launcher's worker process loads the plugins too
         objs = to_objects(cfg)
-        runner = get_task(objs["task"].name)
         job = start_job(cfg, out_dir)
         run_dir = job.run_dir
         if job.action == "skip":
             metrics = json.loads((run_dir / "metrics.json").read_text())
         else:
-            metrics = runner(objs, run_dir, int(cfg.seed), resume=job.action == "resume", info=job.info,
-                             progress=cfg.get("progress"))
+            metrics = Experiment(objs, run_dir, int(cfg.seed), resume=job.action == "resume", info=job.info,
+                                 progress=cfg.get("progress")).run()
     except (ConfigError, DataError, ResumeError, CheckpointError) as exc:
         _remove_if_new(run_dir)
         sys.stderr.write(f"dcomm: error: {exc}\n")
         sys.exit(2)
-    summary = " ".join(f"{k}={metrics[k]:.4g}" if isinstance(metrics[k], float) else f"{k}={metrics[k]}"
-                       for k in ("channel", "levels", "lam", "val_acc", "test_acc", "expected_bits_per_edge",
-                                 "payload_bits_per_edge", "wire_bits_per_edge", "env_steps", "steps_to_target",
-                                 "eval_success_rate", "eval_len_over_oracle", "eval_return_over_oracle",
-                                 "eval_payload_bits_per_message", "eval_wire_bits_per_message",
-                                 "eval_wire_bits_per_message_memory")
-                       if k in metrics)
-    log.info("%s -> %s", summary, run_dir)
+    log.info("%s -> %s", summary(str(metrics.get("task")), metrics), run_dir)
     try:
         return objective_values(metrics, list(cfg.objectives) if cfg.get("objectives") else None)
     except ConfigError as exc:
@@ -166,7 +155,11 @@ def _hydra_main(cfg: DictConfig) -> Any:
 def main() -> None:
     """Entry point of the ``dcomm`` console script."""
     disable_telemetry()
-    register_schemas()
+    try:
+        register_schemas()
+    except ImportError as exc:  # a DCOMM_PLUGINS module or entry point that does not import
+        sys.stderr.write(f"dcomm: error: {exc}\n")
+        sys.exit(2)
     argv = sys.argv[1:]
     if not any(a in ("--help", "-h", "--hydra-help", "--cfg", "-c", "--info", "-i") for a in argv):
         try:

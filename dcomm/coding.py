@@ -14,11 +14,14 @@ Stream layout (big-endian)::
 
     magic b"DC" | version u8 | levels u32 | count u64 | crc32 u32 | Elias-gamma bits, zero padded
 
-The CRC32 covers the first four header fields and the body, so a flipped bit anywhere is caught.
+The header is 19 bytes (:data:`HEADER_BITS` = 152 bits). The CRC32 covers the first four header
+fields and the body, so a flipped bit anywhere is caught. ``levels`` must lie in ``2 .. 2**32 - 1``
+(an alphabet of one symbol carries no information; the field is a u32).
 """
 
 from __future__ import annotations
 
+import numbers
 import struct
 import zlib
 
@@ -31,6 +34,7 @@ VERSION = 2  # 2: the CRC also covers magic, version, levels and count
 _HEADER = struct.Struct(">2sBIQI")
 _PREFIX = struct.Struct(">2sBIQ")  # the header fields the CRC covers
 HEADER_BITS = _HEADER.size * 8
+MAX_LEVELS = 2**32 - 1  # the largest level count the u32 header field holds
 
 
 def code_length(m: Tensor) -> Tensor:
@@ -86,7 +90,15 @@ def encode_stream(k: Tensor, levels: int) -> bytes:
 
     The receiver needs the shape (it knows how many elements a message has); the stream carries
     the element count and a CRC32 of the body so truncation and corruption are detected.
+
+    Raises:
+        ValueError: if ``levels`` is not an integer in ``2 .. 2**32 - 1`` (bools and floats are
+            rejected), or a symbol lies outside ``0..levels-1``.
+        TypeError: if the symbols are floating point.
     """
+    if isinstance(levels, bool) or not isinstance(levels, numbers.Integral) or not 2 <= levels <= MAX_LEVELS:
+        raise ValueError(f"levels must be an integer in 2..{MAX_LEVELS} (2 <= levels < 2**32), got {levels!r}")
+    levels = int(levels)
     k = torch.as_tensor(k)
     if k.dtype.is_floating_point:
         raise TypeError("symbols must be integers")

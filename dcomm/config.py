@@ -1,134 +1,120 @@
-"""Structured configs: one schema per component, registered with Hydra's ConfigStore.
+"""Config groups from the registries: schemas into Hydra's ConfigStore, composed configs into objects.
 
-Defaults live in the commented YAML under ``conf/``; the dataclasses give types and ranges.
-A group's YAML pulls its schema through its defaults list (``<name>_schema``).
+Every registered option (:mod:`dcomm.registry`) is stored as ``<group>/<name>_schema``; a group's
+YAML (``conf/<group>/<name>.yaml``) pulls its schema through its defaults list and holds the
+commented defaults. An option without a YAML file (a plugin's) whose config dataclass has a default
+for every field is stored as the option itself. This module knows no component by name.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any
+import dataclasses
+from pathlib import Path
+from typing import Any, Mapping
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
-from dcomm.channels import CHANNELS
-from dcomm.data import DataConfig
-from dcomm.gnn.model import GATConfig
-from dcomm.rl.agents import CommModelConfig
-from dcomm.rl.env import GridNavConfig
-from dcomm.tasks.gridnav import A2CTrainConfig, GridNavTaskConfig
-from dcomm.tracking import LOGGERS
+from dcomm.registry import CONFIG_DIRS, REGISTRIES, load_plugins
+
+CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+# Top-level keys of conf/config.yaml that drive the run lifecycle (dcomm/runs.py, dcomm/runner.py).
+SWITCHES = ("resume", "progress")
+# Keys of a group that say how a run is executed, not what it computes (dropped from its identity).
+RUN_KEYS = ("threads", "checkpoint_every", "log_every")
+NOT_RESULTS = ("data", "logger", "hydra")  # groups that never change what a run computes
 
 
 class ConfigError(ValueError):
     """A config value that is out of range or inconsistent; the message names the key."""
 
 
-@dataclass
-class LengthLossConfig:
-    """Schema of ``conf/loss/length.yaml``."""
-
-    name: str
-    lam: float
-    delay: int
-    ramp: int
-
-    def __post_init__(self) -> None:
-        if not self.lam >= 0:
-            raise ValueError(f"loss.lam must be a float >= 0, got {self.lam}")
-        for key in ("delay", "ramp"):
-            value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ValueError(f"loss.{key} must be an integer >= 0, got {value}")
-
-    def weight(self, progress: int) -> float:
-        """Penalty weight after ``progress`` epochs (Cora) or env steps (RL): 0 for ``delay``,
-        then linear up to ``lam`` over ``ramp``."""
-        if progress < self.delay:
-            return 0.0
-        if self.ramp == 0:
-            return self.lam
-        return self.lam * min(1.0, (progress - self.delay) / self.ramp)
+def _has_defaults(config: type) -> bool:
+    return all(f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
+               for f in dataclasses.fields(config))
 
 
-@dataclass
-class CoraTaskConfig:
-    """Schema of ``conf/task/cora.yaml``."""
-
-    name: str
-    dataset: str
-
-    def __post_init__(self) -> None:
-        if self.dataset not in ("Cora", "CiteSeer", "PubMed"):
-            raise ValueError(f"task.dataset must be one of Cora, CiteSeer, PubMed; got {self.dataset!r}")
-
-
-@dataclass
-class CoraTrainConfig:
-    """Schema of ``conf/train/cora.yaml``."""
-
-    name: str
-    epochs: int
-    lr: float
-    weight_decay: float
-    patience: int
-    log_every: int
-    threads: int
-    checkpoint_every: int
-
-    def __post_init__(self) -> None:
-        if self.epochs < 1:
-            raise ValueError(f"train.epochs must be an integer >= 1, got {self.epochs}")
-        if not self.lr > 0:
-            raise ValueError(f"train.lr must be > 0, got {self.lr}")
-        if self.weight_decay < 0:
-            raise ValueError(f"train.weight_decay must be >= 0, got {self.weight_decay}")
-        for key in ("patience", "log_every", "threads", "checkpoint_every"):
-            if getattr(self, key) < 0:
-                raise ValueError(f"train.{key} must be an integer >= 0, got {getattr(self, key)}")
-
-
-SCHEMAS: dict[str, dict[str, type]] = {
-    "channel": {name: cfg for name, (_, cfg) in CHANNELS.items()},
-    "env": {"gridnav": GridNavConfig},
-    "logger": {name: cfg for name, (_, cfg) in LOGGERS.items()},
-    "loss": {"length": LengthLossConfig},
-    "model": {"gat": GATConfig, "ffcomm": CommModelConfig},
-    "task": {"cora": CoraTaskConfig, "gridnav": GridNavTaskConfig},
-    "train": {"cora": CoraTrainConfig, "a2c": A2CTrainConfig},
-}
-
-
-def register_schemas(extra: dict[str, dict[str, type]] | None = None) -> None:
-    """Store every schema as ``<group>/<name>_schema`` (idempotent)."""
+def register_schemas() -> None:
+    """Load the plugins and store every registered schema (idempotent)."""
+    load_plugins()
     cs = ConfigStore.instance()
-    for group, items in {**SCHEMAS, **(extra or {})}.items():
-        for name, node in items.items():
-            cs.store(group=group, name=f"{name}_schema", node=node)
-    cs.store(name="data_schema", node=DataConfig, group="data")
+    for group, reg in REGISTRIES.items():
+        for name, entry in reg.entries.items():
+            cs.store(group=group, name=f"{name}_schema", node=entry.config)
+            if not (CONF_DIR / group / f"{name}.yaml").is_file() and _has_defaults(entry.config):
+                cs.store(group=group, name=name, node=entry.config)
+    for root in CONFIG_DIRS:
+        for path in sorted(root.glob("*/*.yaml")):
+            cs.store(group=path.parent.name, name=path.stem, node=OmegaConf.load(path), package=_package(path))
+
+
+def _package(path: Path) -> str | None:
+    """The ``# @package`` header of a YAML option (Hydra reads it from files, not from stored nodes)."""
+    for line in path.read_text().splitlines():
+        if line.startswith("# @package"):
+            return line.split("@package", 1)[1].strip()
+        if line.strip() and not line.startswith("#"):
+            break
+    return None
+
+
+def _check_top_level(cfg: DictConfig) -> None:
+    for key in SWITCHES:
+        value = cfg.get(key)
+        if value is not None and not isinstance(value, bool):
+            raise ConfigError(f"{key} must be true, false or null; got {value!r}")
+    seed = cfg.get("seed")
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise ConfigError(f"seed must be an integer, got {seed!r}")
+    objectives = cfg.get("objectives")
+    if objectives is not None and (isinstance(objectives, str) or not all(isinstance(o, str) for o in objectives)):
+        raise ConfigError(f"objectives must be null or a list of metric names, got {objectives!r}")
 
 
 def to_objects(cfg: DictConfig) -> dict[str, Any]:
-    """Instantiate every group's dataclass (runs range checks); raise :class:`ConfigError`."""
+    """Instantiate every group's dataclass (which runs its range checks); raise :class:`ConfigError`.
+
+    Cross-group checks live in the task's config (``check(objs)``, a classmethod), run here too.
+    """
+    if isinstance(cfg, DictConfig):
+        _check_top_level(cfg)
     out: dict[str, Any] = {}
-    for key in ("resume", "progress"):  # top-level switches of the run lifecycle (dcomm/runs.py)
-        value = cfg.get(key) if isinstance(cfg, DictConfig) else None
-        if value is not None and not isinstance(value, bool):
-            raise ConfigError(f"{key} must be true, false or null; got {value!r}")
-    for group in ("task", "channel", "loss", "model", "train", "data", "env", "logger"):
-        if group not in cfg:
-            continue
+    for group in cfg:
         node = cfg[group]
+        if group == "hydra" or not isinstance(node, DictConfig):
+            continue
         try:
             out[group] = OmegaConf.to_object(node) if OmegaConf.get_type(node) is not dict else node
         except ValueError as exc:
             raise ConfigError(str(exc)) from exc
         except Exception as exc:  # OmegaConf's MissingMandatoryValue, ValidationError, ...
             raise ConfigError(f"{group}: {str(exc).splitlines()[0]}") from exc
-    train, loss = out.get("train"), out.get("loss")
-    if getattr(train, "name", None) == "cora" and loss is not None and loss.lam \
-            and loss.delay + loss.ramp >= train.epochs:
-        raise ConfigError(f"loss.delay + loss.ramp ({loss.delay + loss.ramp}) must be < train.epochs "
-                          f"({train.epochs}): models are selected among epochs at the full lambda")
+    task = out.get("task")
+    check = getattr(type(task), "check", None)
+    if check is not None:
+        try:
+            check(out)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from exc
     return out
+
+
+def effective_config(config: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """What a run's results depend on: each group's values (a plain dict of the composed config, or of
+    :func:`to_objects`' dataclasses) without :data:`RUN_KEYS` and without the keys its config
+    dataclass names in ``irrelevant_keys(values)`` (e.g. the penalty schedule at ``lam = 0``).
+    Top-level scalars (``seed``) and :data:`NOT_RESULTS` groups are left out."""
+    out: dict[str, dict[str, Any]] = {}
+    for group, values in config.items():
+        if group in NOT_RESULTS or not isinstance(values, Mapping):
+            continue
+        values = dict(values)
+        reg = REGISTRIES.get(group)
+        entry = reg.entries.get(values.get("name")) if reg is not None else None
+        hook = getattr(entry.config, "irrelevant_keys", None) if entry is not None else None
+        drop = set(RUN_KEYS) | (set(hook(values)) if hook is not None else set())
+        out[group] = {k: v for k, v in values.items() if k not in drop}
+    return out
+
+
+__all__ = ["CONF_DIR", "ConfigError", "RUN_KEYS", "effective_config", "register_schemas", "to_objects"]

@@ -1,11 +1,15 @@
-"""Length penalty (thesis eq. 8) and the exact expected code length under the dither."""
+"""Length penalty (thesis eq. 8), the exact expected code length under the dither, and the ``loss`` group."""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import Any, Mapping
 
 import torch
 from torch import Tensor
+
+from dcomm.registry import register_config
 
 
 def length_penalty(z: Tensor, levels: int) -> Tensor:
@@ -42,3 +46,36 @@ def expected_code_length(z: Tensor, levels: int, dithered: bool = True) -> Tenso
 def max_code_length(levels: int) -> int:
     """Longest codeword for ``levels`` symbols: ``floor(log2 M)``."""
     return int(math.floor(math.log2(levels)))
+
+
+@register_config("loss", "length")
+@dataclass
+class LengthLossConfig:
+    """Schema of ``conf/loss/length.yaml``: ``task loss + weight(progress) * mean length penalty``."""
+
+    name: str
+    lam: float
+    delay: int
+    ramp: int
+
+    def __post_init__(self) -> None:
+        if isinstance(self.lam, bool) or not isinstance(self.lam, (int, float)) or not self.lam >= 0:
+            raise ValueError(f"loss.lam must be a float >= 0, got {self.lam!r}")
+        for key in ("delay", "ramp"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(f"loss.{key} must be an integer >= 0, got {value!r}")
+
+    @staticmethod
+    def irrelevant_keys(values: Mapping[str, Any]) -> set[str]:
+        """At ``lam = 0`` the schedule changes nothing (see :func:`dcomm.config.effective_config`)."""
+        return set() if values.get("lam") else {"delay", "ramp"}
+
+    def weight(self, progress: int) -> float:
+        """Penalty weight after ``progress`` epochs (Cora) or env steps (RL): 0 for ``delay``,
+        then linear up to ``lam`` over ``ramp``."""
+        if progress < self.delay:
+            return 0.0
+        if self.ramp == 0:
+            return self.lam
+        return self.lam * min(1.0, (progress - self.delay) / self.ramp)

@@ -1,6 +1,7 @@
 """Tracking: TorchRL's loggers (CSV always, plus wandb or TensorBoard), telemetry off, progress bars.
 
-Every run logs its per-epoch (Cora) or per-evaluation (gridnav) scalars through
+Each ``logger`` option is a config dataclass with a ``build`` method, registered under its name
+(:func:`dcomm.registry.register_config`). Every run logs its rows through
 :class:`Tracker`, a thin hub over :mod:`torchrl.record.loggers`: a
 :class:`~torchrl.record.loggers.CSVLogger` under ``<run>/logs/csv/`` always, and the ``logger``
 group's choice next to it (``<run>/logs/wandb/``, ``<run>/logs/tensorboard/``). The tracker's
@@ -28,6 +29,7 @@ from torchrl.record.loggers import CSVLogger, Logger, TensorboardLogger, WandbLo
 from tqdm import tqdm
 
 from dcomm.io import write_atomic
+from dcomm.registry import register_config
 
 log = logging.getLogger(__name__)
 LoggerName = Literal["csv", "tensorboard", "wandb"]
@@ -51,6 +53,7 @@ def disable_telemetry() -> dict[str, str]:
     return {k: os.environ[k] for k in TELEMETRY_OFF}
 
 
+@register_config("logger", "csv")
 @dataclass
 class CsvLoggerConfig:
     """Schema of ``conf/logger/csv.yaml``: TorchRL's CSVLogger only."""
@@ -62,6 +65,7 @@ class CsvLoggerConfig:
         return None  # the tracker's CSV logger is always there
 
 
+@register_config("logger", "tensorboard")
 @dataclass
 class TensorboardLoggerConfig:
     """Schema of ``conf/logger/tensorboard.yaml``: CSV plus TensorBoard event files."""
@@ -74,6 +78,7 @@ class TensorboardLoggerConfig:
         return ResumableTensorboardLogger("tensorboard", str(log_dir), purge_step=purge)
 
 
+@register_config("logger", "wandb")
 @dataclass
 class WandbLoggerConfig:
     """Schema of ``conf/logger/wandb.yaml``: CSV plus Weights & Biases (offline by default)."""
@@ -117,14 +122,6 @@ class ResumableTensorboardLogger(TensorboardLogger):
         from torch.utils.tensorboard import SummaryWriter
 
         return SummaryWriter(log_dir=os.path.join(self.log_dir, self.exp_name), purge_step=self._purge_step)
-
-
-# The logger group: registry key = conf/logger/<name>.yaml = <name>_schema -> (TorchRL class, config).
-LOGGERS: dict[str, tuple[type[Logger], type]] = {
-    "csv": (CSVLogger, CsvLoggerConfig),
-    "tensorboard": (ResumableTensorboardLogger, TensorboardLoggerConfig),
-    "wandb": (WandbLogger, WandbLoggerConfig),
-}
 
 
 def _flat(obj: Any, prefix: str = "") -> dict[str, Any]:
@@ -241,5 +238,5 @@ def postfix(**values: float) -> str:
     return " ".join(f"{k}={'-' if (isinstance(v, float) and math.isnan(v)) else f'{v:.4g}'}" for k, v in values.items())
 
 
-__all__ = ["LOGGERS", "CsvLoggerConfig", "TensorboardLoggerConfig", "Tracker", "WandbLoggerConfig",
+__all__ = ["CsvLoggerConfig", "TensorboardLoggerConfig", "Tracker", "WandbLoggerConfig",
            "disable_telemetry", "postfix", "progress_bar", "progress_enabled"]

@@ -218,6 +218,37 @@ def test_encode_rejects_bad_symbols() -> None:
         encode_stream(torch.tensor([1.0]).double(), 4)
 
 
+LEVELS_ERROR = r"^levels must be an integer in 2\.\.4294967295 \(2 <= levels < 2\*\*32\), got "
+
+
+@pytest.mark.parametrize("levels", [1, 0, -3, 2**32, 2**40, True, False, 4.0, 2.5, np.bool_(True), "4", None])
+def test_encode_rejects_levels_outside_2_to_2_pow_32(levels) -> None:
+    for k in (torch.tensor([0]), torch.tensor([], dtype=torch.int64)):  # checked before the symbols
+        with pytest.raises(ValueError, match=LEVELS_ERROR) as exc:
+            encode_stream(k, levels)
+        assert "\n" not in str(exc.value)
+
+
+def test_levels_at_the_ends_of_the_range_round_trip() -> None:
+    assert HEADER.size == 19 and HEADER_BITS == 152
+    top = 2**32 - 1
+    for levels, ks in ((2, [0, 1, 1, 0]), (top, [0, top - 1, 2**31])):
+        data = encode_stream(torch.tensor(ks, dtype=torch.int64), levels)
+        out, lv = decode_stream(data)
+        assert lv == levels and out.tolist() == ks and type(lv) is int
+        assert HEADER.unpack_from(data)[2] == levels
+    # numpy integers are integers; the bytes equal those of the Python int
+    assert encode_stream(torch.tensor([3, 1]), np.int64(8)) == encode_stream(torch.tensor([3, 1]), 8)
+
+
+def test_stream_bytes_are_unchanged() -> None:
+    """The bytes of a stream are those the encoder wrote before the levels check (same format)."""
+    k = torch.tensor([0, 1, 2, 3, 7, 6])
+    data = encode_stream(k, 8)
+    assert data.hex() == "444302000000080000000000000006d6d6902fa64107"
+    assert decode_stream(bytes.fromhex("444302000000080000000000000006d6d6902fa64107"))[0].tolist() == k.tolist()
+
+
 def test_thesis_reference_tables_ship_with_the_package():
     from dcomm.reference import load
 

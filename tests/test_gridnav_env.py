@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import doctest
+import inspect
 import warnings
 from pathlib import Path
 
@@ -24,7 +26,7 @@ def make_cfg(**over) -> GridNavConfig:
 
 
 def make_env(seed: int = 0, **over) -> GridNavEnv:
-    return GridNavEnv(make_cfg(**over), seed=seed)
+    return GridNavEnv(seed=seed, **over)
 
 
 def act(env: GridNavEnv, td, actions) -> dict:
@@ -67,6 +69,67 @@ def test_yaml_defaults_and_config_checks():
         dataclasses.replace(cfg, num_envs=0)
     with pytest.raises(ValueError, match=r"^env.w_stay must be a finite float >= 0, got -0.5$"):
         dataclasses.replace(cfg, w_stay=-0.5)
+
+
+def test_keyword_defaults_are_the_yaml_defaults():
+    params = inspect.signature(GridNavEnv.__init__).parameters
+    assert all(p.kind is p.KEYWORD_ONLY for name, p in params.items() if name != "self")
+    yaml = make_cfg()
+    for key in ("size", "max_steps", "num_envs", "w_progress", "w_step", "w_stay"):
+        assert params[key].default == getattr(yaml, key), key
+    assert GridNavEnv(seed=0).cfg == yaml  # the whole config, name and agents included
+
+
+def test_default_env_with_8_envs_passes_check_env_specs():
+    env = GridNavEnv(num_envs=8)
+    check_env_specs(env)
+    assert env.batch_size == (8,) and env.size == 10 and env.max_steps == 50
+    assert env.cfg == dataclasses.replace(make_cfg(), num_envs=8)
+    assert env.full_observation_spec["state"].shape == (8, 4, 10, 10)
+
+
+@pytest.mark.parametrize("bad, message", [
+    ({"size": 1}, "env.size must be an integer >= 2, got 1"),
+    ({"max_steps": 0}, "env.max_steps must be an integer >= 1, got 0"),
+    ({"num_envs": True}, "env.num_envs must be an integer >= 1, got True"),
+    ({"size": 4.0}, "env.size must be an integer >= 2, got 4.0"),
+    ({"w_stay": -0.5}, "env.w_stay must be a finite float >= 0, got -0.5"),
+    ({"w_progress": float("nan")}, "env.w_progress must be a finite float >= 0, got nan"),
+])
+def test_bad_keyword_raises_the_config_error(bad, message):
+    with pytest.raises(ValueError) as exc:
+        GridNavEnv(**{"num_envs": 2, **bad})
+    assert str(exc.value) == message  # one line, naming the key
+    with pytest.raises(ValueError) as exc:  # the same check, the same message, through the config
+        dataclasses.replace(make_cfg(), **bad)
+    assert str(exc.value) == message
+
+
+def test_from_config_equals_the_keyword_env():
+    cfg = make_cfg(num_envs=5, size=4, max_steps=3, w_stay=0.25)
+    env = GridNavEnv.from_config(cfg, seed=3)
+    assert env.cfg == cfg and env.batch_size == (5,) and env.device == torch.device("cpu")
+    ref = GridNavEnv(num_envs=5, size=4, max_steps=3, w_stay=0.25, seed=3)
+    a = env.rollout(12, policy=SeededPolicy(1), break_when_any_done=False)
+    b = ref.rollout(12, policy=SeededPolicy(1), break_when_any_done=False)
+    assert (a == b).all()
+    with pytest.raises(TypeError):
+        GridNavEnv(cfg)  # the config goes through from_config, never positionally
+    with pytest.raises(TypeError, match="expects a GridNavConfig, got dict"):
+        GridNavEnv.from_config(dataclasses.asdict(cfg))
+
+
+def test_docstring_example_runs():
+    """The ``Examples:`` block of the class docstring, run as a doctest."""
+    import dcomm.rl.env
+
+    tests = [t for t in doctest.DocTestFinder().find(GridNavEnv, module=dcomm.rl.env, globs={}) if t.examples]
+    assert [t.name for t in tests] == ["GridNavEnv"]
+    runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    for t in tests:
+        runner.run(t)
+    result = runner.summarize(verbose=False)
+    assert result.attempted == 4 and result.failed == 0
 
 
 def test_check_env_specs():

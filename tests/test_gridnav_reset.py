@@ -9,12 +9,12 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import step_mdp
 
-from dcomm.rl import GridNavConfig, GridNavEnv, observe_plain
+from dcomm.rl import GridNavEnv, observe_plain
 
 
 def make_env(seed: int = 0, n: int = 16) -> GridNavEnv:
     # a 3x3 grid with 4-step episodes: partial and full resets every few steps
-    return GridNavEnv(GridNavConfig("gridnav", 3, 2, 4, n, 1.0, 0.1, 0.1), seed=seed)
+    return GridNavEnv(size=3, max_steps=4, num_envs=n, seed=seed)
 
 
 def assert_same(a: TensorDictBase, b: TensorDictBase) -> None:

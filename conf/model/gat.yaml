@@ -8,18 +8,15 @@ heads: 8                # attention heads in layer 1; its message has heads * hi
 out_heads: 1            # heads in layer 2 (classes per head, averaged)
 dropout: 0.6            # on inputs, hidden features and attention weights
 dither: edge            # edge: each edge its own link and dither | node: one message per sender
-# Sender/receiver codec of bounded channels (discrete, gumbel); the real channel ignores it:
-#   z = sigmoid(sender_gain * x + bias_gain * b),  receiver value = receiver_gain * (zhat - receiver_offset).
-# Adam moves each parameter by about lr per step: sender_gain lets the projection spread z over
-# [0, 1] (beat the dither) within the epoch budget; bias_gain lets the length penalty move the
-# per-element message bias b fast enough to shorten messages (see README, "the bias trap").
+# Sender/receiver codec of bounded channels (discrete, gumbel); the real channel ignores it
+# (dcomm/codec.py):  z = sigmoid(sender_gain * x + bias_gain * b),
+#                    receiver value = receiver_gain * (zhat - receiver_offset).
+# sender_gain lets the projection spread z over [0, 1] (past the dither) within the epoch budget;
+# bias_gain lets the length penalty move the per-element bias b fast enough to shorten messages
+# (docs/design.md, "the bias trap").
 sender_gain: 10.0
 bias_gain: 20.0
 bias_init: 0.0          # initial sender bias (in units of pre-activation)
 receiver_gain: 1.0
-receiver_offset: 0.0    # 0: the free symbol (k = 0, no payload bits) is a silent element, so a short message
-                        # is a sparse one (M=16: 108 vs 188 bits per edge at equal accuracy, see README);
-                        # 0.5 centres the received values (the earlier default)
-norm: false             # standardize the sender's pre-activations over the graph's edges (batch
-                        # statistics, no running averages) so the penalty shortens messages
-                        # without saturating the sigmoid; used by experiment=cora_penalty
+receiver_offset: 0.0    # 0: the free symbol (k = 0, no payload bits) is a silent element, so a short
+                        # message is a sparse one; 0.5 centres the received values

@@ -30,7 +30,8 @@ FIRST_BATCHES = 3  # training batches run before timing (warm-up)
 
 
 def _cfg(n: int, size: int) -> GridNavConfig:
-    return GridNavConfig("gridnav", size, 2, 50, n, 1.0, 0.1, 0.1)
+    return GridNavConfig(name="gridnav", size=size, agents=2, max_steps=50, num_envs=n, w_progress=1.0, w_step=0.1,
+                         w_stay=0.1)
 
 
 Loop = Callable[[torch.Tensor], float]
@@ -42,7 +43,7 @@ class TorchRLLoop:
     calls, as in a collector, so rounds after a warm-up see the steady-state mix of partial resets."""
 
     def __init__(self, cfg: GridNavConfig, seed: int = 0) -> None:
-        self.env = GridNavEnv(cfg, seed=seed)
+        self.env = GridNavEnv.from_config(cfg, seed=seed)
         self.td = self.env.reset()
 
     def __call__(self, actions: torch.Tensor) -> float:

@@ -1,44 +1,40 @@
-"""Channels: one registry key per channel, shared by module, YAML, schema and builder."""
+"""Channels: one registry key per channel (:data:`dcomm.registry.CHANNELS`), shared by module, YAML,
+schema and builder. Importing this package registers the built-in ones."""
 
 from __future__ import annotations
 
 from typing import Any
 
-from dcomm.channels.base import Channel, Transmission, check_unit_interval
+from dcomm.channels.base import Channel, Transmission, check_unit_interval, straight_through
 from dcomm.channels.bernoulli import BernoulliChannel, BernoulliChannelConfig
 from dcomm.channels.discrete import DiscreteChannel, DiscreteChannelConfig
 from dcomm.channels.gumbel import GumbelChannel, GumbelChannelConfig
 from dcomm.channels.noise import SharedNoise
 from dcomm.channels.real import NoneChannel, NoneChannelConfig, RealChannel, RealChannelConfig
-
-CHANNELS: dict[str, tuple[type[Channel], type]] = {
-    "real": (RealChannel, RealChannelConfig),
-    "discrete": (DiscreteChannel, DiscreteChannelConfig),
-    "bernoulli": (BernoulliChannel, BernoulliChannelConfig),
-    "gumbel": (GumbelChannel, GumbelChannelConfig),
-    "none": (NoneChannel, NoneChannelConfig),
-}
+from dcomm.registry import CHANNELS
 
 
 def build_channel(cfg: Any) -> Channel:
-    """Build a channel from its config dataclass (or any object with a ``name``)."""
-    name = getattr(cfg, "name", None)
-    if name not in CHANNELS:
-        raise ValueError(f"channel.name must be one of {', '.join(CHANNELS)}; got {name!r}")
-    cls, _ = CHANNELS[name]
-    return cls.from_config(cfg)  # type: ignore[attr-defined]
+    """Build the channel registered under ``cfg.name`` from its config dataclass."""
+    return CHANNELS.build(cfg)
 
 
 __all__ = [
     "CHANNELS",
     "BernoulliChannel",
+    "BernoulliChannelConfig",
     "Channel",
     "DiscreteChannel",
+    "DiscreteChannelConfig",
     "GumbelChannel",
+    "GumbelChannelConfig",
     "NoneChannel",
+    "NoneChannelConfig",
     "RealChannel",
+    "RealChannelConfig",
     "SharedNoise",
     "Transmission",
     "build_channel",
     "check_unit_interval",
+    "straight_through",
 ]

@@ -1,11 +1,19 @@
-"""The common interface of every channel: what a sender puts in, what a receiver gets out."""
+"""The common interface of every channel: what a sender puts in, what goes on the wire, what a receiver gets.
+
+Callers (the GAT, the RL agents, the tasks, the report) use only this interface; none checks a
+channel's class. A new channel subclasses :class:`Channel`, implements :meth:`~Channel.forward` and
+:meth:`~Channel.payload_bits`, overrides what differs from the defaults below, and registers itself
+with its config dataclass (:data:`dcomm.registry.CHANNELS`).
+"""
 
 from __future__ import annotations
 
+import contextlib
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import ClassVar, Literal
+from typing import Any, ClassVar, Iterator, Literal, Optional
 
+import numpy as np
 import torch
 from torch import Tensor, nn
 
@@ -20,7 +28,8 @@ class Transmission:
         value: what the receiver reconstructs, shape ``(..., n)``.
         symbols: the integers actually sent (``int64``, ``(..., n)``), or ``None`` for a
             real-valued channel.
-        eps: the shared dither used, in units of the step ``d`` (``(..., n)``), if any.
+        eps: the shared randomness used (dither in units of the step, Gumbel noise, sampled bits),
+            for replay; ``None`` if none.
         log_prob: log-probability of the sampled symbols summed over the last dim (``(...,)``),
             for stochastic channels trained by policy gradient; ``None`` otherwise.
     """
@@ -30,28 +39,97 @@ class Transmission:
     eps: Tensor | None = None
     log_prob: Tensor | None = None
 
+    @property
+    def sent(self) -> Tensor:
+        """What crosses the wire: the symbols, or the values of a real-valued channel."""
+        return self.value if self.symbols is None else self.symbols
+
 
 class Channel(nn.Module, ABC):
     """Base class of all channels.
 
     A channel maps the sender's output ``u`` of shape ``(..., input_size(n))`` to a
-    :class:`Transmission` whose ``value`` has shape ``(..., n)``. ``input_kind`` says what the
-    sender must emit: ``"real"`` (any float), ``"unit"`` (in ``[0, 1]``, e.g. a sigmoid) or
-    ``"logit"`` (raw logits the channel samples from).
+    :class:`Transmission` whose ``value`` has shape ``(..., n)``.
+
+    The interface:
+
+    * **sender side**: :attr:`input_kind` says what the sender must emit (``"real"``: any float;
+      ``"unit"``: values in ``[0, 1]``, e.g. a sigmoid; ``"logit"``: raw logits the channel samples
+      from); :meth:`input_size` how many numbers for an ``n``-element message;
+      :meth:`unit_to_input` turns unit-interval values into this channel's input (a codec that
+      always emits ``[0, 1]`` values works with every bounded channel); :attr:`differentiable`
+      whether gradients cross; :attr:`fixed_length` a message length the channel imposes.
+    * **wire**: :attr:`alphabet_size` (``None`` for real-valued channels); :meth:`compress` /
+      :meth:`decompress` turn what is sent into bytes and back; :meth:`wire_bits` counts the bytes
+      after checking the round trip.
+    * **accounting**: :meth:`payload_bits` (the thesis's count), :meth:`expected_bits`,
+      :meth:`penalty` (differentiable, for ``loss.lam``).
+    * **state**: :meth:`get_state` / :meth:`set_state` (shared-noise stream positions, for
+      checkpoints), :meth:`replay` (a fixed draw of the channel's randomness, for evaluations).
+    * :meth:`label`: a short human name for tables and figures.
     """
 
     input_kind: ClassVar[InputKind] = "real"
     #: True when gradients flow from ``value`` back to the sender's input.
     differentiable: ClassVar[bool] = True
+    #: Set by the registry: the channel's config-group name.
+    registry_name: ClassVar[str] = ""
 
+    # -- sender side ------------------------------------------------------------------------
     def input_size(self, n: int) -> int:
         """Number of sender outputs needed for an ``n``-element message."""
         return n
 
+    def unit_to_input(self, z: Tensor) -> Tensor:
+        """The channel input that sends unit-interval values ``z`` ``(..., n)``; identity by default."""
+        return z
+
+    @property
+    def fixed_length(self) -> Optional[int]:
+        """Message elements the channel imposes (e.g. RCL's bit count), or None: the model decides."""
+        return None
+
+    # -- the channel itself -----------------------------------------------------------------
     @abstractmethod
     def forward(self, u: Tensor, eps: Tensor | None = None) -> Transmission:
-        """Send ``u`` through the channel (``eps``: shared dither in units of the step)."""
+        """Send ``u`` through the channel (``eps``: the stored randomness of an earlier use, to replay it)."""
 
+    def shared_noise(self, shape: torch.Size, device: torch.device) -> Optional[Tensor]:
+        """Randomness for one use with messages of ``shape`` that both ends can draw ahead of time
+        (the dither), to pass to :meth:`forward` as ``eps`` (e.g. one draw per sender, broadcast to its
+        edges); None when the channel has none of that kind and draws what it needs itself."""
+        return None
+
+    def message_shape(self, u: Tensor) -> torch.Size:
+        """Shape ``(..., n)`` of the message carried for sender output ``u``."""
+        return u.shape
+
+    # -- wire -------------------------------------------------------------------------------
+    @property
+    def alphabet_size(self) -> Optional[int]:
+        """Symbols per message element, or None for a real-valued (or silent) channel."""
+        return None
+
+    def compress(self, sent: Tensor) -> bytes:
+        """Bytes that carry ``sent`` (:attr:`Transmission.sent`, any shape): 32-bit floats by default."""
+        return np.ascontiguousarray(sent.detach().cpu().numpy(), dtype=">f4").tobytes()
+
+    def decompress(self, data: bytes, count: int) -> Tensor:
+        """Inverse of :meth:`compress`: ``count`` elements, flattened (the receiver knows the shape)."""
+        out = torch.from_numpy(np.frombuffer(data, dtype=">f4").astype(np.float32))
+        if out.numel() != count:
+            raise ValueError(f"expected {count} floats, got {out.numel()}")
+        return out
+
+    def wire_bits(self, sent: Tensor) -> int:
+        """Bits of :meth:`compress` of ``sent``, after decoding them back and checking they match."""
+        data = self.compress(sent)
+        back = self.decompress(data, sent.numel())
+        if not torch.equal(back, sent.detach().reshape(-1).cpu().to(back.dtype)):
+            raise RuntimeError(f"{type(self).__name__}: wire round trip failed")  # a bug, never a user error
+        return 8 * len(data)
+
+    # -- accounting -------------------------------------------------------------------------
     @abstractmethod
     def payload_bits(self, t: Transmission) -> Tensor:
         """Bits actually spent per element of ``t`` (the thesis's accounting), ``(..., n)``."""
@@ -60,16 +138,56 @@ class Channel(nn.Module, ABC):
         """Exact expected payload bits per element for sender output ``u``, ``(..., n)``."""
         return self.payload_bits(self.forward(u))
 
-    def message_shape(self, u: Tensor) -> torch.Size:
-        """Shape ``(..., n)`` of the message carried for sender output ``u``."""
-        return u.shape
-
     def penalty(self, u: Tensor) -> Tensor:
         """Differentiable per-element length penalty, ``(..., n)``; zero for fixed-length codes."""
         return u.new_zeros(self.message_shape(u))
 
+    # -- state ------------------------------------------------------------------------------
+    def get_state(self) -> dict[str, Any]:
+        """What a checkpoint must keep to continue the channel's randomness exactly (empty by default)."""
+        return {}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`get_state`; raises ``ValueError`` on a state of another kind of channel."""
+        if state:
+            raise ValueError(f"{type(self).__name__} keeps no state, got {sorted(state)}")
+
+    @contextlib.contextmanager
+    def replay(self, seed: int) -> Iterator[None]:
+        """Inside, the channel draws the same randomness on every entry with the same ``seed``.
+
+        Evaluations use it so that epochs are compared under the same noise. The default forks
+        torch's global generator and seeds it (the generator is restored on exit); channels with
+        their own noise streams also rewind them (see :class:`~dcomm.channels.DiscreteChannel`).
+        """
+        with torch.random.fork_rng():
+            torch.manual_seed(seed)
+            yield
+
+    def label(self) -> str:
+        """A short human name for reports, e.g. ``"M=16"``."""
+        return self.registry_name or type(self).__name__
+
     def extra_repr(self) -> str:
         return f"input_kind={self.input_kind!r}"
+
+
+class _StraightThrough(torch.autograd.Function):
+    """``value`` forward, ``d value / d u = 1`` backward (no kernel in either direction)."""
+
+    @staticmethod
+    def forward(ctx, u: Tensor, value: Tensor) -> Tensor:  # type: ignore[override]
+        return value.view_as(value)
+
+    @staticmethod
+    def backward(ctx, grad: Tensor) -> tuple[Tensor, None]:  # type: ignore[override]
+        return grad, None
+
+
+def straight_through(u: Tensor, value: Tensor) -> Tensor:
+    """Exactly ``value`` in the forward pass (bit for bit), the gradient of ``u`` in the backward one
+    (``u`` and ``value`` have the same shape)."""
+    return _StraightThrough.apply(u, value)
 
 
 def check_unit_interval(z: Tensor, name: str = "z") -> None:

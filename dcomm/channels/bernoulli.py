@@ -4,25 +4,27 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import torch
 from torch import Tensor
 from torch.distributions import Bernoulli
 
 from dcomm.channels.base import Channel, Transmission
+from dcomm.coding import decode_stream, encode_stream
+from dcomm.registry import CHANNELS
 
 
 @dataclass
 class BernoulliChannelConfig:
-    """Schema of ``conf/channel/bernoulli.yaml``."""
+    """Schema of ``conf/channel/bernoulli.yaml``; the one place its options are validated."""
 
-    name: str
-    bits: int
+    name: str = "bernoulli"
+    bits: int = 40
 
     def __post_init__(self) -> None:
-        if self.bits < 1:
-            raise ValueError(f"channel.bits must be an integer >= 1, got {self.bits}")
+        if isinstance(self.bits, bool) or not isinstance(self.bits, int) or self.bits < 1:
+            raise ValueError(f"channel.bits must be an integer >= 1, got {self.bits!r}")
 
 
+@CHANNELS.register("bernoulli", BernoulliChannelConfig)
 class BernoulliChannel(Channel):
     r"""Reinforced communication (RCL): each element is a bit :math:`b \sim \mathrm{Bernoulli}(\sigma(u))`.
 
@@ -31,7 +33,7 @@ class BernoulliChannel(Channel):
     back as ``eps`` to re-evaluate the log-probability of stored samples.
 
     Args:
-        bits: message length in bits (``n``); informational, the sender emits ``n`` logits.
+        bits: message length in bits (``n``), imposed on the model (:attr:`fixed_length`).
 
     Shapes: ``u`` ``(..., n)`` logits -> ``value``/``symbols`` ``(..., n)``, ``log_prob`` ``(...)``.
     """
@@ -41,24 +43,43 @@ class BernoulliChannel(Channel):
 
     def __init__(self, bits: int = 40) -> None:
         super().__init__()
-        if bits < 1:
-            raise ValueError(f"bits must be >= 1, got {bits}")
+        BernoulliChannelConfig(bits=bits)  # validates
         self.bits = bits
 
     @classmethod
     def from_config(cls, cfg: BernoulliChannelConfig) -> "BernoulliChannel":
         return cls(cfg.bits)
 
+    @property
+    def fixed_length(self) -> int:
+        return self.bits
+
     def forward(self, u: Tensor, eps: Tensor | None = None) -> Transmission:
         dist = Bernoulli(logits=u)
         b = dist.sample() if eps is None else eps.to(u.dtype)
         return Transmission(value=b.detach(), symbols=b.long(), eps=b.detach(), log_prob=dist.log_prob(b).sum(-1))
+
+    @property
+    def alphabet_size(self) -> int:
+        return 2
+
+    def compress(self, sent: Tensor) -> bytes:
+        return encode_stream(sent, 2)
+
+    def decompress(self, data: bytes, count: int) -> Tensor:
+        k, _ = decode_stream(data)
+        if k.numel() != count:
+            raise ValueError(f"stream of {k.numel()} bits, expected {count}")
+        return k
 
     def payload_bits(self, t: Transmission) -> Tensor:
         return t.value.new_ones(t.value.shape)
 
     def expected_bits(self, u: Tensor) -> Tensor:
         return u.new_ones(u.shape)
+
+    def label(self) -> str:
+        return f"RCL {self.bits} bits"
 
     def extra_repr(self) -> str:
         return f"bits={self.bits}"

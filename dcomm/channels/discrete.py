@@ -2,52 +2,46 @@
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
-from typing import Literal, Optional
+from typing import Any, Iterator, Literal, Optional
 
 import torch
 from torch import Tensor
 
-from dcomm.channels.base import Channel, Transmission, check_unit_interval
+from dcomm.channels.base import Channel, Transmission, check_unit_interval, straight_through
 from dcomm.channels.noise import SharedNoise
-from dcomm.coding import code_length
+from dcomm.coding import code_length, decode_stream, encode_stream
 from dcomm.penalty import expected_code_length, length_penalty
+from dcomm.registry import CHANNELS
 
 DitherMode = Literal["shared", "none"]
 RangeRule = Literal["error", "clamp"]
+REPLAY_STEP = 1 << 48  # shared-noise stream position of replay(seed): far beyond any training stream
 
 
 @dataclass
 class DiscreteChannelConfig:
-    """Schema of ``conf/channel/discrete.yaml``."""
+    """Schema of ``conf/channel/discrete.yaml``; the one place its options are validated."""
 
-    name: str
-    levels: int
-    dither: str
-    out_of_range: str
-    seed: Optional[int]
+    name: str = "discrete"
+    levels: int = 16
+    dither: str = "shared"
+    out_of_range: str = "error"
+    seed: Optional[int] = None
 
     def __post_init__(self) -> None:
-        if self.levels < 2:
-            raise ValueError(f"channel.levels must be an integer >= 2, got {self.levels}")
+        if isinstance(self.levels, bool) or not isinstance(self.levels, int) or self.levels < 2:
+            raise ValueError(f"channel.levels must be an integer >= 2, got {self.levels!r}")
         if self.dither not in ("shared", "none"):
             raise ValueError(f"channel.dither must be one of shared, none; got {self.dither!r}")
         if self.out_of_range not in ("error", "clamp"):
             raise ValueError(f"channel.out_of_range must be one of error, clamp; got {self.out_of_range!r}")
+        if self.seed is not None and (isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0):
+            raise ValueError(f"channel.seed must be null or an integer >= 0, got {self.seed!r}")
 
 
-class _StraightThrough(torch.autograd.Function):
-    """``value`` forward, ``d value / d u = 1`` backward (no kernel in either direction)."""
-
-    @staticmethod
-    def forward(ctx, u: Tensor, value: Tensor) -> Tensor:  # type: ignore[override]
-        return value.view_as(value)
-
-    @staticmethod
-    def backward(ctx, grad: Tensor) -> tuple[Tensor, None]:  # type: ignore[override]
-        return grad, None
-
-
+@CHANNELS.register("discrete", DiscreteChannelConfig)
 class DiscreteChannel(Channel):
     r"""Subtractively dithered uniform quantizer with ``M`` levels on ``[0, 1]``.
 
@@ -82,12 +76,7 @@ class DiscreteChannel(Channel):
         noise: SharedNoise | None = None,
     ) -> None:
         super().__init__()
-        if not isinstance(levels, int) or levels < 2:
-            raise ValueError(f"levels must be an int >= 2, got {levels!r}")
-        if dither not in ("shared", "none"):
-            raise ValueError(f"dither must be 'shared' or 'none', got {dither!r}")
-        if out_of_range not in ("error", "clamp"):
-            raise ValueError(f"out_of_range must be 'error' or 'clamp', got {out_of_range!r}")
+        DiscreteChannelConfig(levels=levels, dither=dither, out_of_range=out_of_range)  # validates
         self.levels = levels
         self.dither = dither
         self.out_of_range = out_of_range
@@ -111,6 +100,9 @@ class DiscreteChannel(Channel):
         if self.noise is not None:
             return self.noise.next(shape, device)
         return torch.rand(shape, device=device).sub_(0.5)
+
+    def shared_noise(self, shape: torch.Size, device: torch.device) -> Tensor:
+        return self.draw_eps(shape, device)
 
     def _check(self, z: Tensor) -> Tensor:
         if self.out_of_range == "clamp":
@@ -143,10 +135,23 @@ class DiscreteChannel(Channel):
         k = self._round(z, eps)
         # Straight-through: the value is bit for bit the receiver's decode(k, eps), and
         # d value / d u = 1, also where "clamp" moved u (an infinite u stays finite).
-        value = _StraightThrough.apply(u, self._reconstruct(k, eps))
+        value = straight_through(u, self._reconstruct(k, eps))
         return Transmission(value=value, symbols=k.long(), eps=eps)
 
-    # -- accounting -----------------------------------------------------------------------
+    # -- wire and accounting ----------------------------------------------------------------
+    @property
+    def alphabet_size(self) -> int:
+        return self.levels
+
+    def compress(self, sent: Tensor) -> bytes:
+        return encode_stream(sent, self.levels)
+
+    def decompress(self, data: bytes, count: int) -> Tensor:
+        k, levels = decode_stream(data)
+        if levels != self.levels or k.numel() != count:
+            raise ValueError(f"stream of {k.numel()} symbols at {levels} levels, expected {count} at {self.levels}")
+        return k
+
     def payload_bits(self, t: Transmission) -> Tensor:
         assert t.symbols is not None
         return code_length(t.symbols + 1).float()
@@ -156,6 +161,33 @@ class DiscreteChannel(Channel):
 
     def penalty(self, u: Tensor) -> Tensor:
         return length_penalty(u, self.levels)
+
+    # -- state ----------------------------------------------------------------------------
+    def get_state(self) -> dict[str, Any]:
+        return {} if self.noise is None else {"noise_step": self.noise.step}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        if set(state) != set(self.get_state()):
+            raise ValueError(f"channel state has keys {sorted(state)}, this channel {sorted(self.get_state())}")
+        if self.noise is not None:
+            self.noise.step = int(state["noise_step"])
+
+    @contextlib.contextmanager
+    def replay(self, seed: int) -> Iterator[None]:
+        """Also rewinds the shared-noise stream to a fixed position for ``seed`` (restored on exit),
+        so two evaluations in a row see the same dither, sender and receiver alike."""
+        with super().replay(seed):
+            if self.noise is None:
+                yield
+                return
+            saved, self.noise.step = self.noise.step, REPLAY_STEP + seed
+            try:
+                yield
+            finally:
+                self.noise.step = saved
+
+    def label(self) -> str:
+        return f"M={self.levels}"
 
     def extra_repr(self) -> str:
         return f"levels={self.levels}, dither={self.dither!r}, out_of_range={self.out_of_range!r}"

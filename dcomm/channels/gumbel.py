@@ -8,25 +8,27 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from dcomm.channels.base import Channel, Transmission
-from dcomm.coding import code_length
+from dcomm.channels.base import Channel, Transmission, straight_through
+from dcomm.coding import code_length, decode_stream, encode_stream
+from dcomm.registry import CHANNELS
 
 
 @dataclass
 class GumbelChannelConfig:
-    """Schema of ``conf/channel/gumbel.yaml``."""
+    """Schema of ``conf/channel/gumbel.yaml``; the one place its options are validated."""
 
-    name: str
-    levels: int
-    temperature: float
+    name: str = "gumbel"
+    levels: int = 16
+    temperature: float = 1.0
 
     def __post_init__(self) -> None:
-        if self.levels < 2:
-            raise ValueError(f"channel.levels must be an integer >= 2, got {self.levels}")
+        if isinstance(self.levels, bool) or not isinstance(self.levels, int) or self.levels < 2:
+            raise ValueError(f"channel.levels must be an integer >= 2, got {self.levels!r}")
         if not self.temperature > 0:
             raise ValueError(f"channel.temperature must be > 0, got {self.temperature}")
 
 
+@CHANNELS.register("gumbel", GumbelChannelConfig)
 class GumbelChannel(Channel):
     r"""Straight-through Gumbel-softmax over ``M`` categories per element.
 
@@ -47,8 +49,7 @@ class GumbelChannel(Channel):
 
     def __init__(self, levels: int = 16, temperature: float = 1.0) -> None:
         super().__init__()
-        if levels < 2 or not temperature > 0:
-            raise ValueError(f"need levels >= 2 and temperature > 0, got {levels}, {temperature}")
+        GumbelChannelConfig(levels=levels, temperature=temperature)  # validates
         self.levels = levels
         self.temperature = temperature
         self.register_buffer("grid", torch.linspace(0.0, 1.0, levels), persistent=False)
@@ -59,6 +60,11 @@ class GumbelChannel(Channel):
 
     def input_size(self, n: int) -> int:
         return n * self.levels
+
+    def unit_to_input(self, z: Tensor) -> Tensor:
+        """Logits ``-((z - l) / d)^2 / 2`` over the levels ``l``, peaked at the level nearest ``z``."""
+        logits = -0.5 * ((z.unsqueeze(-1) - self.grid) * (self.levels - 1)) ** 2
+        return logits.flatten(-2)
 
     def message_shape(self, u: Tensor) -> torch.Size:
         return u.shape[:-1] + (u.shape[-1] // self.levels,)
@@ -74,9 +80,26 @@ class GumbelChannel(Channel):
             eps = -torch.log(-torch.log(torch.rand_like(logits).clamp_(1e-20, 1.0 - 1e-7)))
         soft = F.softmax((logits + eps) / self.temperature, dim=-1)
         k = soft.argmax(-1)
-        hard = F.one_hot(k, self.levels).to(soft.dtype)
-        st = hard + soft - soft.detach()
-        return Transmission(value=(st * self.grid).sum(-1), symbols=k, eps=eps)
+        # Straight-through, exactly: the value is the level k / (M - 1) bit for bit (no real-valued
+        # side channel through soft - soft.detach()), the gradient that of the relaxed value.
+        value = straight_through((soft * self.grid).sum(-1), self.grid[k])
+        return Transmission(value=value, symbols=k, eps=eps)
+
+    @property
+    def alphabet_size(self) -> int:
+        return self.levels
+
+    def compress(self, sent: Tensor) -> bytes:
+        return encode_stream(sent, self.levels)
+
+    def decompress(self, data: bytes, count: int) -> Tensor:
+        k, levels = decode_stream(data)
+        if levels != self.levels or k.numel() != count:
+            raise ValueError(f"stream of {k.numel()} symbols at {levels} levels, expected {count} at {self.levels}")
+        return k
+
+    def label(self) -> str:
+        return f"Gumbel M={self.levels}"
 
     def payload_bits(self, t: Transmission) -> Tensor:
         assert t.symbols is not None

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import torch
 from torch import Tensor
 
 from dcomm.channels.base import Channel, Transmission
+from dcomm.registry import CHANNELS
 
 FLOAT_BITS = 32
 
@@ -15,16 +17,17 @@ FLOAT_BITS = 32
 class RealChannelConfig:
     """Schema of ``conf/channel/real.yaml``."""
 
-    name: str
+    name: str = "real"
 
 
 @dataclass
 class NoneChannelConfig:
     """Schema of ``conf/channel/none.yaml``."""
 
-    name: str
+    name: str = "none"
 
 
+@CHANNELS.register("real", RealChannelConfig)
 class RealChannel(Channel):
     """Identity channel: the receiver gets the sender's float32 values, 32 bits per element.
 
@@ -46,7 +49,11 @@ class RealChannel(Channel):
     def expected_bits(self, u: Tensor) -> Tensor:
         return u.new_full(u.shape, float(FLOAT_BITS))
 
+    def label(self) -> str:
+        return "real"
 
+
+@CHANNELS.register("none", NoneChannelConfig)
 class NoneChannel(Channel):
     """No communication: the receiver always gets zeros and nothing is sent (0 bits).
 
@@ -63,8 +70,19 @@ class NoneChannel(Channel):
     def forward(self, u: Tensor, eps: Tensor | None = None) -> Transmission:
         return Transmission(value=u.detach().new_zeros(u.shape))
 
+    def compress(self, sent: Tensor) -> bytes:
+        return b""
+
+    def decompress(self, data: bytes, count: int) -> Tensor:
+        if data:
+            raise ValueError(f"the none channel sends nothing, got {len(data)} bytes")
+        return torch.zeros(count)
+
     def payload_bits(self, t: Transmission) -> Tensor:
         return t.value.new_zeros(t.value.shape)
 
     def expected_bits(self, u: Tensor) -> Tensor:
         return u.new_zeros(u.shape)
+
+    def label(self) -> str:
+        return "none"

@@ -9,8 +9,10 @@ from torch import Tensor, nn
 
 from dcomm.channels import Channel
 from dcomm.gnn.conv import ChannelGATConv, EdgeMessages
+from dcomm.registry import register_config
 
 
+@register_config("model", "gat")
 @dataclass
 class GATConfig:
     """Schema of ``conf/model/gat.yaml``."""
@@ -26,7 +28,6 @@ class GATConfig:
     bias_init: float
     receiver_gain: float
     receiver_offset: float
-    norm: bool
 
     def __post_init__(self) -> None:
         for key in ("hidden", "heads", "out_heads"):
@@ -54,7 +55,7 @@ class ChannelGAT(nn.Module):
         self.dropout = cfg.dropout
         common = dict(channel=channel, dropout=cfg.dropout, dither=cfg.dither, sender_gain=cfg.sender_gain,
                       bias_gain=cfg.bias_gain, bias_init=cfg.bias_init, receiver_gain=cfg.receiver_gain,
-                      receiver_offset=cfg.receiver_offset, norm=cfg.norm)
+                      receiver_offset=cfg.receiver_offset)
         self.conv1 = ChannelGATConv(in_channels, cfg.hidden, heads=cfg.heads, **common)
         self.conv2 = ChannelGATConv(cfg.hidden * cfg.heads, classes, heads=cfg.out_heads, concat=False, **common)
 

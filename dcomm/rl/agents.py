@@ -1,18 +1,18 @@
 """Communicating agents for the grid-navigation task: a shared feed-forward actor and a central critic.
 
 Both robots run the same :class:`CommPolicy` (shared parameters). For robot ``i`` the encoder reads
-its ``(2, G, G)`` observation and emits features ``h_i`` and a sender output ``u_i``
-(``channel.input_size(n)`` numbers: ``sigmoid(sender_gain * head)`` for ``input_kind == "unit"``,
-raw logits or reals otherwise). The channel turns ``u_i`` into the message value ``m_i`` that robot
-``1 - i`` receives (a swap along the agent dim), and the action head maps ``[h_i, r(m_{1-i})]`` to 5
-action logits, where ``r(m) = receiver_gain * (m - 1/2)`` for the bounded channels (discrete,
-Gumbel, Bernoulli) and ``r(m) = m`` for real and none. Without that centring and gain (4 undoes
-``sigmoid'(0) = 1/4``) the discrete channel's messages start too faint to learn from: measured on a
-5x5 grid, 300k env steps, seed 0, M=16: success 0.05 with ``r(m) = m`` vs 0.95 with gain 4. All robots act at once,
-so the message of step ``t`` is computed from the observation of step ``t`` and used in the same
-step (as in the thesis's feed-forward set-up). With ``message_from="goal"`` the sender head reads a
-separate encoder of plane 1 alone (the other robot's goal), so ``u_i`` cannot depend on robot
-``i``'s own cell; the action head still reads ``h_i`` from both planes.
+its ``(2, G, G)`` observation and emits features ``h_i`` and sender pre-activations ``a_i``; the
+:class:`~dcomm.codec.Codec` turns them into the channel's input (``sigmoid(sender_gain * a_i)`` for
+``input_kind == "unit"``, the raw head for logit and real-valued channels). The channel turns it
+into the message value ``m_i`` that robot ``1 - i`` receives (a swap along the agent dim), and the
+action head maps ``[h_i, r(m_{1-i})]`` to 5 action logits, where
+``r(m) = receiver_gain * (m - receiver_offset)`` for bounded channels and ``r(m) = m`` for
+real-valued ones. Without that centring and gain (4 undoes ``sigmoid'(0) = 1/4``) the discrete
+channel's messages start too faint to learn from. All robots act at once, so the message of step
+``t`` is computed from the observation of step ``t`` and used in the same step (as in the thesis's
+feed-forward set-up). With ``message_from="goal"`` the sender head reads a separate encoder of
+plane 1 alone (the other robot's goal), so ``u_i`` cannot depend on robot ``i``'s own cell; the
+action head still reads ``h_i`` from both planes.
 
 Replay: whatever randomness the channel used (the dither ``eps`` of the discrete channel, the bits
 of the Bernoulli channel, the Gumbel noise) is written to ``("agents", "msg_noise")`` at collection
@@ -20,10 +20,10 @@ time. When that key is present the channel is fed the stored noise (``channel(u,
 loss recomputes the message value bit for bit; :class:`FreshNoise` wraps the actor for the
 collector and drops a stale key (carried over by TorchRL's ``step_mdp``) before each step.
 
-RCL (Bernoulli): no gradient crosses the channel; the message log-probability
-``log p(b_i | o_i)`` is written to ``("agents", "msg_log_prob")`` and added to the action
-log-probability by :class:`MessageCategorical`, so TorchRL's policy-gradient losses train the
-sender with the same advantage as the action (REINFORCE on the joint ``(action, message)``).
+Channels without a gradient (RCL): the message log-probability ``log p(b_i | o_i)`` is written to
+``("agents", "msg_log_prob")`` and added to the action log-probability by
+:class:`MessageCategorical`, so TorchRL's policy-gradient losses train the sender with the same
+advantage as the action (REINFORCE on the joint ``(action, message)``).
 """
 
 from __future__ import annotations
@@ -40,6 +40,8 @@ from torch.distributions import Categorical
 from torchrl.modules import ProbabilisticActor
 
 from dcomm.channels import Channel
+from dcomm.codec import Codec
+from dcomm.registry import register_config
 from dcomm.rl.dynamics import NUM_ACTIONS
 from dcomm.rl.env import GROUP
 
@@ -54,6 +56,7 @@ VALUE: Final = (GROUP, "state_value")
 MESSAGE_FROM: Final[tuple[str, ...]] = ("observation", "goal")  # the values of model.message_from
 
 
+@register_config("model", "ffcomm")
 @dataclass
 class CommModelConfig:
     """Schema of ``conf/model/ffcomm.yaml``."""
@@ -67,6 +70,7 @@ class CommModelConfig:
     sender_gain: float
     receiver_gain: float
     message_from: str = "observation"  # one of MESSAGE_FROM (a str for OmegaConf)
+    receiver_offset: float = 0.5
 
     def __post_init__(self) -> None:
         if self.message_from not in MESSAGE_FROM:
@@ -75,6 +79,9 @@ class CommModelConfig:
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"model.{key} must be an integer >= 1, got {value}")
+        if isinstance(self.receiver_offset, bool) or not isinstance(self.receiver_offset, (int, float)) \
+                or not math.isfinite(self.receiver_offset):
+            raise ValueError(f"model.receiver_offset must be a finite float, got {self.receiver_offset}")
         for key in ("sender_gain", "receiver_gain"):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
@@ -84,8 +91,8 @@ class CommModelConfig:
 
 
 def message_length(channel: Channel, cfg: CommModelConfig) -> int:
-    """Elements per message: ``channel.bits`` for the Bernoulli (RCL) channel, else ``cfg.message_size``."""
-    return int(getattr(channel, "bits", cfg.message_size))
+    """Elements per message: the channel's own length if it imposes one (RCL's bits), else ``cfg.message_size``."""
+    return int(channel.fixed_length or cfg.message_size)
 
 
 def _conv_stack(c_in: int, c1: int, c2: int) -> nn.Sequential:
@@ -140,32 +147,24 @@ class CommPolicy(TensorDictModuleBase):
         self.channel = channel
         self.size = size
         self.n = message_length(channel, cfg)
-        self.replays_noise = channel.input_kind != "real"  # discrete, gumbel, bernoulli draw noise
+        self.replays_noise = channel.input_kind != "real"  # bounded channels draw noise (dither, samples)
+        self.codec = Codec(channel, sender_gain=cfg.sender_gain, receiver_gain=cfg.receiver_gain,
+                           receiver_offset=cfg.receiver_offset, logits="raw")
         feat = cfg.hidden
         self.encoder = _encoder(2, size, cfg)
         # "goal": the sender reads only the other robot's goal plane through its own encoder, so a
         # message is a function of that goal (and the channel's noise), never of the sender's cell.
         self.goal_encoder = _encoder(1, size, cfg) if cfg.message_from == "goal" else None
-        self.sender = nn.Linear(feat, channel.input_size(self.n))
+        self.sender = nn.Linear(feat, self.codec.sender_width(self.n))
         self.action_head = nn.Sequential(nn.Linear(feat + self.n, feat), nn.ReLU(), nn.Linear(feat, NUM_ACTIONS))
         self.in_keys = [OBS, MSG_NOISE] if self.replays_noise else [OBS]
         self.out_keys = [LOGITS, MSG_LOG_PROB, MSG_BITS] + ([MSG_NOISE] if self.replays_noise else [])
-        self.sender_gain = float(cfg.sender_gain)
-        self.receiver_gain = float(cfg.receiver_gain)
         self.last_sender_input: Tensor | None = None
         self.last_symbols: Tensor | None = None
 
     def sender_input(self, features: Tensor) -> Tensor:
-        """``u``: ``sigmoid(sender_gain * raw)`` for a ``"unit"`` channel, the raw head otherwise."""
-        raw = self.sender(features)
-        return torch.sigmoid(self.sender_gain * raw) if self.channel.input_kind == "unit" else raw
-
-    def receive(self, value: Tensor) -> Tensor:
-        """What the action head gets: bounded channels' values in ``[0, 1]`` (discrete, Gumbel,
-        Bernoulli) are centred and scaled, ``receiver_gain * (value - 1/2)``; real and none as is."""
-        if self.channel.input_kind == "real":
-            return value
-        return self.receiver_gain * (value - 0.5)
+        """``u``: the channel's input for the sender head's output (see :class:`~dcomm.codec.Codec`)."""
+        return self.codec.encode(self.sender(features))[0]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         obs = tensordict.get(OBS)
@@ -178,7 +177,7 @@ class CommPolicy(TensorDictModuleBase):
             u = self.sender_input(self.goal_encoder(obs[..., 1:2, :, :].reshape(-1, 1, g, g)).view(*lead, -1))
         noise = tensordict.get(MSG_NOISE, None) if self.replays_noise else None
         t = self.channel(u, eps=noise)
-        received = self.receive(t.value).flip(-2)  # robot i hears robot 1 - i
+        received = self.codec.decode(t.value).flip(-2)  # robot i hears robot 1 - i
         logits = self.action_head(torch.cat((h, received), -1))
         log_prob = t.log_prob if t.log_prob is not None else logits.new_zeros(lead)
         with torch.no_grad():
@@ -188,7 +187,7 @@ class CommPolicy(TensorDictModuleBase):
         tensordict.set(MSG_BITS, bits)
         if self.replays_noise:
             if t.eps is None:
-                raise RuntimeError(f"{type(self.channel).__name__} returned no eps to replay")
+                raise RuntimeError(f"channel {self.channel.label()!r} returned no eps to replay")
             tensordict.set(MSG_NOISE, t.eps.detach())
         self.last_sender_input = u
         self.last_symbols = None if t.symbols is None else t.symbols.detach()

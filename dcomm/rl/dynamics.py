@@ -103,7 +103,7 @@ def observe_plain(loc: Tensor, goal: Tensor, *, size: int) -> tuple[Tensor, Tens
     lead, g2 = loc.shape[:-2], size * size
     cell_loc = loc[..., 0] * size + loc[..., 1]  # (..., 2) flat cell index of each robot
     cell_goal = goal[..., 0] * size + goal[..., 1]
-    # One scatter into zeros per output (3x faster than one_hot + float + stack + flip at N=1024).
+    # One scatter into zeros per output: no one_hot, float, stack and flip intermediates.
     obs_idx = torch.stack((cell_loc, cell_goal.flip(-1)), dim=-1)  # (..., robot, [own loc|other goal])
     obs = loc.new_zeros(*lead, 2, 2, g2, dtype=torch.float32).scatter_(-1, obs_idx.unsqueeze(-1), 1.0)
     state_idx = torch.cat((cell_loc, cell_goal), dim=-1)  # (..., 4): loc_0, loc_1, goal_0, goal_1

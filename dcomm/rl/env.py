@@ -60,7 +60,23 @@ class GridNavConfig:
 class GridNavEnv(EnvBase):
     """``N`` independent two-robot grid-navigation episodes in one batched TorchRL env.
 
-    Keys (``N = cfg.num_envs``, ``G = cfg.size``; the group ``"agents"`` has batch size ``(N, 2)``):
+    Keyword Args:
+        size (int): grid side ``G`` (>= 2). Default: ``10``.
+        max_steps (int): an episode is truncated after this many steps (>= 1). Default: ``50``.
+        num_envs (int): batched episodes ``N``, the env's ``batch_size`` ``[N]`` (>= 1). Default: ``64``.
+        w_progress (float): reward per unit decrease of a robot's distance to its goal. Default: ``1.0``.
+        w_step (float): cost of a step that ends off the robot's goal. Default: ``0.1``.
+        w_stay (float): cost of choosing stay while off the goal. Default: ``0.1``.
+        device (torch.device or str): device of the specs and outputs. Default: ``"cpu"``.
+        seed (int, optional): seed of the env's generator (:meth:`set_seed`); ``None`` draws a
+            fresh one. Default: ``None``.
+
+    The defaults are those of ``conf/env/gridnav.yaml``; the weights are those of
+    :func:`~dcomm.rl.dynamics.step_plain` (all finite and >= 0). The values are checked by
+    :class:`GridNavConfig` (a bad one raises its ``ValueError``, e.g. ``env.size must be an integer
+    >= 2, got 1``) and kept as ``env.cfg``; :meth:`from_config` builds the env of a config.
+
+    Keys (the group ``"agents"`` has batch size ``(N, 2)``):
 
     * observations: ``("agents", "observation")`` ``(N, 2, 2, G, G)`` float32 (see
       :func:`observe_plain`); ``"state"`` ``(N, 4, G, G)`` float32, the critic's full state;
@@ -82,9 +98,45 @@ class GridNavEnv(EnvBase):
     cells live in the buffers ``loc``, ``goal`` ``(N, 2, 2)``; :meth:`set_state` places robots and
     goals explicitly (tests, evaluation). ``"step_count"`` clashes with TorchRL's ``StepCounter``
     transform: do not add one.
+
+    Examples:
+        >>> from dcomm.rl import GridNavEnv
+        >>> env = GridNavEnv(num_envs=8)
+        >>> td = env.rollout(10, break_when_any_done=False)  # done envs start new episodes
+        >>> print(td)
+        TensorDict(batch_size=[8,10], device=cpu, fields={
+            agents: [2]{
+                action: i64[],
+                done: bool[1],
+                observation: f32[2,10,10],
+                terminated: bool[1],
+                truncated: bool[1]},
+            done: bool[1],
+            next: {
+                agents: [2]{...reward: f32[1],...},
+                ...},
+            oracle_steps: i64[1],
+            state: f32[4,10,10],
+            step_count: i64[1],
+            terminated: bool[1],
+            truncated: bool[1]})
     """
 
-    def __init__(self, cfg: GridNavConfig, *, device: torch.device | str = "cpu", seed: int | None = None) -> None:
+    def __init__(
+        self,
+        *,
+        size: int = 10,
+        max_steps: int = 50,
+        num_envs: int = 64,
+        w_progress: float = 1.0,
+        w_step: float = 0.1,
+        w_stay: float = 0.1,
+        device: torch.device | str = "cpu",
+        seed: int | None = None,
+    ) -> None:
+        # GridNavConfig.__post_init__ is the one validator of these values (Hydra runs it too).
+        cfg = GridNavConfig(name="gridnav", size=size, agents=NUM_AGENTS, max_steps=max_steps, num_envs=num_envs,
+                            w_progress=w_progress, w_step=w_step, w_stay=w_stay)
         super().__init__(device=device, batch_size=torch.Size([cfg.num_envs]))
         self.cfg = cfg
         self.size = cfg.size
@@ -101,10 +153,20 @@ class GridNavEnv(EnvBase):
         self._reset_state = torch.zeros(n, 4, g, g, device=dev)
         self._make_specs(n, g)
         # The planes the last step returned, or None after a reset (see maybe_reset). A list, so
-        # that updating it skips nn.Module.__setattr__ (12 us a call under cProfile).
+        # that updating it on every step skips the slow nn.Module.__setattr__.
         self._stepped: list[tuple[Tensor, Tensor] | None] = [None]
         self._own_leaves = (*self.full_observation_spec.keys(True, True), *self.full_done_spec.keys(True, True))
         self.set_seed(seed)
+
+    @classmethod
+    def from_config(cls, cfg: GridNavConfig, *, device: torch.device | str = "cpu",
+                    seed: int | None = None) -> GridNavEnv:
+        """The env of an ``env`` config (``conf/env/gridnav.yaml``, as Hydra builds it): the keyword
+        constructor with the config's values (``cfg.name`` is not used), so ``env.cfg == cfg``."""
+        if not isinstance(cfg, GridNavConfig):
+            raise TypeError(f"GridNavEnv.from_config expects a GridNavConfig, got {type(cfg).__name__}")
+        return cls(size=cfg.size, max_steps=cfg.max_steps, num_envs=cfg.num_envs, w_progress=cfg.w_progress,
+                   w_step=cfg.w_step, w_stay=cfg.w_stay, device=device, seed=seed)
 
     def _make_specs(self, n: int, g: int) -> None:
         dev, group = self.device, (n, NUM_AGENTS)
@@ -235,8 +297,8 @@ class GridNavEnv(EnvBase):
     def _complete_done(cls, done_spec: Composite, data: TensorDictBase) -> TensorDictBase:
         """No-op: :meth:`_output` emits every done key in its full shape, so there is nothing to
         complete (TorchRL's ``TransformedEnv`` skips this step the same way; a test checks that
-        ``EnvBase._complete_done`` leaves this env's outputs unchanged). Measured: 40 us less a step
-        at N=1024."""
+        ``EnvBase._complete_done`` leaves this env's outputs unchanged), which saves its per-step
+        work on every done key."""
         return data
 
     # -- helpers -------------------------------------------------------------------------------
@@ -293,8 +355,8 @@ class GridNavEnv(EnvBase):
         if team_reward is not None:
             agents["reward"] = per_agent(team_reward)
         # Every leaf is built here with its batch dims and on the env's device, so skip the
-        # constructor's checks, as TorchRL's own GymLikeEnv does (measured: 112 -> 55 us a step
-        # at N=1024); check_env_specs in the tests guards the shapes.
+        # constructor's checks, as TorchRL's own GymLikeEnv does: on every step they would redo what
+        # this method guarantees by construction; check_env_specs in the tests guards the shapes.
         return TensorDict._new_unsafe(
             {
                 GROUP: TensorDict._new_unsafe(agents, batch_size=torch.Size((n, NUM_AGENTS)), device=self.device),

@@ -1,17 +1,6 @@
-"""Tasks: one registry key per task (``conf/task/<name>.yaml``)."""
+"""Tasks: one package per task (``dcomm/tasks/<name>/``), registered in :data:`dcomm.registry.TASKS`
+under the name of its ``conf/task/<name>.yaml``; the protocol is :class:`dcomm.tasks.base.Task`."""
 
-from __future__ import annotations
+from dcomm.tasks.base import Objects, Task
 
-from typing import Any, Callable
-
-TASKS: dict[str, str] = {"cora": "dcomm.tasks.cora:run", "gridnav": "dcomm.tasks.gridnav:run"}
-
-
-def get_task(name: str) -> Callable[..., dict[str, Any]]:
-    """The ``run(objects, out_dir)`` function of task ``name``."""
-    import importlib
-
-    if name not in TASKS:
-        raise ValueError(f"task.name must be one of {', '.join(TASKS)}; got {name!r}")
-    module, fn = TASKS[name].split(":")
-    return getattr(importlib.import_module(module), fn)
+__all__ = ["Objects", "Task"]

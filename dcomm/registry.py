@@ -1,0 +1,155 @@
+"""Registries: one style for every pluggable component (channels, tasks, loggers, and their config groups).
+
+A component is a class plus its config dataclass, registered under one short name that is also its
+YAML option (``conf/<group>/<name>.yaml``) and its schema (``<group>/<name>_schema`` in Hydra's
+ConfigStore)::
+
+    from dcomm.registry import CHANNELS
+
+    @dataclass
+    class MyChannelConfig:
+        name: str = "mine"
+        levels: int = 4
+
+    @CHANNELS.register("mine", MyChannelConfig)
+    class MyChannel(Channel): ...
+
+A group that has only configs (``train``, ``loss``, ``model``, ``env``) uses :func:`register_config`.
+A component outside ``dcomm`` is found through :func:`load_plugins`: modules named in the
+``DCOMM_PLUGINS`` environment variable (comma separated) or in the ``dcomm.plugins`` entry-point
+group are imported before any config is composed. A plugin whose config dataclass has a default for
+every field needs no YAML file: :func:`dcomm.config.register_schemas` stores it as the option itself;
+one with YAML files (a task selecting its groups) points at their folder with :func:`add_config_dir`.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.metadata as metadata
+import os
+from pathlib import Path
+from dataclasses import dataclass, field
+from typing import Any, Callable, Generic, Iterator, TypeVar
+
+T = TypeVar("T")
+PLUGINS_ENV = "DCOMM_PLUGINS"
+ENTRY_POINTS = "dcomm.plugins"
+
+
+@dataclass
+class Entry(Generic[T]):
+    """One registered option: its name, class (None for a config-only option) and config dataclass."""
+
+    name: str
+    cls: type[T] | None
+    config: type
+
+
+@dataclass
+class Registry(Generic[T]):
+    """The options of one config group, by name."""
+
+    group: str
+    entries: dict[str, Entry[T]] = field(default_factory=dict)
+
+    def register(self, name: str, config: type) -> Callable[[type[T]], type[T]]:
+        """Class decorator: register the class under ``name`` with its config dataclass."""
+
+        def deco(cls: type[T]) -> type[T]:
+            self.add(name, cls, config)
+            return cls
+
+        return deco
+
+    def add(self, name: str, cls: type[T] | None, config: type) -> None:
+        old = self.entries.get(name)
+        if old is not None and (old.cls, old.config) != (cls, config):
+            owner = old.cls or old.config
+            raise ValueError(f"{self.group} {name!r} is registered already (by {owner.__module__}.{owner.__qualname__})")
+        self.entries[name] = Entry(name, cls, config)
+        if cls is not None:
+            cls.registry_name = name  # type: ignore[attr-defined]
+
+    def __contains__(self, name: object) -> bool:
+        return name in self.entries
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.entries)
+
+    def __getitem__(self, name: str) -> Entry[T]:
+        if name not in self.entries:
+            raise ValueError(f"{self.group}.name must be one of {', '.join(self.entries)}; got {name!r}")
+        return self.entries[name]
+
+    def names(self) -> list[str]:
+        return list(self.entries)
+
+    def build(self, cfg: Any, *args: Any, **kwargs: Any) -> T:
+        """The class registered under ``cfg.name``, built by its ``from_config(cfg, ...)``."""
+        entry = self[getattr(cfg, "name", None)]
+        if entry.cls is None:
+            raise ValueError(f"{self.group} {entry.name!r} is a config, not a component")
+        return entry.cls.from_config(cfg, *args, **kwargs)  # type: ignore[attr-defined]
+
+
+REGISTRIES: dict[str, Registry[Any]] = {}
+
+
+def registry(group: str) -> Registry[Any]:
+    """The registry of config group ``group`` (created on first use)."""
+    if group not in REGISTRIES:
+        REGISTRIES[group] = Registry(group)
+    return REGISTRIES[group]
+
+
+def register_config(group: str, name: str) -> Callable[[type], type]:
+    """Dataclass decorator for a config-only option (``train``, ``loss``, ``model``, ``env``)."""
+
+    def deco(config: type) -> type:
+        registry(group).add(name, None, config)
+        return config
+
+    return deco
+
+
+CONFIG_DIRS: list[Path] = []  # plugins' YAML folders (<dir>/<group>/<name>.yaml), see add_config_dir
+
+
+def add_config_dir(path: str | Path) -> None:
+    """Make the YAML options under ``path`` (``<group>/<name>.yaml``, as in ``conf/``) selectable,
+    e.g. a plugin task's ``task/<name>.yaml``; call it at the plugin's import."""
+    path = Path(path).resolve()
+    if not path.is_dir():
+        raise ValueError(f"config dir {path} does not exist")
+    if path not in CONFIG_DIRS:
+        CONFIG_DIRS.append(path)
+
+
+CHANNELS: Registry[Any] = registry("channel")
+TASKS: Registry[Any] = registry("task")
+LOGGERS: Registry[Any] = registry("logger")
+
+# Modules whose import registers the built-in components.
+BUILTIN = ("dcomm.channels", "dcomm.tracking", "dcomm.tasks.cora", "dcomm.tasks.gridnav")
+_loaded: set[str] = set()
+
+
+def load_plugins() -> list[str]:
+    """Import the built-in components and every plugin module (``DCOMM_PLUGINS``, entry points)."""
+    names = list(BUILTIN)
+    names += [m.strip() for m in os.environ.get(PLUGINS_ENV, "").split(",") if m.strip()]
+    names += [ep.value for ep in metadata.entry_points(group=ENTRY_POINTS)]
+    for name in names:
+        if name not in _loaded:
+            try:
+                importlib.import_module(name)
+            except ImportError as exc:
+                if name in BUILTIN:
+                    raise
+                raise ImportError(f"dcomm plugin {name!r} ({PLUGINS_ENV} or entry point): {exc}") from exc
+            _loaded.add(name)
+    return names
+
+
+__all__ = ["CHANNELS", "CONFIG_DIRS", "LOGGERS", "PLUGINS_ENV", "REGISTRIES", "TASKS", "Entry", "Registry", "add_config_dir",
+           "load_plugins", "register_config", "registry"]

@@ -1,0 +1,64 @@
+"""Schemas of the Cora task's groups: ``conf/task/cora.yaml`` and ``conf/train/cora.yaml``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from dcomm.registry import register_config
+
+DATASETS = ("Cora", "CiteSeer", "PubMed")
+
+
+@dataclass
+class CoraTaskConfig:
+    """Schema of ``conf/task/cora.yaml``."""
+
+    name: str
+    dataset: str
+
+    def __post_init__(self) -> None:
+        if self.dataset not in DATASETS:
+            raise ValueError(f"task.dataset must be one of {', '.join(DATASETS)}; got {self.dataset!r}")
+
+    def prepare(self, data: Any, processed: bool) -> None:
+        """Pre-flight: copy and verify the raw files (``processed``: also let PyG process them, once,
+        before parallel jobs would each do it); raises :class:`dcomm.data.DataError`."""
+        from dcomm.data import load_planetoid, prepare_raw
+
+        (load_planetoid if processed else prepare_raw)(self.dataset, data.root, data.seed_dir, data.verify)
+
+    @staticmethod
+    def check(objs: Mapping[str, Any]) -> None:
+        """Cross-group rule: a delayed penalty must reach its full weight before the last epoch."""
+        train, loss = objs.get("train"), objs.get("loss")
+        if isinstance(train, CoraTrainConfig) and loss is not None and loss.lam \
+                and loss.delay + loss.ramp >= train.epochs:
+            raise ValueError(f"loss.delay + loss.ramp ({loss.delay + loss.ramp}) must be < train.epochs "
+                             f"({train.epochs}): models are selected among epochs at the full lambda")
+
+
+@register_config("train", "cora")
+@dataclass
+class CoraTrainConfig:
+    """Schema of ``conf/train/cora.yaml``."""
+
+    name: str
+    epochs: int
+    lr: float
+    weight_decay: float
+    patience: int
+    log_every: int
+    threads: int
+    checkpoint_every: int
+
+    def __post_init__(self) -> None:
+        if self.epochs < 1:
+            raise ValueError(f"train.epochs must be an integer >= 1, got {self.epochs}")
+        if not self.lr > 0:
+            raise ValueError(f"train.lr must be > 0, got {self.lr}")
+        if self.weight_decay < 0:
+            raise ValueError(f"train.weight_decay must be >= 0, got {self.weight_decay}")
+        for key in ("patience", "log_every", "threads", "checkpoint_every"):
+            if getattr(self, key) < 0:
+                raise ValueError(f"train.{key} must be an integer >= 0, got {getattr(self, key)}")

@@ -1,0 +1,196 @@
+"""The Cora task: full-batch GAT training, model selection by validation accuracy, bits measured on the wire."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping, Optional
+
+import torch
+import torch.nn.functional as F
+
+from dcomm.channels import Channel, build_channel
+from dcomm.data import load_planetoid
+from dcomm.gnn import ChannelGAT
+from dcomm.registry import TASKS
+from dcomm.tasks.base import Objects, Task
+from dcomm.tasks.cora.config import CoraTaskConfig
+
+EVAL_SEED = 12345  # evaluations replay one draw of the channel's randomness, so epochs are comparable
+
+
+@dataclass
+class EvalResult:
+    loss: float
+    val_acc: float
+    test_acc: float
+    train_acc: float
+
+
+class EarlyStopping:
+    """GAT-paper rule: stop when neither val accuracy nor val loss improved for ``patience`` epochs."""
+
+    def __init__(self, patience: int) -> None:
+        self.patience, self.wait = patience, 0
+        self.best_acc, self.best_loss = -1.0, float("inf")
+
+    def stop(self, ev: EvalResult) -> bool:
+        if ev.val_acc > self.best_acc or ev.loss < self.best_loss:
+            self.best_acc, self.best_loss = max(self.best_acc, ev.val_acc), min(self.best_loss, ev.loss)
+            self.wait = 0
+        else:
+            self.wait += 1
+        return bool(self.patience) and self.wait >= self.patience
+
+
+def _accuracy(logits: torch.Tensor, y: torch.Tensor, mask: torch.Tensor) -> float:
+    return float((logits[mask].argmax(-1) == y[mask]).float().mean())
+
+
+@torch.no_grad()
+def evaluate(model: ChannelGAT, data, channel: Channel) -> EvalResult:
+    """Eval-mode forward under the channel's fixed replay draw (the global RNG is left untouched)."""
+    model.eval()
+    with channel.replay(EVAL_SEED):
+        logits = model(data.x, data.edge_index)
+    loss = float(F.cross_entropy(logits[data.val_mask], data.y[data.val_mask]))
+    return EvalResult(
+        loss, *(_accuracy(logits, data.y, m) for m in (data.val_mask, data.test_mask, data.train_mask))
+    )
+
+
+@torch.no_grad()
+def measure_bits(model: ChannelGAT, data, channel: Channel) -> dict[str, float]:
+    """Expected (exact), payload (counted) and wire (encoded, decoded and checked) bits per edge."""
+    model.eval()
+    with channel.replay(EVAL_SEED):
+        model(data.x, data.edge_index)
+    msgs = model.messages()
+    edges = msgs[0].payload_bits.numel()
+    return {
+        "edges": edges,
+        "elements_per_edge": sum(m.elements for m in msgs),
+        "expected_bits_per_edge": sum(float(m.expected_bits.mean()) for m in msgs),
+        "payload_bits_per_edge": sum(float(m.payload_bits.mean()) for m in msgs),
+        "wire_bits_per_edge": sum(channel.wire_bits(m.sent) for m in msgs) / edges,
+    }
+
+
+def train_epoch(model: ChannelGAT, opt: torch.optim.Optimizer, data, lam: float) -> tuple[float, float, float]:
+    """One full-batch Adam step; returns (loss, task loss, penalty)."""
+    model.train()
+    opt.zero_grad()
+    logits = model(data.x, data.edge_index)
+    task_loss = F.cross_entropy(logits[data.train_mask], data.y[data.train_mask])
+    if lam:
+        penalty = model.penalty()
+        loss = task_loss + lam * penalty
+    else:  # logged (a bits proxy) but kept out of the graph
+        with torch.no_grad():
+            penalty = model.penalty()
+        loss = task_loss
+    loss.backward()
+    opt.step()
+    return loss.item(), task_loss.item(), penalty.item()
+
+
+@TASKS.register("cora", CoraTaskConfig)
+class CoraTask(Task):
+    """Node classification on a Planetoid graph by a :class:`~dcomm.gnn.ChannelGAT`.
+
+    One iteration is one epoch: a training step, then an evaluation. The selected model is the one
+    of best validation accuracy among epochs trained at the full penalty weight (after
+    ``loss.delay + loss.ramp``); early stopping (``train.patience``) counts only those epochs too.
+    """
+
+    fields = ["epoch", "loss", "task_loss", "penalty", "train_acc", "val_loss", "val_acc", "test_acc"]
+    step_key = "epoch"
+    unit = "epoch"
+    summary_keys = ("val_acc", "test_acc", "expected_bits_per_edge", "payload_bits_per_edge", "wire_bits_per_edge")
+
+    def __init__(self, objs: Objects, data, channel: Channel, model: ChannelGAT, opt: torch.optim.Optimizer) -> None:
+        self.cfg, self.loss_cfg, self.train_cfg = objs["task"], objs["loss"], objs["train"]
+        self.data, self.channel, self.model, self.opt = data, channel, model, opt
+        self.epoch = 0
+        self.best: dict[str, Any] = {"val_acc": -1.0, "epoch": 0}
+        self.stopper = EarlyStopping(self.train_cfg.patience)
+        self.stopped = False
+
+    @classmethod
+    def from_config(cls, objs: Objects, seed: int) -> "CoraTask":
+        data_cfg = objs["data"]
+        data = load_planetoid(objs["task"].dataset, data_cfg.root, data_cfg.seed_dir, data_cfg.verify)[0]
+        channel = build_channel(objs["channel"])
+        model = ChannelGAT(data.num_features, int(data.y.max()) + 1, channel, objs["model"])
+        train = objs["train"]
+        opt = torch.optim.Adam(model.parameters(), lr=train.lr, weight_decay=train.weight_decay)
+        return cls(objs, data, channel, model, opt)
+
+    @property
+    def iteration(self) -> int:
+        return self.epoch
+
+    @property
+    def position(self) -> int:
+        return self.epoch
+
+    @property
+    def total(self) -> int:
+        return self.train_cfg.epochs
+
+    @property
+    def finished(self) -> bool:
+        return self.stopped or self.epoch >= self.train_cfg.epochs
+
+    def describe(self) -> str:
+        return f"cora {self.channel.label()}"
+
+    def train_iteration(self) -> dict[str, Any]:
+        self.epoch += 1
+        epoch, lam = self.epoch, self.loss_cfg.weight(self.epoch - 1)
+        loss, task_loss, penalty = train_epoch(self.model, self.opt, self.data, lam)
+        ev = evaluate(self.model, self.data, self.channel)
+        # Model selection and early stopping count only epochs trained at the full lambda
+        # (after loss.delay + loss.ramp), so a delayed penalty cannot select an unpenalized model.
+        full = lam >= self.loss_cfg.lam
+        if full and ev.val_acc > self.best["val_acc"]:
+            self.best = {"epoch": epoch, "val_acc": ev.val_acc, "test_acc": ev.test_acc,
+                         "state": {k: v.clone() for k, v in self.model.state_dict().items()}}
+        if full and self.stopper.stop(ev):
+            self.stopped = True
+        return dict(epoch=epoch, loss=loss, task_loss=task_loss, penalty=penalty, train_acc=ev.train_acc,
+                    val_loss=ev.loss, val_acc=ev.val_acc, test_acc=ev.test_acc)
+
+    def postfix(self) -> dict[str, float]:
+        return {"best": self.best["val_acc"]}
+
+    def log_line(self, row: Mapping[str, Any]) -> Optional[str]:
+        if self.stopped:
+            return f"early stop at epoch {self.epoch}: no val improvement for {self.train_cfg.patience} epochs"
+        every = self.train_cfg.log_every
+        if every and self.epoch % every == 0:
+            return (f"epoch {self.epoch}/{self.train_cfg.epochs} loss {row['loss']:.4f} val_acc {row['val_acc']:.4f} "
+                    f"(best {self.best['val_acc']:.4f} @ {self.best['epoch']})")
+        return None
+
+    def final_metrics(self) -> dict[str, Any]:
+        best = dict(self.best)
+        self.model.load_state_dict(best.pop("state"))
+        return {"dataset": self.cfg.dataset, "lam": self.loss_cfg.lam, "best_epoch": best["epoch"],
+                "epochs_run": self.epoch, "val_acc": best["val_acc"], "test_acc": best["test_acc"],
+                **measure_bits(self.model, self.data, self.channel)}
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"epoch": self.epoch, "model": self.model.state_dict(), "optimizer": self.opt.state_dict(),
+                "best": self.best, "stopper": (self.stopper.wait, self.stopper.best_acc, self.stopper.best_loss),
+                "channel": self.channel.get_state()}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self.model.load_state_dict(state["model"])
+        self.opt.load_state_dict(state["optimizer"])
+        self.best, self.epoch = state["best"], int(state["epoch"])
+        self.stopper.wait, self.stopper.best_acc, self.stopper.best_loss = state["stopper"]
+        self.channel.set_state(state["channel"])
+
+    def model_state(self) -> dict[str, Any]:
+        """The selected model (best validation epoch at the full lambda) and the channel's state."""
+        return {"model": self.model.state_dict(), "channel": self.channel.get_state()}

@@ -1,0 +1,66 @@
+"""Schemas of the grid task's groups: ``conf/task/gridnav.yaml`` and ``conf/train/a2c.yaml`` (the env's,
+:class:`~dcomm.rl.GridNavConfig`, sits beside the env)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from dcomm.registry import register_config, registry
+from dcomm.rl.env import GridNavConfig
+
+registry("env").add("gridnav", None, GridNavConfig)
+
+
+@dataclass
+class GridNavTaskConfig:
+    """Schema of ``conf/task/gridnav.yaml``."""
+
+    name: str
+    target_ratio: float
+    stop_at_target: bool = False
+
+    def __post_init__(self) -> None:
+        if not self.target_ratio >= 1.0:
+            raise ValueError(f"task.target_ratio must be a float >= 1, got {self.target_ratio}")
+
+
+@register_config("train", "a2c")
+@dataclass
+class A2CTrainConfig:
+    """Schema of ``conf/train/a2c.yaml``."""
+
+    name: str
+    algo: str
+    env_steps: int
+    steps_per_update: int
+    gamma: float
+    lmbda: float
+    lr: float
+    entropy_coeff: float
+    critic_coeff: float
+    max_grad_norm: float
+    normalize_advantage: bool
+    ppo_epochs: int
+    clip_epsilon: float
+    eval_every: int
+    threads: int
+    checkpoint_every: int
+
+    def __post_init__(self) -> None:
+        if self.algo not in ("a2c", "ppo"):
+            raise ValueError(f"train.algo must be one of a2c, ppo; got {self.algo!r}")
+        for key, low in (("env_steps", 1), ("steps_per_update", 1), ("ppo_epochs", 1), ("eval_every", 1),
+                         ("threads", 0), ("checkpoint_every", 0)):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"train.{key} must be an integer >= {low}, got {value}")
+        for key in ("gamma", "lmbda"):
+            if not 0.0 <= getattr(self, key) <= 1.0:
+                raise ValueError(f"train.{key} must lie in [0, 1], got {getattr(self, key)}")
+        if not self.lr > 0:
+            raise ValueError(f"train.lr must be > 0, got {self.lr}")
+        for key in ("entropy_coeff", "critic_coeff", "max_grad_norm", "clip_epsilon"):
+            value = getattr(self, key)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"train.{key} must be a finite float >= 0, got {value}")
