@@ -1,0 +1,137 @@
+"""Extending dcomm without editing it: a channel in one module and a task in one package plus its YAML,
+both outside ``dcomm/`` (``examples/``), loaded through ``DCOMM_PLUGINS``, trained by the real ``dcomm``
+command on Cora, gridnav and the new task, checkpointed and resumed by the runner, and reported."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+EXAMPLES = REPO / "examples"
+BIN = Path(sys.executable).parent
+GRID = ["task=gridnav", "env.size=4", "env.num_envs=8", "env.max_steps=10", "train.steps_per_update=4",
+        "train.env_steps=640", "train.eval_every=64", "model.message_size=4"]
+
+
+def _env(plugins: str) -> dict[str, str]:
+    path = os.pathsep.join(filter(None, [str(EXAMPLES), os.environ.get("PYTHONPATH")]))
+    return {**os.environ, "WANDB_MODE": "disabled", "OMP_NUM_THREADS": "1", "PYTHONPATH": path,
+            "DCOMM_PLUGINS": plugins}
+
+
+def _dcomm(tmp: Path, seed_dir: Path, plugins: str, *args: str) -> subprocess.CompletedProcess:
+    cmd = [str(BIN / "dcomm"), *args, "train.threads=1", "logger=csv", "progress=false",
+           f"data.root={tmp / 'data'}", f"data.seed_dir={seed_dir}"]
+    return subprocess.run(cmd, cwd=tmp, env=_env(plugins), capture_output=True, text=True, timeout=300)
+
+
+def _metrics(run: Path) -> dict:
+    return json.loads((run / "metrics.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def plugin_runs(tmp_path_factory, seed_dir) -> Path:
+    """The example channel on Cora and gridnav, the example task on the discrete channel (a 2-job
+    sweep, seeds 0 and 1), all under one folder."""
+    root = tmp_path_factory.mktemp("plugins")
+    runs = {
+        "cora_sr": ["channel=stochround", "channel.levels=4", "train.epochs=20", f"hydra.run.dir={root}/cora_sr"],
+        "grid_sr": [*GRID, "channel=stochround", f"hydra.run.dir={root}/grid_sr"],
+        "relay": ["-m", "task=relay", "channel=discrete", "channel.levels=4", "seed=0,1",
+                  f"hydra.sweep.dir={root}/relay"],
+    }
+    for name, args in runs.items():
+        proc = _dcomm(root, seed_dir, "stochastic_rounding,relay_task", *args)
+        assert proc.returncode == 0, f"{name}:\n{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}"
+    return root
+
+
+def test_examples_live_outside_the_package():
+    assert (EXAMPLES / "stochastic_rounding.py").is_file()
+    assert sorted(p.relative_to(EXAMPLES / "relay_task").as_posix() for p in (EXAMPLES / "relay_task").rglob("*")
+                  if p.is_file() and "__pycache__" not in p.parts) == ["__init__.py", "conf/task/relay.yaml"]
+
+
+def test_plugin_channel_trains_on_cora(plugin_runs):
+    m = _metrics(plugin_runs / "cora_sr")
+    assert m["channel"] == "stochround" and m["channel_label"] == "stochastic rounding M=4"
+    assert m["config"]["channel"] == {"name": "stochround", "levels": 4}
+    assert m["edges"] == 10556 and m["elements_per_edge"] == 71
+    # every element costs its codeword: 0, 1 or 1 bit for M=4 (k+1 = 1, 2, 3, 4 -> 0, 1, 1, 2 bits)
+    assert 0 < m["payload_bits_per_edge"] <= 2 * 71
+    # the Elias-gamma stream frames each element (2L + 1 bits) plus one header per layer
+    assert m["wire_bits_per_edge"] > 71 + m["payload_bits_per_edge"]
+    assert m["val_acc"] > 0.2  # above the 7-class chance level of a model that learned nothing
+
+
+def test_plugin_channel_trains_on_gridnav(plugin_runs):
+    m = _metrics(plugin_runs / "grid_sr")
+    assert m["channel"] == "stochround" and m["env_steps"] == 640
+    assert m["eval_payload_bits_per_message"] <= 2 * 4
+    # symbols were sent, so the whole-message code was fitted and really decoded
+    assert m["eval_wire_bits_per_message"] > 0 and m["eval_codebook_messages"] >= 1
+
+
+def test_plugin_task_learns_and_is_recorded(plugin_runs):
+    runs = sorted(p.parent for p in (plugin_runs / "relay").glob("*/metrics.json"))
+    assert len(runs) == 2
+    for run in runs:
+        m = _metrics(run)
+        assert m["task"] == "relay" and m["channel_label"] == "M=4"
+        assert m["accuracy"] == 1.0  # 16 items through 4 elements x 4 levels: learned exactly
+        assert (run / "model.pt").is_file() and not (run / "checkpoint.pt").exists()
+        rows = (run / "train.csv").read_text().splitlines()
+        assert rows[0] == "step,loss,accuracy,payload_bits_per_message" and len(rows) == 1 + 6
+
+
+def test_plugin_task_resumes_bit_for_bit(tmp_path, monkeypatch):
+    """The runner checkpoints a plugin task like any other: a run interrupted after a checkpoint and
+    resumed ends exactly where an uninterrupted one does (timing aside)."""
+    from hydra import compose, initialize_config_dir
+
+    from dcomm.config import CONF_DIR, register_schemas, to_objects
+    from dcomm.runner import run
+
+    monkeypatch.syspath_prepend(str(EXAMPLES))
+    monkeypatch.setenv("DCOMM_PLUGINS", "relay_task")
+    register_schemas()
+    import relay_task
+
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        objs = to_objects(compose("config", overrides=[
+            "task=relay", "channel=discrete", "channel.seed=5", "train.steps=120", "train.eval_every=40",
+            "train.checkpoint_every=30", "train.threads=1", "logger=csv"]))
+    whole = run(objs, tmp_path / "whole", seed=3)
+    step = relay_task.RelayTask.train_iteration
+
+    def interrupted(self):
+        if self.step == 95:
+            raise KeyboardInterrupt
+        return step(self)
+
+    monkeypatch.setattr(relay_task.RelayTask, "train_iteration", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run(objs, tmp_path / "cut", seed=3)
+    assert (tmp_path / "cut" / "checkpoint.pt").is_file() and not (tmp_path / "cut" / "metrics.json").exists()
+    monkeypatch.setattr(relay_task.RelayTask, "train_iteration", step)
+    resumed = run(objs, tmp_path / "cut", seed=3, resume=True)
+    drop = ("train_seconds",)
+    assert {k: v for k, v in resumed.items() if k not in drop} == {k: v for k, v in whole.items() if k not in drop}
+    assert (tmp_path / "cut" / "train.csv").read_text() == (tmp_path / "whole" / "train.csv").read_text()
+
+
+def test_report_names_plugin_arms(plugin_runs, tmp_path):
+    out = tmp_path / "report"
+    proc = subprocess.run([str(BIN / "dcomm-report"), str(plugin_runs), "--out", str(out)], env=_env(""),
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    text = (out / "report.md").read_text()
+    assert "stochastic rounding M=4" in text
+    assert "relay" in text and "accuracy" in text  # the unknown task gets the generic table
+    assert list(out.glob("*.png"))
