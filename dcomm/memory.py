@@ -4,16 +4,13 @@ By default glibc's ``malloc`` returns a large freed block to the kernel as soon 
 at the top of the heap passes its trim threshold (which it sets to twice the largest block it
 has seen). Training allocates and frees blocks of a few MB on every step (the grid env's one-hot
 planes, the network's activations and gradients), so the next step's fresh tensors page-fault all
-of that memory in again. Measured at N=1024 on this project's 2-core machine: by default 262 page
-faults per ``step_and_maybe_reset`` (1045 us a step; other runs 39-200, and once 4, as glibc's
-heuristics go), 0.7-11 with the thresholds below (869 us); the
-``task=gridnav`` training defaults ran at 2,788 env steps/s by default and 3,493 with them (medians
-of three interleaved pairs of ``python -m dcomm.bench.rl``; a fourth pair came out even).
+of that memory in again, and the grid env's steps are dominated by page faults (measurements:
+``docs/performance.md``).
 
 :func:`keep_freed_memory` sets both of glibc's thresholds, ``M_MMAP_THRESHOLD`` (blocks above it
 bypass the heap: 32 MiB, glibc's maximum) and ``M_TRIM_THRESHOLD`` (free heap top kept: 1 GiB).
 Both, because setting one turns off glibc's adaptive mmap threshold: the trim threshold alone left
-every block above 128 KiB to ``mmap`` and made the env step 1.8x slower (1157 faults a step).
+every block above 128 KiB to ``mmap``, which made the env step slower than with no setting.
 ``dcomm`` runs call it once per process. ``DCOMM_KEEP_FREED_MEMORY=0`` turns it off; glibc's own
 ``MALLOC_MMAP_THRESHOLD_`` / ``MALLOC_TRIM_THRESHOLD_`` variables, when set, are left to rule.
 """

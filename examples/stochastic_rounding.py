@@ -48,10 +48,6 @@ class StochasticRounding(Channel):
         StochasticRoundingConfig(levels=levels)  # validates
         self.levels = levels
 
-    @classmethod
-    def from_config(cls, cfg: StochasticRoundingConfig) -> "StochasticRounding":
-        return cls(cfg.levels)
-
     def forward(self, u: Tensor, eps: Tensor | None = None) -> Transmission:
         check_unit_interval(u)
         r = torch.rand_like(u) if eps is None else eps

@@ -6,7 +6,7 @@ defaults:
 hydra:
   launcher:
     partition: null         # Slurm partition (null: the cluster's default)
-    timeout_min: 60         # wall time per job in minutes (a 200-epoch Cora run trains in 22-36 s on one core here)
+    timeout_min: 60         # wall time per job in minutes
     cpus_per_task: 1        # cores per job; set train.threads to the same number
-    mem_gb: 4               # memory per job in GB (a 200-epoch Cora job peaked at 0.6 GB here)
+    mem_gb: 4               # memory per job in GB
     array_parallelism: 64   # jobs of the array running at once

@@ -5,10 +5,7 @@ defaults:
   - _self_
 name: a2c
 algo: a2c               # a2c | ppo (ClipPPOLoss, ppo_epochs passes over each batch)
-env_steps: 2000000      # total env steps (one step of one of the num_envs episodes); measured on the
-                        # 10x10 grid (CPU, 1 thread, ~2k steps/s): mean length <= 1.2 x oracle first at
-                        # 1.69M / 1.89M steps (discrete M=16, seeds 1/0), 2.00M (real, seed 0), not by
-                        # 2.3M (real, seed 1, best 1.24)
+env_steps: 2000000      # total env steps (one step of one of the num_envs episodes)
 steps_per_update: 8     # rollout length T per env per update
 gamma: 0.95             # discount
 lmbda: 0.95             # GAE lambda

@@ -23,6 +23,7 @@ from collections.abc import Callable
 import torch
 
 from dcomm.bench import compose_objects
+from dcomm.channels import build_channel
 from dcomm.memory import describe, keep_freed_memory
 from dcomm.rl import GROUP, GridNavConfig, GridNavEnv, manhattan, observe_plain, step_plain
 
@@ -144,9 +145,9 @@ def bench_training(objs: dict, batches: int) -> None:
     rate = {"env alone (random actions)": env_rate,
             "collection (env + actor)": sec["frames"] / sec["collect"],
             "training (collection + update)": sec["frames"] / (sec["collect"] + sec["update"])}
-    chan = objs["channel"]
+    label = build_channel(objs["channel"]).label()
     print(f"gridnav training, task=gridnav + overrides: N={n} envs x {train.steps_per_update} steps per update, "
-          f"channel {chan.name} {getattr(chan, 'levels', '')}, {train.algo}, {batches} batches, "
+          f"channel {label}, {train.algo}, {batches} batches, "
           f"{torch.get_num_threads()} thread(s):")
     for k, v in rate.items():
         print(f"  {k:32s} {v:10,.0f} env steps/s  {v / env_rate:.3f}x")

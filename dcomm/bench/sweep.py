@@ -1,6 +1,6 @@
 """``python -m dcomm.bench.sweep``: sweep throughput of launcher=joblib against launcher=local.
 
-Both sides run the same real ``dcomm -m`` Cora sweep (by default arm=m16,m8 x seed=0,1: 4 jobs of
+Both sides run the same real ``dcomm -m`` Cora sweep (by default channel.levels=16,8 x seed=0,1: 4 jobs of
 200 epochs, no early stopping, one torch thread each) as a subprocess, and the wall clock of the
 whole command counts: start-up, pre-flight, worker start-up and every job. Cora is processed once
 under a fresh data root first, so neither side pays for it. Jobs per minute of each side and the
@@ -22,9 +22,9 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 
 
-def sweep_args(epochs: int, arms: str, seeds: str) -> list[str]:
-    """The job overrides of the benchmark sweep."""
-    return [f"arm={arms}", f"seed={seeds}", f"train.epochs={epochs}", "train.patience=0", "train.threads=1",
+def sweep_args(epochs: int, levels: str, seeds: str) -> list[str]:
+    """The job overrides of the benchmark sweep (discrete channel, ``levels`` swept)."""
+    return ["channel=discrete", f"channel.levels={levels}", f"seed={seeds}", f"train.epochs={epochs}", "train.patience=0", "train.threads=1",
             "train.log_every=0"]
 
 
@@ -61,7 +61,7 @@ def _load() -> str:
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="python -m dcomm.bench.sweep", description=__doc__.splitlines()[0])
     p.add_argument("--epochs", type=int, default=200, help="epochs per job (default 200, no early stopping)")
-    p.add_argument("--arms", default="m16,m8", help="arm sweep (default m16,m8)")
+    p.add_argument("--levels", default="16,8", help="channel.levels sweep (default 16,8)")
     p.add_argument("--seeds", default="0,1", help="seed sweep (default 0,1)")
     p.add_argument("--n-jobs", type=int, default=2, help="joblib workers (default 2)")
     p.add_argument("--seed-dir", default=None, help="data.seed_dir (default: dcomm's)")
@@ -70,8 +70,8 @@ def main(argv: list[str] | None = None) -> None:
 
     from dcomm.data import load_planetoid
 
-    jobs = sweep_args(args.epochs, args.arms, args.seeds)
-    n = len(args.arms.split(",")) * len(args.seeds.split(","))
+    jobs = sweep_args(args.epochs, args.levels, args.seeds)
+    n = len(args.levels.split(",")) * len(args.seeds.split(","))
     with tempfile.TemporaryDirectory(prefix="dcomm-bench-sweep-") as tmp:
         out = args.out or Path(tmp)
         if any((out / side).exists() for side in ("local", "joblib")):  # finished jobs would be skipped

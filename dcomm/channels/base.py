@@ -9,6 +9,7 @@ with its config dataclass (:data:`dcomm.registry.CHANNELS`).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, ClassVar, Iterator, Literal, Optional
@@ -74,6 +75,11 @@ class Channel(nn.Module, ABC):
     differentiable: ClassVar[bool] = True
     #: Set by the registry: the channel's config-group name.
     registry_name: ClassVar[str] = ""
+
+    @classmethod
+    def from_config(cls, cfg: Any) -> "Channel":
+        """Build from the config dataclass: every field but ``name`` is a keyword argument."""
+        return cls(**{f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg) if f.name != "name"})
 
     # -- sender side ------------------------------------------------------------------------
     def input_size(self, n: int) -> int:

@@ -46,10 +46,6 @@ class BernoulliChannel(Channel):
         BernoulliChannelConfig(bits=bits)  # validates
         self.bits = bits
 
-    @classmethod
-    def from_config(cls, cfg: BernoulliChannelConfig) -> "BernoulliChannel":
-        return cls(cfg.bits)
-
     @property
     def fixed_length(self) -> int:
         return self.bits

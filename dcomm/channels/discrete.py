@@ -111,7 +111,7 @@ class DiscreteChannel(Channel):
         return z
 
     def _round(self, z: Tensor, eps: Tensor) -> Tensor:
-        # float32 (5x cheaper than float64); may differ from exact rounding only within one ulp
+        # float32 (cheaper than float64); may differ from exact rounding only within one ulp
         # of a cell edge, a set of measure zero, and sender and receiver share this code.
         return torch.round(z.detach() * (self.levels - 1) + eps).clamp_(0, self.levels - 1)
 

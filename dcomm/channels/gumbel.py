@@ -54,10 +54,6 @@ class GumbelChannel(Channel):
         self.temperature = temperature
         self.register_buffer("grid", torch.linspace(0.0, 1.0, levels), persistent=False)
 
-    @classmethod
-    def from_config(cls, cfg: GumbelChannelConfig) -> "GumbelChannel":
-        return cls(cfg.levels, cfg.temperature)
-
     def input_size(self, n: int) -> int:
         return n * self.levels
 

@@ -36,10 +36,6 @@ class RealChannel(Channel):
 
     input_kind = "real"
 
-    @classmethod
-    def from_config(cls, cfg: RealChannelConfig) -> "RealChannel":
-        return cls()
-
     def forward(self, u: Tensor, eps: Tensor | None = None) -> Transmission:
         return Transmission(value=u)
 
@@ -62,10 +58,6 @@ class NoneChannel(Channel):
 
     input_kind = "real"
     differentiable = False
-
-    @classmethod
-    def from_config(cls, cfg: NoneChannelConfig) -> "NoneChannel":
-        return cls()
 
     def forward(self, u: Tensor, eps: Tensor | None = None) -> Transmission:
         return Transmission(value=u.detach().new_zeros(u.shape))

@@ -20,11 +20,13 @@ from torch import Tensor
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from dcomm.registry import register_config
 from dcomm.rl.dynamics import NUM_ACTIONS, NUM_AGENTS, RewardWeights, manhattan, observe_plain, step_plain
 
 GROUP: Final = "agents"
 
 
+@register_config("env", "gridnav")
 @dataclass
 class GridNavConfig:
     """Schema of ``conf/env/gridnav.yaml`` (defaults live in the YAML)."""

@@ -1,15 +1,12 @@
 """Schemas of the grid task's groups: ``conf/task/gridnav.yaml`` and ``conf/train/a2c.yaml`` (the env's,
-:class:`~dcomm.rl.GridNavConfig`, sits beside the env)."""
+:class:`~dcomm.rl.GridNavConfig`, sits beside the env, registered there)."""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
-from dcomm.registry import register_config, registry
-from dcomm.rl.env import GridNavConfig
-
-registry("env").add("gridnav", None, GridNavConfig)
+from dcomm.registry import register_config
 
 
 @dataclass
