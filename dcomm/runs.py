@@ -114,6 +114,25 @@ def read_info(run_dir: Path) -> Optional[dict[str, Any]]:
         return None
 
 
+def machine() -> dict[str, Any]:
+    """The machine a session runs on: CPU model, logical cores (and those this process may use),
+    platform, and torch's thread count at this point (before a task applies ``train.threads``)."""
+    cpu = None
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((line.split(":", 1)[1].strip() for line in f if line.lower().startswith("model name")), None)
+    except OSError:
+        pass
+    out: dict[str, Any] = {"cpu": cpu or platform.processor() or platform.machine() or None,
+                           "cores": os.cpu_count(), "platform": platform.platform()}
+    if hasattr(os, "sched_getaffinity"):
+        out["usable_cores"] = len(os.sched_getaffinity(0))
+    torch = sys.modules.get("torch")  # only if a task imported it already: never import torch for this
+    if torch is not None and hasattr(torch, "get_num_threads"):
+        out["torch_threads"] = torch.get_num_threads()
+    return out
+
+
 def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
 
@@ -123,7 +142,8 @@ def record(run_dir: Path, config: Mapping[str, Any], *, overrides: list[str], ov
     """Write (fresh) or extend (resume: one more session) ``run_info.json``; returns its content."""
     git = git_state()
     session = {"started": _now(), "resumed": resumed, "git": git, "host": socket.gethostname(),
-               "argv": sys.argv[1:], "env": {k: os.environ[k] for k in RECORDED_ENV if k in os.environ}}
+               "machine": machine(), "argv": sys.argv[1:],
+               "env": {k: os.environ[k] for k in RECORDED_ENV if k in os.environ}}
     old = read_info(run_dir) if resumed else None
     if old is not None:
         if old.get("git", {}).get("commit") != git["commit"] or git["dirty"]:
@@ -303,5 +323,5 @@ def start_job(cfg: Any, out_dir: Path) -> Job:
 
 
 __all__ = ["IGNORED", "RUN_INFO", "Job", "Plan", "ResumeError", "config_diff", "find_resumable", "git_state",
-           "identity", "move_file_logs", "package_versions", "plan_run", "read_info", "record",
+           "identity", "machine", "move_file_logs", "package_versions", "plan_run", "read_info", "record",
            "search_root", "start_job", "supersede", "sweep_group"]

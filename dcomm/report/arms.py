@@ -1,78 +1,131 @@
-"""Group runs into arms (their overrides minus ``seed``) and label each arm from what it ran."""
+"""Group runs into arms (their effective config minus the seed) and label each arm by what tells it apart.
+
+An arm's label is the channel's own short name (``metrics.json`` ``channel_label``), then, among
+the arms of the same task that share that name, as few ``key=value`` of the effective config as
+tell them apart (``real model.hidden=8`` / ``real model.hidden=1``; ``M=16 λ=0.1``). Runs of the
+same effective config and seed found twice (two sweeps) are one computation: counted once.
+"""
 
 from __future__ import annotations
 
-import copy
 import json
 import math
-from dataclasses import dataclass
-from typing import Any, Optional
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Optional
 
 import numpy as np
 
-from dcomm.report.collect import Run, override_key
+from dcomm.report.collect import Run, override_key, public_overrides, public_value
 from dcomm.report.stats import Summary, mean_ci
 
+# the known channels first, in this order (presentation only; other channels follow by name)
 CHANNEL_ORDER = ("real", "discrete", "bernoulli", "gumbel", "none")
+# the penalty weight and its schedule: an arm's *series* (one curve of thesis Table 3 / Fig. 6) is its
+# effective config without them
+LAM = "loss.lam"
+SERIES_DROP = (LAM, "loss.delay", "loss.ramp")
+# the order keys are chosen and written in a label: the penalty weight first, then the channel's keys,
+# the model's, the environment's, the task's, the training schedule's
+GROUP_RANK = {"channel": 1, "model": 2, "env": 3, "task": 4, "train": 5, "loss": 6}
+MISSING = object()
 
 
-@dataclass(frozen=True)
-class Descriptor:
-    """What a run trained, from ``metrics.json`` (or ``.hydra/config.yaml`` for an unfinished run)."""
-
-    task: Optional[str]
-    channel: Optional[str]
-    levels: Optional[int]
-    lam: Optional[float]
-    hidden: Optional[int]  # Cora: features per head
-    norm: Optional[bool]
-    message_size: Optional[int]  # gridnav: message elements
-    bits: Optional[int]  # bernoulli: bits per message
-
-
-def describe(run: Run) -> Descriptor:
-    m, c = run.metrics or {}, run.config or {}
-    mcfg = m.get("config") or {}
-    model = mcfg.get("model") or c.get("model") or {}
-    chan = mcfg.get("channel") or c.get("channel") or {}
-
-    def pick(key: str, *fallbacks: Any) -> Any:
-        if key in m and m[key] is not None:
-            return m[key]
-        return next((f for f in fallbacks if f is not None), None)
-
-    levels = pick("levels", chan.get("levels"))
-    lam = pick("lam", (c.get("loss") or {}).get("lam"))
-    return Descriptor(task=pick("task", (c.get("task") or {}).get("name")), channel=pick("channel", chan.get("name")),
-                      levels=int(levels) if levels is not None else None,
-                      lam=float(lam) if lam is not None else None, hidden=model.get("hidden"), norm=model.get("norm"),
-                      message_size=pick("message_size", model.get("message_size")), bits=chan.get("bits"))
+def flatten(cfg: Any, prefix: str = "") -> dict[str, Any]:
+    """``{"model": {"hidden": 8}}`` -> ``{"model.hidden": 8}`` (lists are leaves)."""
+    if not isinstance(cfg, dict):
+        return {prefix[:-1]: cfg} if prefix else {}
+    out: dict[str, Any] = {}
+    for k, v in cfg.items():
+        if isinstance(v, dict) and v:
+            out.update(flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
 
 
-def base_label(d: Descriptor, show_lam: bool) -> str:
-    """A short human name; the caller disambiguates arms that share one."""
-    ch = d.channel or "?"
-    if d.task == "gridnav":
-        name = {"real": f"real, {d.message_size} floats", "discrete": f"M={d.levels}, length {d.message_size}",
-                "bernoulli": f"RCL, {d.bits} bits", "gumbel": f"Gumbel M={d.levels}, length {d.message_size}",
-                "none": "none"}.get(ch, ch)
-    else:
-        name = {"real": f"real ({d.hidden}/head)", "discrete": f"discrete M={d.levels}",
-                "gumbel": f"gumbel M={d.levels}", "none": "none"}.get(ch, ch)
-    if show_lam and ch not in ("real", "none") and d.lam is not None:
-        name += f" λ={d.lam:g}"
-    return name
+def canonical(v: Any) -> Any:
+    """A value as compared between runs: numbers as floats (``0`` == ``0.0``, ``1e-1`` == ``0.1``)."""
+    if isinstance(v, bool) or v is None or isinstance(v, str):
+        return v
+    if isinstance(v, (int, float)):
+        return float(v)
+    if isinstance(v, dict):
+        return {str(k): canonical(x) for k, x in sorted(v.items(), key=lambda kv: str(kv[0]))}
+    if isinstance(v, (list, tuple)):
+        return [canonical(x) for x in v]
+    return str(v)
+
+
+def config_key(cfg: dict[str, Any]) -> str:
+    return json.dumps(canonical(cfg), sort_keys=True)
+
+
+def key_rank(key: str) -> tuple:
+    """Where a dotted key goes in a label (and which of equally telling keys is chosen first)."""
+    if key == LAM:
+        return (0, key)
+    return (GROUP_RANK.get(key.split(".", 1)[0], 7), key)
+
+
+def fmt_value(v: Any) -> str:
+    if v is MISSING:
+        return "–"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if v is None:
+        return "null"
+    if isinstance(v, float):
+        return f"{v:g}"
+    if isinstance(v, (list, dict)):
+        return json.dumps(v, separators=(",", ":"))
+    return str(public_value(v))
+
+
+def fmt_part(key: str, v: Any) -> str:
+    """``model.hidden=8``; the penalty weight as ``λ=0.1``."""
+    return f"{'λ' if key == LAM else key}={fmt_value(v)}"
 
 
 @dataclass
 class Arm:
-    """Runs that differ only in their seed."""
+    """Runs that differ only in their seed (one per seed: repeats of a computation are merged)."""
 
-    key: tuple[str, ...]
-    desc: Descriptor
+    key: str
+    task: Optional[str]
+    channel: Optional[str]
+    channel_label: str
+    config: dict[str, Any]  # the effective config, {group: {key: value}}
     runs: list[Run]
-    overrides: tuple[str, ...]  # the shared overrides (without seed); () when the runs have no .hydra/
+    duplicates: list[tuple[Run, Run]] = field(default_factory=list)  # (merged run, the run kept)
     label: str = ""
+    parts: list[tuple[str, str]] = field(default_factory=list)  # (dotted key, "key=value") after the name
+
+    @property
+    def flat(self) -> dict[str, Any]:
+        return flatten(self.config)
+
+    def get(self, key: str, default: Any = None) -> Any:
+        """A dotted key of the effective config (``"model.hidden"``)."""
+        return self.flat.get(key, default)
+
+    @property
+    def lam(self) -> Optional[float]:
+        v = self.get(LAM)
+        return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+
+    @property
+    def series_label(self) -> str:
+        """The label without the penalty weight: the name of the arm's λ curve."""
+        return " ".join([self.channel_label, *(text for key, text in self.parts if key != LAM)])
+
+    @property
+    def overrides(self) -> tuple[str, ...]:
+        """The first run's Hydra overrides without the seed (for display: runs merged here may differ;
+        no data paths, see :func:`public_overrides`)."""
+        for r in self.runs:
+            if r.overrides is not None:
+                return tuple(o for o in public_overrides(r.overrides) if override_key(o) != "seed")
+        return ()
 
     @property
     def finished(self) -> list[Run]:
@@ -98,86 +151,126 @@ class Arm:
         return [(r.curve[x], r.curve[column]) for r in self.runs if x in r.curve and column in r.curve]
 
 
-# Config paths that do not make a different experiment: an arm's series is its config without them.
-NOT_SERIES = (("seed",), ("data",), ("objectives",), ("resume",), ("progress",), ("logger",), ("loss", "lam"),
-              ("train", "threads"), ("train", "log_every"), ("train", "checkpoint_every"))
-
-
 def series_key(arm: Arm) -> str:
-    """The arm's config without its penalty weight (and seed, data paths, threads): the arms of one
-    curve of Table 3 / Fig. 6. Runs without ``.hydra/`` use their descriptor and metrics' config."""
-    cfg = next((r.config for r in arm.runs if r.config), None)
-    if cfg is None:
-        mcfg = next((r.metrics.get("config") for r in arm.runs if r.metrics), None)
-        cfg = {"descriptor": {k: v for k, v in arm.desc.__dict__.items() if k != "lam"}, **(mcfg or {})}
-    cfg = copy.deepcopy(cfg)
-    for path in NOT_SERIES:
-        node = cfg
-        for part in path[:-1]:
-            node = node.get(part) if isinstance(node, dict) else None
-        if isinstance(node, dict):
-            node.pop(path[-1], None)
-    return json.dumps(cfg, sort_keys=True, default=str)
-
-
-def _sort_key(arm: Arm) -> tuple:
-    d = arm.desc
-    ch = CHANNEL_ORDER.index(d.channel) if d.channel in CHANNEL_ORDER else len(CHANNEL_ORDER)
-    return (d.task or "", ch, -(d.hidden or 0) if d.channel == "real" else 0, -(d.levels or 0),
-            -(d.message_size or 0), d.bits or 0, bool(d.norm), d.lam if d.lam is not None else math.inf, arm.key)
-
-
-def group(runs: list[Run]) -> list[Arm]:
-    """Arms keyed by (task, overrides minus seed); runs without ``.hydra/`` are keyed by their descriptor."""
-    arms: dict[tuple[str, ...], Arm] = {}
-    for run in runs:
-        d = describe(run)
-        if run.overrides is not None:
-            shared = tuple(sorted(o for o in run.overrides if override_key(o) != "seed"))
-            key = (str(d.task), "overrides", *shared)
-        else:
-            shared = ()
-            key = (str(d.task), "descriptor", json.dumps(d.__dict__, sort_keys=True))
-        if key not in arms:
-            arms[key] = Arm(key=key, desc=d, runs=[], overrides=shared)
-        arms[key].runs.append(run)
-    out = sorted((part for arm in arms.values() for part in _split_repeats(arm)), key=_sort_key)
-    _label(out)
-    return out
+    """The arm's effective config without the penalty weight and its schedule: the arms of one
+    curve of Table 3 / Fig. 6."""
+    return config_key({k: v for k, v in arm.flat.items() if k not in SERIES_DROP} | {"": arm.task})
 
 
 def _where(run: Run) -> str:
     root = run.sweep_root or run.path.parent
-    return "/".join(root.parts[-2:])
+    return root.name
 
 
-def _split_repeats(arm: Arm) -> list[Arm]:
-    """An arm that holds one seed twice (the same overrides in two sweeps) is one arm per sweep:
-    repeated seeds are not independent samples."""
-    seeds = [r.seed for r in arm.runs]
-    if len(seeds) == len(set(seeds)):
-        return [arm]
-    parts: dict[str, list[Run]] = {}
-    for r in arm.runs:
-        parts.setdefault(_where(r), []).append(r)
-    return [Arm(key=(*arm.key, where), desc=arm.desc, runs=runs, overrides=arm.overrides)
-            for where, runs in parts.items()]
+def _pick(runs: list[Run]) -> Run:
+    """Of runs of one computation: a finished one, else the one that got furthest (then by path)."""
+    return min(runs, key=lambda r: (r.status != "finished", -r.rows, str(r.path)))
+
+
+def _dedupe(runs: list[Run]) -> tuple[list[Run], list[tuple[Run, Run]]]:
+    by_seed: dict[Any, list[Run]] = {}
+    kept: list[Run] = []
+    for r in runs:
+        if r.seed is None:
+            kept.append(r)
+        else:
+            by_seed.setdefault(r.seed, []).append(r)
+    dups = []
+    for same in by_seed.values():
+        keep = _pick(same)
+        kept.append(keep)
+        dups += [(r, keep) for r in same if r is not keep]
+    return kept, dups
+
+
+def varying(arms: Iterable[Arm]) -> list[str]:
+    """Dotted effective-config keys whose values differ between ``arms`` (a missing key counts), in label order."""
+    flats = [a.flat for a in arms]
+    keys = {k for f in flats for k in f}
+    out = [k for k in keys if len({json.dumps(canonical(f.get(k, "<missing>")), sort_keys=True) for f in flats}) > 1]
+    return sorted(out, key=key_rank)
+
+
+def _choose(same: list[Arm]) -> list[str]:
+    """Fewest keys (greedy: the most telling first) whose values tell ``same`` apart."""
+    candidates = varying(same)
+    chosen: list[str] = []
+
+    def classes(keys: list[str]) -> int:
+        return len({tuple(json.dumps(canonical(a.flat.get(k, "<missing>"))) for k in keys) for a in same})
+
+    while classes(chosen) < len(same) and candidates:
+        best = max(sorted(candidates, key=key_rank), key=lambda k: classes([*chosen, k]))  # ties: first in rank
+        if classes([*chosen, best]) == classes(chosen):
+            break
+        chosen.append(best)
+        candidates.remove(best)
+    return sorted(chosen, key=key_rank)
+
+
+def _sort_value(v: Any, descending: bool) -> tuple:
+    if v is MISSING:
+        return (2, 0.0, "")
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        return (0, -float(v) if descending else float(v), "")
+    return (1, 0.0, fmt_value(v))
+
+
+def _order(arms: list[Arm]) -> list[Arm]:
+    """Tasks by name; known channels first; then, by the keys that vary within the task: numbers
+    large to small (levels, features per head, ...), the penalty weight small to large, last."""
+    out: list[Arm] = []
+    for task in sorted({a.task or "" for a in arms}):
+        mine = [a for a in arms if (a.task or "") == task]
+        # the series (channel and model keys, ...) first, then the penalty weight, then the rest of the loss
+        keys = sorted(varying(mine), key=lambda k: (k.startswith("loss."), k != LAM, key_rank(k)))
+
+        def rank(a: Arm) -> tuple:
+            ch = CHANNEL_ORDER.index(a.channel) if a.channel in CHANNEL_ORDER else len(CHANNEL_ORDER)
+            return (ch, a.channel or "", *(_sort_value(a.flat.get(k, MISSING), k != LAM) for k in keys), a.key)
+
+        out += sorted(mine, key=rank)
+    return out
+
+
+def group(runs: list[Run]) -> list[Arm]:
+    """Arms keyed by the runs' effective config (which holds the task); runs whose effective config is
+    not known in full (no config in metrics.json, no .hydra/) are also keyed by their sweep."""
+    by_key: dict[str, list[Run]] = {}
+    for run in runs:
+        key = config_key({"task": run.task, "config": run.effective})
+        if not run.config_known:
+            key += f"|{run.sweep_root or run.path.parent}"
+        by_key.setdefault(key, []).append(run)
+    arms = []
+    for key, members in by_key.items():
+        first = _pick(members)
+        kept, dups = _dedupe(members)
+        arms.append(Arm(key=key, task=first.task, channel=first.channel, channel_label=first.channel_label,
+                        config=first.effective, runs=sorted(kept, key=lambda r: str(r.path)), duplicates=dups))
+    out = _order(arms)
+    _label(out)
+    return out
 
 
 def _label(arms: list[Arm]) -> None:
-    lams = {}
+    by_name: dict[tuple, list[Arm]] = {}
     for a in arms:
-        lams.setdefault(a.desc.task, set()).add(a.desc.lam)
-    for a in arms:
-        a.label = base_label(a.desc, show_lam=len(lams[a.desc.task]) > 1)
-    tags = (lambda a, same: [o for o in a.overrides if not all(o in b.overrides for b in same)],
-            lambda a, same: [_where(a.runs[0])], lambda a, same: [a.runs[0].path.name])
-    for tag in tags:  # add what tells colliding arms apart: their overrides, then sweep, then directory
-        by_label: dict[str, list[Arm]] = {}
+        by_name.setdefault((a.task, a.channel_label), []).append(a)
+    for (_, name), same in by_name.items():
+        keys = _choose(same) if len(same) > 1 else []
+        for a in same:
+            a.parts = [(k, fmt_part(k, a.flat.get(k, MISSING))) for k in keys]
+            a.label = " ".join([name, *(text for _, text in a.parts)])
+    # arms whose effective config is not known in full can still collide: add the sweep, then the directory
+    for tag in (lambda a: _where(a.runs[0]), lambda a: a.runs[0].path.name):
+        by_label: dict[tuple, list[Arm]] = {}
         for a in arms:
-            by_label.setdefault(a.label, []).append(a)
+            by_label.setdefault((a.task, a.label), []).append(a)
         for same in (s for s in by_label.values() if len(s) > 1):
-            extra = {id(a): tag(a, same) for a in same}
             for a in same:
-                if extra[id(a)]:
-                    a.label += f" ({', '.join(extra[id(a)])})"
+                a.label += f" ({tag(a)})"
+
+
+def is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(float(v))

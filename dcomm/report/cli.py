@@ -1,4 +1,8 @@
-"""The ``dcomm-report`` command: ``dcomm-report <sweep or run dir> [--out DIR]``."""
+"""The ``dcomm-report`` command: ``dcomm-report <sweep or run dir> [--out DIR] [--title TEXT]``.
+
+``dcomm-report outputs/sweeps/cora_levels --out docs/results/cora_levels`` writes a page that can be
+committed: report.md (relative links to its CSVs and PNGs), stamped with the runs' commits, dates and
+machines, and no absolute path of the machine that wrote it."""
 
 from __future__ import annotations
 
@@ -40,7 +44,9 @@ def _parser() -> argparse.ArgumentParser:
         description="Tables (mean and 95% t-CI over seeds, thesis numbers beside) and figures for a dcomm sweep "
                     "or run directory. Works on partly finished sweeps and says what is missing.")
     p.add_argument("path", type=Path, help="a sweep directory (or a folder of sweeps), or one run directory")
-    p.add_argument("--out", type=Path, default=None, help="where to write the report (default: <path>/report)")
+    p.add_argument("--out", type=Path, default=None, help="where to write the report (default: <path>/report), "
+                   "e.g. docs/results/<name>")
+    p.add_argument("--title", default=None, help="the page's heading (default: 'dcomm report: <directory name>')")
     p.add_argument("-q", "--quiet", action="store_true", help="only warnings on stderr")
     return p
 
@@ -55,7 +61,7 @@ def main(argv: Optional[list[str]] = None) -> None:
 
         out = args.out if args.out is not None else args.path / "report"
         try:
-            report = build_report(col, out)
+            report = build_report(col, out, title=args.title)
         except OSError as exc:
             raise ReportError(f"{out}: cannot write the report ({exc.strerror or exc})") from exc
     except ReportError as exc:

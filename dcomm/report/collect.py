@@ -4,11 +4,18 @@ A *run* is a directory holding ``metrics.json``, ``train.csv`` or ``.hydra/overr
 *sweep* is the directory a Hydra multirun wrote into: the basic sweeper saves ``multirun.yaml``
 there before launching; the Optuna sweeper does not, so its settings are read from a run's
 ``.hydra/hydra.yaml`` (``hydra.sweeper``) and its result from ``optimization_results.yaml``.
+
+What a run computed is its *effective config*: ``{group: {key: value}}`` for the config groups it
+used, without the keys that do not change results. A finished run states it in ``metrics.json``
+(``config``, written with ``channel_label``); an unfinished one is reduced here from
+``.hydra/config.yaml`` by :func:`dcomm.config.effective_config` (or, where that cannot be imported,
+the same reduction done here: :func:`fallback_effective_config`).
 """
 
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import logging
 import math
@@ -16,7 +23,7 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, Optional
+from typing import Any, Callable, Literal, Mapping, Optional
 
 import numpy as np
 import yaml
@@ -24,6 +31,11 @@ import yaml
 log = logging.getLogger(__name__)
 RunStatus = Literal["finished", "unfinished", "empty"]
 SKIP_DIRS = {".hydra", "report", "__pycache__", "superseded", "logs"}
+NOT_RESULTS = ("data", "logger", "hydra")  # config groups that never change what a run computes
+RUN_KEYS = ("threads", "checkpoint_every", "log_every")  # keys of any group that say how a run is run
+# loss keys that act only through a penalty weight: nothing at lam == 0
+PENALTY_SCHEDULE = ("delay", "ramp")
+ConfigSource = Literal["metrics", "hydra", "metrics (old format)", "descriptor"]
 
 
 class ReportError(Exception):
@@ -39,9 +51,77 @@ def _yaml(path: Path) -> Any:
         return None
 
 
+def fallback_effective_config(config: Mapping[str, Any]) -> dict[str, Any]:
+    """The effective config of a composed config, reduced here as :func:`dcomm.config.effective_config`
+    does: every group (a mapping) but :data:`NOT_RESULTS`, without :data:`RUN_KEYS` and, at
+    ``loss.lam == 0``, the penalty schedule; top-level scalars (``seed``) left out."""
+    out: dict[str, Any] = {}
+    for group, node in config.items():
+        if group in NOT_RESULTS or not isinstance(node, Mapping):
+            continue
+        node = {k: v for k, v in node.items() if k not in RUN_KEYS}
+        if group == "loss" and not node.get("lam"):
+            node = {k: v for k, v in node.items() if k not in PENALTY_SCHEDULE}
+        out[group] = node
+    return json.loads(json.dumps(out, default=str))
+
+
+@functools.lru_cache(maxsize=1)
+def _project_reducer() -> Optional[Callable[[Mapping[str, Any]], dict]]:
+    """``dcomm.config.effective_config`` when it imports (once per process), else None."""
+    try:
+        from dcomm.config import effective_config
+    except Exception as exc:  # not there (yet), or the module does not import: reduce here
+        log.debug("dcomm.config.effective_config unavailable (%s); reducing configs here", exc)
+        return None
+    return effective_config
+
+
+def effective_config(config: Mapping[str, Any]) -> dict[str, Any]:
+    """What changes a run's results, from its composed config (``.hydra/config.yaml``)."""
+    reducer = _project_reducer()
+    if reducer is not None:
+        try:
+            out = reducer(dict(config))
+            out = {k: v for k, v in dict(out).items() if k != "seed"}
+            return json.loads(json.dumps(out, default=str))
+        except Exception as exc:
+            log.warning("dcomm.config.effective_config failed (%s); reducing the config here",
+                        str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+    return fallback_effective_config(config)
+
+
 def override_key(override: str) -> str:
     """``'+model.hidden=8'`` -> ``'model.hidden'``."""
     return override.split("=", 1)[0].lstrip("+~")
+
+
+QUOTES = "'\""
+
+
+def _is_path(value: str) -> bool:
+    v = value.strip(QUOTES)
+    return v.startswith(("/", "~", "\\")) or (len(v) > 2 and v[1] == ":" and v[2] in "/\\")
+
+
+def public_value(value: Any) -> Any:
+    """A string that is an absolute path as ``<its last part>``; anything else as it is."""
+    if isinstance(value, str) and _is_path(value):
+        return f"<{Path(value.strip(QUOTES)).name}>"
+    return value
+
+
+def public_overrides(overrides: Optional[list[str]]) -> list[str]:
+    """Overrides as a report shows them: without ``data.*`` and ``hydra.*`` (where a run ran, not what it
+    computed) and with any other absolute path cut to its last part, so no page names the machine's paths."""
+    out = []
+    for o in overrides or []:
+        key = override_key(o)
+        if key.split(".", 1)[0] in ("data", "hydra"):
+            continue
+        k, sep, v = o.partition("=")
+        out.append(f"{k}={public_value(v)}" if sep else o)
+    return out
 
 
 def read_curve(path: Path) -> dict[str, np.ndarray]:
@@ -73,13 +153,39 @@ class Run:
     path: Path
     status: RunStatus
     metrics: Optional[dict[str, Any]]
-    config: Optional[dict[str, Any]]
+    config: Optional[dict[str, Any]]  # .hydra/config.yaml (the composed config)
     overrides: Optional[list[str]]
     curve: dict[str, np.ndarray]
     job_num: Optional[int] = None
     hydra: Optional[dict[str, Any]] = None
     sweep_root: Optional[Path] = None
     last_write: Optional[float] = None
+    info: Optional[dict[str, Any]] = None  # run_info.json
+    effective: dict[str, Any] = field(default_factory=dict)  # {group: {key: value}}
+    config_source: ConfigSource = "descriptor"
+
+    @property
+    def config_known(self) -> bool:
+        """Whether :attr:`effective` is the run's whole effective config (not pieced from metrics)."""
+        return self.config_source in ("metrics", "hydra")
+
+    @property
+    def task(self) -> Optional[str]:
+        m = self.metrics or {}
+        name = m.get("task") or (self.effective.get("task") or {}).get("name")
+        return str(name) if name is not None else None
+
+    @property
+    def channel(self) -> Optional[str]:
+        m = self.metrics or {}
+        name = m.get("channel") or (self.effective.get("channel") or {}).get("name")
+        return str(name) if name is not None else None
+
+    @property
+    def channel_label(self) -> str:
+        """The channel's own short name (``metrics.json`` ``channel_label``), else its config name."""
+        label = (self.metrics or {}).get("channel_label")
+        return str(label) if label else (self.channel or "?")
 
     @property
     def seed(self) -> Optional[int]:
@@ -110,14 +216,48 @@ def load_run(path: Path) -> Run:
     csv_path = path / "train.csv"
     curve = read_curve(csv_path) if csv_path.is_file() else {}
     status: RunStatus = "finished" if metrics is not None else ("unfinished" if curve else "empty")
+    info = None
+    if (path / "run_info.json").is_file():
+        try:
+            info = json.loads((path / "run_info.json").read_text())
+        except (OSError, ValueError) as exc:
+            log.warning("%s: unreadable run_info.json (%s); ignored", path, exc)
     run = Run(path=path, status=status, metrics=metrics, config=config if isinstance(config, dict) else None,
               overrides=[str(o) for o in overrides] if isinstance(overrides, list) else None, curve=curve,
-              hydra=hydra_cfg, last_write=csv_path.stat().st_mtime if csv_path.is_file() else None)
+              hydra=hydra_cfg, last_write=csv_path.stat().st_mtime if csv_path.is_file() else None,
+              info=info if isinstance(info, dict) else None)
+    run.effective, run.config_source = _effective(run)
     job = (hydra_cfg or {}).get("job") or {}
     if isinstance(job.get("num"), int):
         run.job_num = job["num"]
     run.sweep_root = _sweep_root(run)
     return run
+
+
+def _effective(run: Run) -> tuple[dict[str, Any], ConfigSource]:
+    """The run's effective config and where it came from (see the module docstring)."""
+    m = run.metrics or {}
+    mcfg = m.get("config")
+    if isinstance(mcfg, dict) and "channel_label" in m:
+        return json.loads(json.dumps(mcfg, default=str)), "metrics"
+    if run.config is not None:
+        return effective_config(run.config), "hydra"
+    if isinstance(mcfg, dict) and mcfg:  # an older metrics.json: some groups, not reduced
+        cfg = {k: dict(v) for k, v in mcfg.items() if isinstance(v, dict)}
+        for group, key in (("task", "task"), ("channel", "channel")):
+            if m.get(key) is not None:
+                cfg.setdefault(group, {}).setdefault("name", m[key])
+        if m.get("levels") is not None:
+            cfg.setdefault("channel", {}).setdefault("levels", m["levels"])
+        if m.get("lam") is not None:
+            cfg.setdefault("loss", {}).setdefault("lam", m["lam"])
+        return fallback_effective_config(cfg), "metrics (old format)"
+    cfg: dict[str, Any] = {}
+    for group, key, leaf in (("task", "task", "name"), ("channel", "channel", "name"),
+                             ("channel", "levels", "levels"), ("loss", "lam", "lam")):
+        if m.get(key) is not None:
+            cfg.setdefault(group, {})[leaf] = m[key]
+    return cfg, "descriptor"
 
 
 def _sweep_root(run: Run) -> Optional[Path]:
@@ -152,7 +292,8 @@ class Sweep:
         """One line per expected job that has no directory."""
         if self.expected is not None:
             have = {frozenset(r.overrides) for r in self.runs if r.overrides is not None}
-            return [f"#{i}: {' '.join(o)}" for i, o in enumerate(self.expected) if frozenset(o) not in have]
+            return [f"#{i}: {' '.join(public_overrides(o))}" for i, o in enumerate(self.expected)
+                    if frozenset(o) not in have]
         if self.n_trials is not None:
             nums = {r.job_num for r in self.runs}
             return [f"trial #{i}" for i in range(self.n_trials) if i not in nums]
@@ -173,18 +314,29 @@ def expand_basic(params: Optional[dict[str, Any]], task_overrides: list[str]) ->
     return BasicSweeper.split_arguments(parsed, None)[0]
 
 
+def expand_dcomm(params: Optional[dict[str, Any]], arms: Optional[list[str]], task_overrides: list[str]
+                 ) -> list[list[str]]:
+    """The dcomm sweeper's job list (``hydra/sweeper=dcomm``: arm lines crossed with the params), in job order."""
+    from dcomm.sweeps import job_list
+
+    return job_list(params, arms, [o for o in task_overrides if not override_key(o).startswith("hydra.")])
+
+
 def _sweep_from(path: Path, hydra_cfg: dict[str, Any], top: dict[str, Any], from_multirun: bool) -> Sweep:
     sweeper_cfg = hydra_cfg.get("sweeper") or {}
     target = str(sweeper_cfg.get("_target_", "unknown"))
-    kind = "basic" if target.endswith("BasicSweeper") else ("optuna" if "optuna" in target.lower()
-                                                            else target.rsplit(".", 1)[-1])
+    kind = "basic" if target.endswith("BasicSweeper") else (
+        "optuna" if "optuna" in target.lower() else ("dcomm" if target.endswith("DcommSweeper")
+                                                      else target.rsplit(".", 1)[-1]))
     sweep = Sweep(path=path, sweeper=kind)
-    if kind == "basic" and from_multirun:
+    if kind in ("basic", "dcomm") and from_multirun:
+        task = list((hydra_cfg.get("overrides") or {}).get("task") or [])
         try:
-            sweep.expected = expand_basic(sweeper_cfg.get("params"),
-                                          list((hydra_cfg.get("overrides") or {}).get("task") or []))
+            sweep.expected = (expand_basic(sweeper_cfg.get("params"), task) if kind == "basic" else
+                              expand_dcomm(sweeper_cfg.get("params"), sweeper_cfg.get("arms"), task))
         except Exception as exc:  # a sweep string this Hydra cannot parse: say so, keep going
-            log.warning("%s: cannot expand the sweep's job list (%s)", path, str(exc).splitlines()[0])
+            log.warning("%s: cannot expand the sweep's job list (%s)", path,
+                        str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
     elif kind == "optuna":
         sweep.n_trials = sweeper_cfg.get("n_trials")
         direction = sweeper_cfg.get("direction")

@@ -1,7 +1,10 @@
-"""The report's figures (matplotlib, Agg): thesis Figs. 5 and 6 for Cora, Figs. 3 and 4 for the grid task."""
+"""The report's figures (matplotlib, Agg): thesis Figs. 5 and 6 for Cora, Figs. 3 and 4 for the grid task,
+and for any other task its train.csv curves. Every channel has its own hue in every figure; the
+series of one channel are shades of it (and differ in line style and marker)."""
 
 from __future__ import annotations
 
+import colorsys
 import logging
 import math
 from dataclasses import dataclass
@@ -12,6 +15,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.colors import to_rgb  # noqa: E402
 from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -19,6 +23,7 @@ from dcomm import reference  # noqa: E402
 from dcomm.report.arms import Arm, series_key  # noqa: E402
 from dcomm.report.collect import Sweep  # noqa: E402
 from dcomm.report.stats import Band, band, pareto_mask  # noqa: E402
+from dcomm.report.tables import BASELINES, THESIS2_CHANNEL, THESIS_HIDDEN, is_timing  # noqa: E402
 
 log = logging.getLogger(__name__)
 DPI = 150
@@ -39,20 +44,69 @@ def _steps_label(v: float, _pos=None) -> str:
     return f"{v / 1e6:g}M" if abs(v) >= 1e6 else (f"{v / 1e3:g}k" if abs(v) >= 1e3 else f"{v:g}")
 
 
-def palette(arms: Sequence[Arm]) -> dict[tuple, tuple]:
-    """One colour per series (the arms of one λ curve share it), the same in every figure of a report."""
-    keys = list(dict.fromkeys(series_key(a) for a in arms))
-    cmap = plt.get_cmap("tab10" if len(keys) <= 10 else "tab20")
-    by_series = {k: cmap(i % cmap.N) for i, k in enumerate(keys)}
-    return {a.key: by_series[series_key(a)] for a in arms}
+# A hue per channel name, far apart; channels the report does not know take the next free one.
+CHANNEL_COLORS = {"real": "#1f77b4", "discrete": "#d62728", "bernoulli": "#2ca02c", "gumbel": "#8e24aa",
+                  "none": "#7f7f7f"}
+EXTRA_COLORS = ("#ff7f0e", "#bcbd22", "#e377c2", "#00c2c7", "#8c564b")  # orange, olive, pink, cyan, brown
+LIGHTNESS = (0.28, 0.66)  # the shades of one hue: darkest (first series) to lightest
+LINESTYLES = ("-", "--", "-.", ":")
+MARKERS = ("o", "s", "^", "D", "v", "P")
 
 
-def _colors(arms: Sequence[Arm], colors: Optional[dict]) -> list:
-    colors = colors or palette(arms)
-    return [colors[a.key] for a in arms]
+@dataclass(frozen=True)
+class Style:
+    """How one arm is drawn."""
+
+    color: tuple[float, float, float]
+    linestyle: str
+    marker: str
 
 
-def _draw(ax, b: Band, full: int, color, label: str) -> None:
+def channel_colors(channels: Sequence[str]) -> dict[str, tuple[float, float, float]]:
+    """Base colour of each channel name: the fixed ones, then :data:`EXTRA_COLORS`, then hues spread
+    by the golden angle."""
+    out = {c: to_rgb(CHANNEL_COLORS[c]) for c in channels if c in CHANNEL_COLORS}
+    extra = [c for c in dict.fromkeys(channels) if c not in CHANNEL_COLORS]
+    for i, c in enumerate(extra):
+        if i < len(EXTRA_COLORS):
+            out[c] = to_rgb(EXTRA_COLORS[i])
+        else:
+            out[c] = colorsys.hls_to_rgb((0.11 + 0.618034 * i) % 1.0, 0.45, 0.7)
+    return out
+
+
+def shade(rgb: tuple[float, float, float], i: int, n: int) -> tuple[float, float, float]:
+    """The ``i``-th of ``n`` shades of one hue (same hue and saturation, lightness dark to light)."""
+    if n <= 1:
+        return tuple(rgb)
+    h, _, s = colorsys.rgb_to_hls(*rgb)
+    lo, hi = LIGHTNESS
+    return colorsys.hls_to_rgb(h, lo + (hi - lo) * i / (n - 1), s)
+
+
+def palette(arms: Sequence[Arm]) -> dict[str, Style]:
+    """One style per arm, the same in every figure of a report: the channel's hue, a shade (and
+    marker) per series of that channel (the arms of one λ curve share it), a line style per arm."""
+    base = channel_colors([a.channel or "?" for a in arms])
+    out: dict[str, Style] = {}
+    for ch, rgb in base.items():
+        mine = [a for a in arms if (a.channel or "?") == ch]
+        series = list(dict.fromkeys(series_key(a) for a in mine))
+        seen: dict[str, int] = {}
+        for a in mine:
+            i = series.index(series_key(a))
+            j = seen[series_key(a)] = seen.get(series_key(a), -1) + 1
+            out[a.key] = Style(shade(rgb, i, len(series)), LINESTYLES[(i + j) % len(LINESTYLES)],
+                               MARKERS[i % len(MARKERS)])
+    return out
+
+
+def _styles(arms: Sequence[Arm], styles: Optional[dict]) -> list[Style]:
+    styles = styles or palette(arms)
+    return [styles[a.key] for a in arms]
+
+
+def _draw(ax, b: Band, full: int, color, label: str, ls: str = "-") -> None:
     """Mean line (thick while all ``full`` runs go on, thin once one has ended) and the CI band."""
     fin = np.isfinite(b.mean)
     if not fin.any():
@@ -60,9 +114,10 @@ def _draw(ax, b: Band, full: int, color, label: str) -> None:
     x, y, whole = b.x[fin], b.mean[fin], (b.alive >= full)[fin]
     k = int(whole.sum())  # runs end, they do not restart: the thick part is a prefix
     if k:
-        ax.plot(x[:k], y[:k], color=color, lw=1.6, label=label)
+        ax.plot(x[:k], y[:k], color=color, lw=1.6, ls=ls, label=label)
     if k < len(x):
-        ax.plot(x[max(k - 1, 0):], y[max(k - 1, 0):], color=color, lw=0.8, alpha=0.7, label=None if k else label)
+        ax.plot(x[max(k - 1, 0):], y[max(k - 1, 0):], color=color, lw=0.9, ls=ls, alpha=0.7,
+                label=None if k else label)
     ok = np.isfinite(b.lo) & (b.n >= MIN_BAND)
     if ok.any():
         ax.fill_between(b.x, b.lo, b.hi, where=ok, color=color, alpha=0.18, lw=0)
@@ -74,36 +129,46 @@ def _label_n(arm: Arm) -> str:
 
 
 def curves(arms: Sequence[Arm], x: str, panels: Sequence[tuple[str, str]], path: Path, title: str,
-           xlabel: str, colors: Optional[dict] = None) -> Optional[Path]:
-    """One panel per ``(column, ylabel)`` of train.csv against ``x``, one band per arm."""
-    arms = [a for a in arms if a.series(panels[0][0], x)]
+           xlabel: str, styles: Optional[dict] = None, ncols: int = 3) -> Optional[Path]:
+    """One panel per ``(column, ylabel)`` of train.csv against ``x`` (``ncols`` to a row), one band per arm."""
+    arms = [a for a in arms if any(a.series(col, x) for col, _ in panels)]
     if not arms:
         return None
-    fig, axes = plt.subplots(1, len(panels), figsize=(6.2 * len(panels), 4.4), squeeze=False)
-    for ax, (col, ylabel) in zip(axes[0], panels):
-        for arm, color in zip(arms, _colors(arms, colors)):
+    ncols = min(ncols, len(panels))
+    nrows = math.ceil(len(panels) / ncols)
+    width = 6.2 if ncols <= 2 else 5.0
+    fig, grid = plt.subplots(nrows, ncols, figsize=(width * ncols, 3.9 * nrows + 0.5), squeeze=False)
+    axes = list(grid.flat)
+    for ax in axes[len(panels):]:
+        ax.set_visible(False)
+    for ax, (col, ylabel) in zip(axes, panels):
+        for arm, style in zip(arms, _styles(arms, styles)):
             series = arm.series(col, x)
-            _draw(ax, band(series), len(series), color, _label_n(arm))
+            if series:
+                _draw(ax, band(series), len(series), style.color, _label_n(arm), style.linestyle)
         ax.set_xlabel(xlabel)
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
         if x == "env_steps":
             ax.xaxis.set_major_formatter(FuncFormatter(_steps_label))
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    ncol = min(5 if len(labels) <= 5 else 4, len(labels))
-    fig.legend(handles, labels, loc="lower center", ncol=ncol, fontsize=8, frameon=False)
+    handles: dict = {}
+    for ax in axes[:len(panels)]:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(lab, h)
+    ncol = max(1, min(5 if len(handles) <= 5 else 4, len(handles)))
+    fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=ncol, fontsize=8, frameon=False)
     fig.suptitle(title, fontsize=11)
-    rows = math.ceil(len(labels) / ncol)
-    fig.tight_layout(rect=(0, 0.04 + 0.045 * rows, 1, 1))
+    rows = math.ceil(len(handles) / ncol)
+    fig.tight_layout(rect=(0, (0.04 + 0.045 * rows) / nrows, 1, 1))
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path
 
 
-def fig5(arms: Sequence[Arm], out: Path, colors: Optional[dict] = None) -> Optional[Figure]:
+def fig5(arms: Sequence[Arm], out: Path, styles: Optional[dict] = None) -> Optional[Figure]:
     """Thesis Fig. 5: training loss and validation accuracy against epoch, one band per arm."""
     path = curves(arms, "epoch", [("loss", "training loss"), ("val_acc", "validation accuracy")],
-                  out / "fig5_cora_curves.png", "Cora: training loss and validation accuracy by M", "epoch", colors)
+                  out / "fig5_cora_curves.png", "Cora: training loss and validation accuracy by M", "epoch", styles)
     if path is None:
         return None
     return Figure(path, "Fig. 5: training curves by M (λ = 0)",
@@ -111,11 +176,11 @@ def fig5(arms: Sequence[Arm], out: Path, colors: Optional[dict] = None) -> Optio
                   f"accuracy (eval mode, fixed dither draw) per epoch. {RAGGED_NOTE}")
 
 
-def fig_rl(arms: Sequence[Arm], out: Path, name: str, title: str, colors: Optional[dict] = None
+def fig_rl(arms: Sequence[Arm], out: Path, name: str, title: str, styles: Optional[dict] = None
            ) -> Optional[Figure]:
     """Thesis Figs. 3/4: mean episode length and return against env steps, one band per arm."""
     path = curves(arms, "env_steps", [("mean_length", "mean episode length"), ("mean_return", "mean team return")],
-                  out / f"{name}.png", title, "env steps", colors)
+                  out / f"{name}.png", title, "env steps", styles)
     if path is None:
         return None
     return Figure(path, title, "Training episodes that ended between evaluation points (train.csv), by env steps; "
@@ -125,11 +190,11 @@ def fig_rl(arms: Sequence[Arm], out: Path, name: str, title: str, colors: Option
 
 def split_rl(arms: Sequence[Arm]) -> tuple[list[Arm], list[Arm]]:
     """(Fig. 3 arms: channel types, Fig. 4 arms: capacity = levels x message length)."""
-    grid = [a for a in arms if a.desc.task == "gridnav"]
-    discrete = [a for a in grid if a.desc.channel == "discrete"]
-    capacity = [a for a in grid if a.desc.channel in ("discrete", "real")]
-    fig4 = capacity if len({(a.desc.levels, a.desc.message_size) for a in discrete}) >= 2 else []
-    other = any(a.desc.channel not in ("discrete", "real") for a in grid)
+    grid = [a for a in arms if a.task == "gridnav"]
+    discrete = [a for a in grid if a.channel == "discrete"]
+    capacity = [a for a in grid if a.channel in ("discrete", "real")]
+    fig4 = capacity if len({(a.get("channel.levels"), a.get("model.message_size")) for a in discrete}) >= 2 else []
+    other = any(a.channel not in ("discrete", "real") for a in grid)
     fig3 = grid if (other or not fig4) else []
     return fig3, fig4
 
@@ -142,13 +207,14 @@ def pareto_fronts(sweeps: Sequence[Sweep]) -> tuple[list[tuple[str, str, np.ndar
             continue
         obj, dirs = s.objectives, s.directions
         if not obj or len(obj) != 2 or len(dirs) != 2:
-            notes.append(f"{s.path}: Optuna objectives {obj} / directions {dirs} are not (accuracy, bits); "
+            notes.append(f"{s.path.name}: Optuna objectives {obj} / directions {dirs} are not (accuracy, bits); "
                          "no Pareto front drawn")
             continue
         xi = next((i for i, o in enumerate(obj) if "bits" in o), None)
         yi = next((i for i, o in enumerate(obj) if "acc" in o), None)
         if xi is None or yi is None or xi == yi:
-            notes.append(f"{s.path}: objectives {obj} are not one accuracy and one bits key; no Pareto front drawn")
+            notes.append(f"{s.path.name}: objectives {obj} are not one accuracy and one bits key; "
+                         "no Pareto front drawn")
             continue
         if s.results and isinstance(s.results.get("solutions"), list):
             pts = np.array([[float(sol["values"][xi]), float(sol["values"][yi])] for sol in s.results["solutions"]])
@@ -165,39 +231,40 @@ def pareto_fronts(sweeps: Sequence[Sweep]) -> tuple[list[tuple[str, str, np.ndar
 
 
 def fig6(arms: Sequence[Arm], sweeps: Sequence[Sweep], out: Path, with_thesis: bool,
-         colors: Optional[dict] = None) -> Optional[Figure]:
+         styles: Optional[dict] = None) -> Optional[Figure]:
     """Thesis Fig. 6: accuracy against bits per edge (log x), one curve per M across λ, real as points."""
-    cora = [a for a in arms if a.desc.task == "cora" and a.finished]
-    if not any(a.desc.channel != "real" for a in cora):
-        return None
     fronts, notes = pareto_fronts(sweeps)
     xkey = fronts[0][0] if fronts else "expected_bits_per_edge"
-    series: dict[tuple, list[Arm]] = {}
+    cora = [a for a in arms if a.task == "cora" and a.summary(xkey).n]
+    if not any(a.channel not in BASELINES for a in cora):
+        return None
+    series: dict[str, list[Arm]] = {}
     for a in cora:
-        if a.desc.channel != "real":
+        if a.channel not in BASELINES:
             series.setdefault(series_key(a), []).append(a)
-    reals = [a for a in cora if a.desc.channel == "real"]
-    colors = colors or palette(cora)
+    reals = [a for a in cora if a.channel in BASELINES]
+    styles = styles or palette(cora)
     fig, axes = plt.subplots(1, 3 if with_thesis else 2, figsize=(16.5 if with_thesis else 12, 4.8), squeeze=False)
     axes = list(axes[0])
     axes[1].sharex(axes[0])
     for ax, ykey, ylabel in ((axes[0], "val_acc", "validation accuracy"), (axes[1], "test_acc", "test accuracy")):
         for members in series.values():
-            members = sorted(members, key=lambda a: a.desc.lam or 0.0)
-            color = colors[members[0].key]
+            members = sorted(members, key=lambda a: a.lam or 0.0)
+            st = styles[members[0].key]
             xs, ys = [a.summary(xkey) for a in members], [a.summary(ykey) for a in members]
-            name = members[0].label.split(" λ=")[0]
+            name = members[0].series_label
             ns = sorted({s.n for s in ys})
-            ax.plot([s.mean for s in xs], [s.mean for s in ys], color=color, lw=1.1, marker="o", ms=0,
+            ax.plot([s.mean for s in xs], [s.mean for s in ys], color=st.color, lw=1.1, ls=st.linestyle,
+                    marker=st.marker, ms=0,
                     label=f"{name} (n={'-'.join(map(str, (ns[0], ns[-1]) if len(ns) > 1 else ns))} per point)")
             for rank, (a, sx, sy) in enumerate(zip(members, xs, ys)):
                 size = 3.5 + 5.5 * rank / (len(members) - 1) if len(members) > 1 else 7.0
-                _point(ax, a, xkey, ykey, sx, sy, color, "o", size)
-                if ax is axes[0] and len(members) > 1 and rank in (0, len(members) - 1):
-                    ax.annotate(f"λ={a.desc.lam:g}", (sx.mean, sy.mean), textcoords="offset points",
-                                xytext=(5, 4 if rank else -9), fontsize=7, color=color)
+                _point(ax, a, xkey, ykey, sx, sy, st.color, st.marker, size)
+                if ax is axes[0] and len(members) > 1 and rank in (0, len(members) - 1) and a.lam is not None:
+                    ax.annotate(f"λ={a.lam:g}", (sx.mean, sy.mean), textcoords="offset points",
+                                xytext=(5, 4 if rank else -9), fontsize=7, color=st.color)
         for a in reals:
-            color = colors[a.key]
+            color = styles[a.key].color
             sx, sy = a.summary(xkey), a.summary(ykey)
             _point(ax, a, xkey, ykey, sx, sy, color, "*", 12)
             ax.plot([], [], "*", color=color, ms=10, label=f"{a.label}, 32-bit (n={sy.n})")
@@ -213,8 +280,12 @@ def fig6(arms: Sequence[Arm], sweeps: Sequence[Sweep], out: Path, with_thesis: b
     axes[0].set_title("validation accuracy (the thesis's measure)", fontsize=10)
     axes[1].set_title("test accuracy", fontsize=10)
     if with_thesis:
-        firsts = [min(m, key=lambda a: a.desc.lam or 0.0) for m in series.values()]
-        _thesis_points(axes[2], [a.desc.levels for a in firsts], [colors[a.key] for a in firsts])
+        thesis_m: dict = {}  # the thesis's M curves (8 features per head) in the colour of ours
+        for m in series.values():
+            a = min(m, key=lambda a: a.lam or 0.0)
+            if a.channel == THESIS2_CHANNEL and a.get("model.hidden", THESIS_HIDDEN) == THESIS_HIDDEN:
+                thesis_m.setdefault(a.get("channel.levels"), styles[a.key].color)
+        _thesis_points(axes[2], list(thesis_m), list(thesis_m.values()))
         _log_x(axes[2])
         axes[2].set_xlabel("thesis bits per edge (its own accounting, log scale)")
         axes[2].set_ylabel("validation accuracy")
@@ -268,14 +339,14 @@ def _point(ax, arm: Arm, xkey: str, ykey: str, sx, sy, color, marker: str, ms: f
         lo = min(sx.ci, 0.95 * sx.mean)  # a log axis has no room below zero
         ax.errorbar([sx.mean], [sy.mean], xerr=[[lo], [sx.ci]], yerr=[[sy.ci], [sy.ci]], color=color, lw=0,
                     elinewidth=1.0, capsize=2)
-    ax.plot([sx.mean], [sy.mean], marker, color=color, ms=ms, mec="white" if marker == "o" else color, mew=0.5)
+    ax.plot([sx.mean], [sy.mean], marker, color=color, ms=ms, mec="white" if marker != "*" else color, mew=0.5)
 
 
 def _thesis_points(ax, levels: Sequence, colors: Sequence) -> None:
     rows = reference.load("table3")
     for m, color in zip(levels, colors):
         pts = [(float(r["bits_per_edge"]), float(r["val_accuracy"]), r["lambda"]) for r in rows
-               if r["channel"] == "discrete" and r["levels"] == str(m)]
+               if r["channel"] == THESIS2_CHANNEL and r["levels"] == str(m)]
         if pts:
             xs, ys, lams = zip(*pts)
             ax.plot(xs, ys, ls=":", color=color, marker="o", mfc="none", ms=4, lw=1.0, label=f"thesis M={m}")
@@ -288,3 +359,35 @@ def _thesis_points(ax, levels: Sequence, colors: Sequence) -> None:
                     label="thesis real (8 and 1 per head)")
             ax.annotate(f"{r['message_length']}/head", (float(r["bits_per_edge"]), float(r["val_accuracy"])),
                         textcoords="offset points", xytext=(-8, -12), fontsize=7, color="0.4")
+
+
+MAX_PANELS = 12
+
+
+def fig_curves(task: str, arms: Sequence[Arm], out: Path, styles: Optional[dict] = None) -> Optional[Figure]:
+    """Any task: every numeric train.csv column (timings aside) against the file's first column."""
+    mine = [a for a in arms if (a.task or "?") == task]
+    x, cols = None, {}
+    for a in mine:
+        for r in a.runs:
+            if not r.curve:
+                continue
+            names = list(r.curve)
+            x = x or names[0]
+            if names[0] != x:
+                continue
+            for c in names[1:]:
+                if not is_timing(c) and np.isfinite(r.curve[c]).any():
+                    cols[c] = None
+    if x is None or not cols:
+        return None
+    shown = list(cols)[:MAX_PANELS]
+    name = "".join(c if c.isalnum() or c in "-_" else "_" for c in task)
+    path = curves(mine, x, [(c, c) for c in shown], out / f"{name}_curves.png", f"{task}: train.csv by {x}", x,
+                  styles)
+    if path is None:
+        return None
+    caption = (f"Each numeric column of train.csv against its first column ({x}), one band per arm. {RAGGED_NOTE}")
+    if len(cols) > len(shown):
+        caption += f" Not drawn ({len(cols) - len(shown)} more columns): {', '.join(list(cols)[len(shown):])}."
+    return Figure(path, f"{task}: training curves", caption)

@@ -9,15 +9,23 @@ from pathlib import Path
 from typing import Any, Callable, Optional
 
 from dcomm import reference
-from dcomm.report.arms import Arm, Descriptor, series_key
+from dcomm.report.arms import Arm, is_number, key_rank, series_key
 from dcomm.report.stats import Summary, median_or_none
 
+CORA_KEYS = ("channel.levels", "loss.lam", "model.hidden")  # the thesis tables' columns, from the effective config
+RL_KEYS = ("channel.levels", "model.message_size", "loss.lam")
 CORA_METRICS = ("val_acc", "test_acc", "expected_bits_per_edge", "payload_bits_per_edge", "wire_bits_per_edge",
                 "best_epoch", "epochs_run")
 RL_METRICS = ("eval_success_rate", "eval_len_over_oracle", "eval_mean_length", "eval_mean_return",
               "eval_return_over_oracle", "eval_payload_bits_per_message", "eval_wire_bits_per_message",
               "eval_wire_bits_per_message_memory")
 NOT_REACHED = "not reached"
+# the thesis's tables: real-valued baselines, Table 2 on the discrete channel at 8 features per head
+BASELINES = ("real",)
+THESIS2_CHANNEL = "discrete"
+THESIS_HIDDEN = 8
+# keys of metrics.json that describe a run rather than measure it
+DESCRIPTORS = ("seed", "levels", "lam", "message_size", "target_ratio")
 
 
 @dataclass
@@ -29,6 +37,7 @@ class Table:
     caption: str
     rows: list[dict[str, Any]]
     markdown: list[tuple[str, Callable[[dict[str, Any]], str]]] = field(default_factory=list)
+    transposed: bool = False  # Markdown: a row per column of ``markdown`` (after the first), a column per row
 
     @property
     def columns(self) -> list[str]:
@@ -45,6 +54,12 @@ class Table:
                 w.writerow({k: _csv_value(v) for k, v in row.items() if not k.startswith("_")})
 
     def to_markdown(self) -> str:
+        if self.transposed:
+            (_, name), *cells = self.markdown
+            head = "| | " + " | ".join(name(r).replace("|", "\\|") for r in self.rows) + " |"
+            rule = "|---|" + "|".join("---" for _ in self.rows) + "|"
+            body = [f"| {h} | " + " | ".join(fn(r) for r in self.rows) + " |" for h, fn in cells]
+            return "\n".join([head, rule, *body])
         head = "| " + " | ".join(h for h, _ in self.markdown) + " |"
         rule = "|" + "|".join("---" for _ in self.markdown) + "|"
         body = ["| " + " | ".join(fn(row) for _, fn in self.markdown) + " |" for row in self.rows]
@@ -88,22 +103,27 @@ def _summaries(arm: Arm, keys: tuple[str, ...], prefix: str = "") -> dict[str, A
     return row
 
 
-def _arm_row(arm: Arm) -> dict[str, Any]:
-    d = arm.desc
-    return {"arm": arm.label, "channel": d.channel, "levels": d.levels, "hidden": d.hidden, "norm": d.norm,
-            "lam": d.lam, "n": len(arm.finished), "seeds": " ".join(str(r.seed) for r in arm.finished),
-            "unfinished": len(arm.unfinished), "overrides": " ".join(arm.overrides)}
+def config_columns(arms: list[Arm], always: tuple[str, ...] = ()) -> list[str]:
+    """The effective-config keys a table shows per arm: those its labels use, and ``always`` where present."""
+    keys = {k for a in arms for k, _ in a.parts} | {k for k in always if any(k in a.flat for a in arms)}
+    return sorted(keys, key=key_rank)
+
+
+def _arm_row(arm: Arm, keys: list[str]) -> dict[str, Any]:
+    return {"arm": arm.label, "task": arm.task, "channel": arm.channel, **{k: arm.get(k) for k in keys},
+            "n": len(arm.finished), "seeds": " ".join(str(r.seed) for r in arm.finished),
+            "unfinished": len(arm.unfinished), "duplicates_merged": len(arm.duplicates),
+            "overrides": " ".join(arm.overrides)}
 
 
 def split_cora(arms: list[Arm]) -> tuple[list[Arm], list[Arm]]:
-    """(Table 2 arms, Table 3 arms). A discrete series with any lambda > 0 goes to Table 3, the
-    lambda = 0 arms of other series to Table 2; real-valued arms are the baselines of both."""
-    cora = [a for a in arms if a.desc.task == "cora"]
-    real = [a for a in cora if a.desc.channel == "real"]
-    penalized = {series_key(a) for a in cora if a.desc.channel != "real" and (a.desc.lam or 0) > 0}
-    t3 = [a for a in cora if a.desc.channel != "real" and series_key(a) in penalized]
-    t2 = [a for a in cora if a.desc.channel != "real" and series_key(a) not in penalized]
-    t3 = sorted(t3, key=lambda a: (-(a.desc.levels or 0), a.desc.norm or False, a.desc.lam or 0.0))
+    """(Table 2 arms, Table 3 arms). A series (effective config but λ) with any λ > 0 goes to Table 3,
+    the others to Table 2; the thesis's real-valued baselines go in both."""
+    cora = [a for a in arms if a.task == "cora"]
+    real = [a for a in cora if a.channel in BASELINES]
+    penalized = {series_key(a) for a in cora if a.channel not in BASELINES and (a.lam or 0) > 0}
+    t3 = [a for a in cora if a.channel not in BASELINES and series_key(a) in penalized]
+    t2 = [a for a in cora if a.channel not in BASELINES and series_key(a) not in penalized]
     if t3:
         t3 = t3 + real
     if t2 or (cora and not t3):
@@ -115,14 +135,29 @@ def _thesis2() -> dict[str, float]:
     return {r["levels"]: float(r["val_accuracy"]) for r in reference.load("table2")}
 
 
-def _thesis3_match(d: Descriptor) -> Optional[dict[str, str]]:
+def _thesis2_key(a: Arm) -> Optional[str]:
+    """The thesis Table 2 row of an arm: its M at λ = 0 and 8 features per head (the GAT default the
+    thesis used), or the real row."""
+    hidden, levels = a.get("model.hidden"), a.get("channel.levels")
+    if hidden is not None and hidden != THESIS_HIDDEN:
+        return None
+    if a.channel == "real":
+        return "real"
+    if a.channel == THESIS2_CHANNEL and not a.lam and is_number(levels):
+        return str(int(levels))
+    return None
+
+
+def _thesis3_match(a: Arm) -> Optional[dict[str, str]]:
+    """The thesis Table 3 row of the same channel, features per head, M and λ."""
+    hidden, levels, lam = a.get("model.hidden"), a.get("channel.levels"), a.lam
     for r in reference.load("table3"):
-        if r["channel"] != d.channel or d.hidden is None or int(r["message_length"]) != int(d.hidden):
+        if r["channel"] != a.channel or not is_number(hidden) or int(r["message_length"]) != int(hidden):
             continue
-        if d.channel == "real":
+        if not r["levels"]:  # the real rows: no M, no λ
             return r
-        if r["levels"] and d.levels == int(r["levels"]) and d.lam is not None \
-                and math.isclose(float(r["lambda"]), d.lam, rel_tol=1e-9, abs_tol=1e-15):
+        if is_number(levels) and int(levels) == int(r["levels"]) and lam is not None \
+                and math.isclose(float(r["lambda"]), lam, rel_tol=1e-9, abs_tol=1e-15):
             return r
     return None
 
@@ -150,14 +185,17 @@ def table2(arms: list[Arm]) -> Optional[Table]:
     if not arms:
         return None
     thesis = _thesis2()
+    keys = config_columns(arms, CORA_KEYS)
     rows = []
     for a in arms:
-        key = "real" if a.desc.channel == "real" and a.desc.hidden == 8 else (
-            str(a.desc.levels) if a.desc.channel == "discrete" and (a.desc.lam or 0) == 0 else None)
-        rows.append({**_arm_row(a), **_summaries(a, CORA_METRICS), "thesis_val_acc": thesis.get(key)})
+        key = _thesis2_key(a)
+        rows.append({**_arm_row(a, keys), **_summaries(a, CORA_METRICS),
+                     "thesis_val_acc": thesis.get(key) if key else None})
     caption = ("Mean ± 95% Student-t CI over the finished seeds (n). Accuracy at the epoch of best validation "
                "accuracy. The thesis reports validation accuracy only (thesis Table 2, "
-               "`dcomm.reference.load('table2')`); its real row is matched to 8 features per head. "
+               "`dcomm.reference.load('table2')`), matched on M at λ = 0 and 8 features per head "
+               "(`model.hidden`); its "
+               "real row likewise. "
                "Bits per edge summed over both layers' message elements.")
     return Table("table2_cora_levels", "Table 2: Cora accuracy by message levels M", caption, rows,
                  _cora_markdown(thesis_bits=False))
@@ -167,26 +205,29 @@ def table3(arms: list[Arm]) -> Optional[Table]:
     """Thesis Table 3: accuracy and bits by lambda and M, thesis values beside."""
     if not arms:
         return None
+    keys = config_columns(arms, CORA_KEYS)
     rows = []
     for a in arms:
-        ref = _thesis3_match(a.desc)
-        rows.append({**_arm_row(a), **_summaries(a, CORA_METRICS),
+        ref = _thesis3_match(a)
+        rows.append({**_arm_row(a, keys), **_summaries(a, CORA_METRICS),
                      "thesis_val_acc": float(ref["val_accuracy"]) if ref else None,
                      "thesis_bits_per_edge": float(ref["bits_per_edge"]) if ref else None})
     caption = ("Mean ± 95% Student-t CI over the finished seeds (n). Thesis columns: thesis Table 3 "
                "(`dcomm.reference.load('table3')`, validation accuracy, its own bits accounting: its real "
                "baseline is 3840 bits per edge where ours is 32 x 71 = 2272), matched on M, lambda and "
-               "features per head; – where the thesis has no such row.")
+               "features per head (`channel.levels`, `loss.lam`, `model.hidden`); – where the thesis has no "
+               "such row.")
     return Table("table3_cora_penalty", "Table 3: Cora accuracy and bits per edge by λ and M", caption, rows,
                  _cora_markdown(thesis_bits=True))
 
 
 def rl_table(arms: list[Arm]) -> Optional[Table]:
     """Env steps to the target length ratio per arm: per seed and the median, plus final evaluation."""
-    grid = [a for a in arms if a.desc.task == "gridnav"]
+    grid = [a for a in arms if a.task == "gridnav"]
     if not grid:
         return None
     seeds = sorted({r.seed for a in grid for r in a.runs if r.seed is not None})
+    keys = config_columns(grid, RL_KEYS)
     rows = []
     for a in grid:
         per_seed: dict[int, Optional[float]] = {}
@@ -200,9 +241,7 @@ def rl_table(arms: list[Arm]) -> Optional[Table]:
                 cells.append(f"s{r.seed}: (unfinished, {r.rows} rows)")
         ratios = {r.metrics.get("target_ratio") for r in a.finished}
         med = median_or_none(list(per_seed.values())) if per_seed else None
-        base = {k: v for k, v in _arm_row(a).items() if k not in ("hidden", "norm")}
-        row = {**base, "message_size": a.desc.message_size,
-               "target_ratio": ratios.pop() if len(ratios) == 1 else None,
+        row = {**_arm_row(a, keys), "target_ratio": ratios.pop() if len(ratios) == 1 else None,
                "env_steps": max((r.metrics.get("env_steps", 0) for r in a.finished), default=None),
                "median_steps_to_target": (NOT_REACHED if med is None else med) if per_seed else None,
                **{f"steps_to_target_seed{s}": (NOT_REACHED if per_seed[s] is None else per_seed[s])
@@ -229,3 +268,51 @@ def rl_table(arms: list[Arm]) -> Optional[Table]:
                "whole-message Huffman code fitted on held-out episodes (discrete channels only); with memory: "
                "the same code plus a codeword for 'same as the sender's previous message'.")
     return Table("rl_steps_to_target", "RL: env steps to target per channel arm", caption, rows, md)
+
+
+def is_timing(key: str) -> bool:
+    """Wall-clock measurements (``train_seconds``, ``env_steps_per_s``): they vary with the machine."""
+    k = key.lower()
+    return k == "seconds" or k.endswith(("_seconds", "per_s", "_per_second"))
+
+
+def numeric_metrics(arms: list[Arm]) -> list[str]:
+    """Every numeric top-level metrics.json key of the finished runs (descriptors and timings left
+    out), in the order first seen."""
+    keys: dict[str, None] = {}
+    for a in arms:
+        for r in a.finished:
+            for k, v in r.metrics.items():
+                if k not in DESCRIPTORS and not is_timing(k) and is_number(v):
+                    keys[k] = None
+    return list(keys)
+
+
+def fmt_auto(s: Summary) -> str:
+    """Mean (4 significant digits) ± CI (2), for metrics of unknown scale."""
+    if s.n == 0:
+        return "–"
+    if s.n == 1 or math.isnan(s.ci):
+        return f"{s.mean:.4g}"
+    return f"{s.mean:.4g} ± {s.ci:.2g}"
+
+
+def metrics_table(task: str, arms: list[Arm]) -> Optional[Table]:
+    """Every numeric metric of a task's arms, mean ± 95% t-CI over seeds: what any task gets."""
+    mine = [a for a in arms if (a.task or "?") == task]
+    keys = numeric_metrics(mine)
+    if not mine:
+        return None
+    cols = config_columns(mine)
+    rows = [{**_arm_row(a, cols), **_summaries(a, tuple(keys))} for a in mine]
+    md: list[tuple[str, Callable[[dict[str, Any]], str]]] = [
+        ("arm", lambda r: r["arm"]),
+        ("n", lambda r: f"{r['n']}" + (f" (+{r['unfinished']} unfinished)" if r["unfinished"] else ""))]
+    md += [(k, (lambda key: lambda r: fmt_auto(r[f"_{key}"]))(k)) for k in keys]
+    caption = (f"Every numeric metrics.json key of task `{task}` (timings such as `*_seconds` and `*per_s` left "
+               "out): mean ± 95% Student-t CI over the finished seeds (n).")
+    name = "".join(c if c.isalnum() or c in "-_" else "_" for c in task)
+    t = Table(f"{name}_metrics", f"{task}: all metrics by arm", caption, rows, md)
+    if len(keys) > 6 and len(mine) <= 8:  # long and narrow reads better turned: a row per metric
+        t.transposed = True
+    return t

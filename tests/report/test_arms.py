@@ -1,0 +1,73 @@
+"""dcomm.report.arms: arms are effective configs minus the seed, named by the channel and what differs."""
+
+from __future__ import annotations
+
+import shutil
+
+from dcomm.report.arms import group
+from dcomm.report.collect import collect
+
+from report_synth import compose, write_run
+
+
+def labels(path) -> list[str]:
+    return [a.label for a in group(collect(path).runs)]
+
+
+def test_labels_name_only_what_tells_arms_apart(sweeps):
+    assert labels(sweeps["levels"]) == ["real", "M=16", "M=2 model.heads=16", "M=2 model.heads=8"]
+    assert labels(sweeps["grid"]) == ["M=16", "M=2"]  # message sizes differ, but the names already do
+    assert labels(sweeps["penalty"]) == [
+        "real model.hidden=8", "real model.hidden=1",
+        "M=16 λ=0 model.hidden=8", "M=16 λ=0.001 model.hidden=8", "M=16 λ=0.1 model.hidden=8",
+        "M=16 λ=0.3 model.hidden=8", "M=16 λ=0 model.hidden=4", "M=16 λ=0.1 model.hidden=4",
+        "M=8 λ=0", "M=8 λ=0.1"]
+    arms = group(collect(sweeps["penalty"]).runs)
+    assert arms[2].series_label == "M=16 model.hidden=8" and arms[8].series_label == "M=8"
+    assert all(sorted(r.seed for r in a.runs) == [0, 1, 2] for a in arms)
+
+
+def test_the_same_computation_under_two_presets_is_one_arm(sweeps):
+    """cora_penalty sets loss.delay/ramp, which do nothing at lambda 0: its real8 and m16_lam0 jobs are
+    cora_levels' real8 and m16 again, seed for seed: merged, counted once."""
+    arms = {a.label: a for a in group(collect(sweeps["cora"]).runs)}
+    assert len(arms) == 12
+    real8 = arms["real model.hidden=8"]
+    assert [r.seed for r in real8.finished] == [0, 1, 2] and len(real8.duplicates) == 3
+    assert {r.path.parent.name for r, _ in real8.duplicates} == {"cora_penalty"}
+    assert {k.path.parent.name for _, k in real8.duplicates} == {"cora_levels"}  # first in path order
+    m16 = arms["M=16 λ=0 model.hidden=8"]
+    assert len(m16.runs) == 3 and len(m16.duplicates) == 3
+    assert not any(a.duplicates for label, a in arms.items() if label not in (real8.label, m16.label))
+
+
+def test_a_finished_duplicate_is_preferred(sweeps, tmp_path):
+    shutil.copytree(sweeps["cora"], tmp_path / "cora")
+    interrupted = next((tmp_path / "cora" / "cora_levels").glob("0_arm=real8,seed=0"))
+    (interrupted / "metrics.json").unlink()
+    real8 = next(a for a in group(collect(tmp_path / "cora").runs) if a.label == "real model.hidden=8")
+    kept = {r.seed: r for r in real8.runs}
+    assert kept[0].status == "finished" and kept[0].path.parent.name == "cora_penalty"
+    assert kept[1].path.parent.name == "cora_levels" and not real8.unfinished
+    assert (interrupted, kept[0]) in [(r.path, k) for r, k in real8.duplicates]
+
+
+def test_new_seeds_of_one_config_in_two_sweeps_pool(tmp_path):
+    for sweep, seeds in (("a", (0, 1)), ("b", (2, 3))):
+        for s in seeds:
+            over = ["arm=m8", f"seed={s}"]
+            write_run(tmp_path / sweep / f"s{s}", compose(over), over)
+    (arm,) = group(collect(tmp_path).runs)
+    assert arm.label == "M=8" and [r.seed for r in arm.finished] == [0, 1, 2, 3] and not arm.duplicates
+
+
+def test_without_a_channel_label_the_channel_name(tmp_path):
+    over = ["arm=m2", "seed=0"]
+    write_run(tmp_path / "r", compose(over), over, label=False)
+    assert labels(tmp_path / "r") == ["discrete"]
+
+
+def test_unknown_task_and_channel(sweeps):
+    arms = group(collect(sweeps["swarm"]).runs)
+    assert [a.label for a in arms] == ["pigeon post r=5 model.width=64", "pigeon post r=5 model.width=32"]
+    assert [(a.task, a.channel) for a in arms] == [("swarm", "pigeon")] * 2

@@ -1,0 +1,108 @@
+"""dcomm.report.figures: a hue per channel, shades within one, the Pareto fronts, the generic curves."""
+
+from __future__ import annotations
+
+import colorsys
+import itertools
+import json
+import shutil
+
+import numpy as np
+import yaml
+
+from dcomm.report.arms import Arm
+from dcomm.report.collect import collect
+from dcomm.report.figures import CHANNEL_COLORS, channel_colors, palette, pareto_fronts
+
+from report_synth import assert_png
+
+MIN_RGB_DISTANCE = 0.3  # Euclidean, RGB in [0, 1]: real blue and M=16 red are 0.8 apart
+
+
+def _arm(name: str, label: str, **cfg) -> Arm:
+    config = {"task": {"name": "cora"}, "channel": {"name": name, **cfg.pop("channel", {})}, **cfg}
+    return Arm(key=json.dumps(config, sort_keys=True), task="cora", channel=name, channel_label=label, config=config,
+               runs=[])
+
+
+def _dist(a, b) -> float:
+    return float(np.linalg.norm(np.subtract(a, b)))
+
+
+def test_every_channel_has_its_own_colour_and_its_series_shades_of_it():
+    arms = [_arm("real", "real", model={"hidden": 8}), _arm("real", "real", model={"hidden": 1}),
+            *[_arm("discrete", f"M={m}", channel={"levels": m}) for m in (16, 8, 4, 2)],
+            *[_arm("bernoulli", f"RCL {b} bits", channel={"bits": b}) for b in (40, 20, 10)],
+            *[_arm("gumbel", f"Gumbel M={m}", channel={"levels": m}) for m in (16, 8, 4, 2)], _arm("none", "none"),
+            _arm("smoke", "smoke signals"), _arm("pigeon", "pigeon post")]
+    styles = palette(arms)
+    for a, b in itertools.combinations(arms, 2):
+        if a.channel != b.channel:
+            assert _dist(styles[a.key].color, styles[b.key].color) >= MIN_RGB_DISTANCE, (a.key, b.key)
+        else:
+            assert styles[a.key].color != styles[b.key].color  # shades of one hue...
+            assert styles[a.key].linestyle != styles[b.key].linestyle  # ...and another line style
+    hues = {}
+    for a in arms:
+        h, light, s = colorsys.rgb_to_hls(*styles[a.key].color)
+        if s > 0.1:
+            hues.setdefault(a.channel, set()).add(round(h, 3))
+    assert all(len(h) == 1 for h in hues.values())  # one hue per channel
+    names = [*CHANNEL_COLORS, "smoke", "pigeon"]
+    base = channel_colors(names)
+    chromatic = [colorsys.rgb_to_hls(*base[n])[0] for n in names if n != "none"]
+    gaps = [min(abs(a - b), 1 - abs(a - b)) for a, b in itertools.combinations(chromatic, 2)]
+    assert min(gaps) > 0.04  # distinct hues (> 14 degrees apart)
+
+
+def test_unknown_channels_get_further_distinct_colours():
+    names = [f"chan{i}" for i in range(12)]
+    colors = channel_colors(names)
+    assert len(set(colors.values())) == 12
+    known = [channel_colors([c])[c] for c in CHANNEL_COLORS]
+    for c in list(colors.values())[:4]:  # the first few new ones stay clear of the known channels' hues
+        assert min(_dist(c, k) for k in known) >= MIN_RGB_DISTANCE
+    assert min(_dist(a, b) for a, b in itertools.combinations(colors.values(), 2)) > 0.05
+
+
+def test_optuna_pareto_front_from_results_and_from_runs(sweeps, tmp_path):
+    col = collect(sweeps["optuna"])
+    (sweep,) = col.sweeps
+    assert sweep.sweeper == "optuna" and sweep.n_expected == 3 and sweep.never_started() == []
+    assert sweep.objectives == ["val_acc", "expected_bits_per_edge"]
+    results = yaml.safe_load((sweeps["optuna"] / "optimization_results.yaml").read_text())
+    (front,), notes = pareto_fronts(col.sweeps)
+    assert notes == [] and front[:2] == ("expected_bits_per_edge", "val_acc")
+    want = sorted((s["values"][1], s["values"][0]) for s in results["solutions"])
+    assert sorted(map(tuple, front[2].tolist())) == want and front[3] == "optimization_results.yaml"
+
+    # without the results file (an interrupted study) the front comes from the finished trials
+    copy = tmp_path / "study"
+    shutil.copytree(sweeps["optuna"], copy)
+    (copy / "optimization_results.yaml").unlink()
+    shutil.rmtree(copy / "2")
+    col = collect(copy)
+    assert col.sweeps[0].never_started() == ["trial #2"]
+    (front,), _ = pareto_fronts(col.sweeps)
+    pts = [(m["expected_bits_per_edge"], m["val_acc"])
+           for m in (json.loads(p.read_text()) for p in sorted(copy.rglob("metrics.json")))]
+    best = [p for p in pts if not any(q[0] <= p[0] and q[1] >= p[1] and q != p for q in pts)]
+    assert sorted(map(tuple, front[2].tolist())) == sorted(best)
+    assert front[3] == "computed from 2 finished trials (no optimization_results.yaml)"
+
+
+def test_optuna_report_draws_the_front(reports):
+    out = reports["optuna"]
+    text = (out / "report.md").read_text()
+    assert "Optuna Pareto front (val_acc vs expected_bits_per_edge), optimization_results.yaml" in text
+    assert_png(out / "fig6_acc_vs_bits.png")
+
+
+def test_figures_of_the_known_tasks(reports):
+    for name, files in (("cora", ("fig5_cora_curves.png", "fig6_acc_vs_bits.png")),
+                        ("grid", ("fig4_rl_capacity.png",)), ("grid_single", ("fig3_rl_channels.png",))):
+        text = (reports[name] / "report.md").read_text()
+        for f in files:
+            assert_png(reports[name] / f)
+            assert f"]({f})" in text
+    assert not (reports["grid"] / "fig3_rl_channels.png").exists()  # only the discrete channel: no channel figure
