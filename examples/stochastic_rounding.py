@@ -17,8 +17,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from dcomm.channels import Channel, Transmission, check_unit_interval, straight_through
-from dcomm.coding import code_length, decode_stream, encode_stream
+from dcomm.channels import SymbolChannel, Transmission, check_unit_interval, straight_through
 from dcomm.registry import CHANNELS
 
 
@@ -35,7 +34,7 @@ class StochasticRoundingConfig:
 
 
 @CHANNELS.register("stochround", StochasticRoundingConfig)
-class StochasticRounding(Channel):
+class StochasticRounding(SymbolChannel):
     """Unbiased stochastic rounding of ``z`` in ``[0, 1]`` to ``levels`` values.
 
     Shapes: ``z`` ``(..., n)`` -> ``value``, ``symbols``, ``eps`` (the rounding draws) ``(..., n)``.
@@ -54,23 +53,6 @@ class StochasticRounding(Channel):
         k = torch.floor(u.detach() * (self.levels - 1) + r).clamp_(0, self.levels - 1)
         value = straight_through(u, k / (self.levels - 1))
         return Transmission(value=value, symbols=k.long(), eps=r)
-
-    @property
-    def alphabet_size(self) -> int:
-        return self.levels
-
-    def compress(self, sent: Tensor) -> bytes:
-        return encode_stream(sent, self.levels)
-
-    def decompress(self, data: bytes, count: int) -> Tensor:
-        k, levels = decode_stream(data)
-        if levels != self.levels or k.numel() != count:
-            raise ValueError(f"stream of {k.numel()} symbols at {levels} levels, expected {count} at {self.levels}")
-        return k
-
-    def payload_bits(self, t: Transmission) -> Tensor:
-        assert t.symbols is not None
-        return code_length(t.symbols + 1).float()
 
     def label(self) -> str:
         return f"stochastic rounding M={self.levels}"

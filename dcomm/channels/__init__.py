@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from dcomm.channels.base import Channel, Transmission, check_unit_interval, straight_through
+from dcomm.channels.base import Channel, SymbolChannel, Transmission, check_unit_interval, straight_through
 from dcomm.channels.bernoulli import BernoulliChannel, BernoulliChannelConfig
 from dcomm.channels.discrete import DiscreteChannel, DiscreteChannelConfig
 from dcomm.channels.gumbel import GumbelChannel, GumbelChannelConfig
@@ -33,6 +33,7 @@ __all__ = [
     "RealChannel",
     "RealChannelConfig",
     "SharedNoise",
+    "SymbolChannel",
     "Transmission",
     "build_channel",
     "check_unit_interval",

@@ -18,6 +18,8 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from dcomm.coding import code_length, decode_stream, encode_stream
+
 InputKind = Literal["real", "unit", "logit"]
 
 
@@ -176,6 +178,31 @@ class Channel(nn.Module, ABC):
 
     def extra_repr(self) -> str:
         return f"input_kind={self.input_kind!r}"
+
+
+class SymbolChannel(Channel):
+    """A channel that sends integer symbols in ``0..levels-1`` (``self.levels``) with the thesis's
+    variable-length code: payload bits ``floor(log2(k + 1))`` per element, and on the wire the
+    Elias-gamma stream of :func:`dcomm.coding.encode_stream` (header, count and CRC32 included)."""
+
+    levels: int
+
+    @property
+    def alphabet_size(self) -> int:
+        return self.levels
+
+    def compress(self, sent: Tensor) -> bytes:
+        return encode_stream(sent, self.levels)
+
+    def decompress(self, data: bytes, count: int) -> Tensor:
+        k, levels = decode_stream(data)
+        if levels != self.levels or k.numel() != count:
+            raise ValueError(f"stream of {k.numel()} symbols at {levels} levels, expected {count} at {self.levels}")
+        return k
+
+    def payload_bits(self, t: Transmission) -> Tensor:
+        assert t.symbols is not None
+        return code_length(t.symbols + 1).float()
 
 
 class _StraightThrough(torch.autograd.Function):

@@ -7,8 +7,7 @@ from dataclasses import dataclass
 from torch import Tensor
 from torch.distributions import Bernoulli
 
-from dcomm.channels.base import Channel, Transmission
-from dcomm.coding import decode_stream, encode_stream
+from dcomm.channels.base import SymbolChannel, Transmission
 from dcomm.registry import CHANNELS
 
 
@@ -25,7 +24,7 @@ class BernoulliChannelConfig:
 
 
 @CHANNELS.register("bernoulli", BernoulliChannelConfig)
-class BernoulliChannel(Channel):
+class BernoulliChannel(SymbolChannel):
     r"""Reinforced communication (RCL): each element is a bit :math:`b \sim \mathrm{Bernoulli}(\sigma(u))`.
 
     No gradient crosses the channel (``value`` is detached); the sender learns from
@@ -45,6 +44,7 @@ class BernoulliChannel(Channel):
         super().__init__()
         BernoulliChannelConfig(bits=bits)  # validates
         self.bits = bits
+        self.levels = 2  # symbols 0 and 1 (on the wire: the Elias-gamma stream of SymbolChannel)
 
     @property
     def fixed_length(self) -> int:
@@ -54,19 +54,6 @@ class BernoulliChannel(Channel):
         dist = Bernoulli(logits=u)
         b = dist.sample() if eps is None else eps.to(u.dtype)
         return Transmission(value=b.detach(), symbols=b.long(), eps=b.detach(), log_prob=dist.log_prob(b).sum(-1))
-
-    @property
-    def alphabet_size(self) -> int:
-        return 2
-
-    def compress(self, sent: Tensor) -> bytes:
-        return encode_stream(sent, 2)
-
-    def decompress(self, data: bytes, count: int) -> Tensor:
-        k, _ = decode_stream(data)
-        if k.numel() != count:
-            raise ValueError(f"stream of {k.numel()} bits, expected {count}")
-        return k
 
     def payload_bits(self, t: Transmission) -> Tensor:
         return t.value.new_ones(t.value.shape)

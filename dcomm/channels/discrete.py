@@ -9,9 +9,8 @@ from typing import Any, Iterator, Literal, Optional
 import torch
 from torch import Tensor
 
-from dcomm.channels.base import Channel, Transmission, check_unit_interval, straight_through
+from dcomm.channels.base import SymbolChannel, Transmission, check_unit_interval, straight_through
 from dcomm.channels.noise import SharedNoise
-from dcomm.coding import code_length, decode_stream, encode_stream
 from dcomm.penalty import expected_code_length, length_penalty
 from dcomm.registry import CHANNELS
 
@@ -42,7 +41,7 @@ class DiscreteChannelConfig:
 
 
 @CHANNELS.register("discrete", DiscreteChannelConfig)
-class DiscreteChannel(Channel):
+class DiscreteChannel(SymbolChannel):
     r"""Subtractively dithered uniform quantizer with ``M`` levels on ``[0, 1]``.
 
     .. math::
@@ -139,23 +138,6 @@ class DiscreteChannel(Channel):
         return Transmission(value=value, symbols=k.long(), eps=eps)
 
     # -- wire and accounting ----------------------------------------------------------------
-    @property
-    def alphabet_size(self) -> int:
-        return self.levels
-
-    def compress(self, sent: Tensor) -> bytes:
-        return encode_stream(sent, self.levels)
-
-    def decompress(self, data: bytes, count: int) -> Tensor:
-        k, levels = decode_stream(data)
-        if levels != self.levels or k.numel() != count:
-            raise ValueError(f"stream of {k.numel()} symbols at {levels} levels, expected {count} at {self.levels}")
-        return k
-
-    def payload_bits(self, t: Transmission) -> Tensor:
-        assert t.symbols is not None
-        return code_length(t.symbols + 1).float()
-
     def expected_bits(self, u: Tensor) -> Tensor:
         return expected_code_length(self._check(u), self.levels, dithered=self.dither == "shared")
 

@@ -8,8 +8,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from dcomm.channels.base import Channel, Transmission, straight_through
-from dcomm.coding import code_length, decode_stream, encode_stream
+from dcomm.channels.base import SymbolChannel, Transmission, straight_through
+from dcomm.coding import code_length
 from dcomm.registry import CHANNELS
 
 
@@ -29,7 +29,7 @@ class GumbelChannelConfig:
 
 
 @CHANNELS.register("gumbel", GumbelChannelConfig)
-class GumbelChannel(Channel):
+class GumbelChannel(SymbolChannel):
     r"""Straight-through Gumbel-softmax over ``M`` categories per element.
 
     The sender emits ``M`` logits per element; the channel draws
@@ -81,25 +81,8 @@ class GumbelChannel(Channel):
         value = straight_through((soft * self.grid).sum(-1), self.grid[k])
         return Transmission(value=value, symbols=k, eps=eps)
 
-    @property
-    def alphabet_size(self) -> int:
-        return self.levels
-
-    def compress(self, sent: Tensor) -> bytes:
-        return encode_stream(sent, self.levels)
-
-    def decompress(self, data: bytes, count: int) -> Tensor:
-        k, levels = decode_stream(data)
-        if levels != self.levels or k.numel() != count:
-            raise ValueError(f"stream of {k.numel()} symbols at {levels} levels, expected {count} at {self.levels}")
-        return k
-
     def label(self) -> str:
         return f"Gumbel M={self.levels}"
-
-    def payload_bits(self, t: Transmission) -> Tensor:
-        assert t.symbols is not None
-        return code_length(t.symbols + 1).float()
 
     def _costs(self) -> Tensor:
         return code_length(torch.arange(1, self.levels + 1)).float().to(self.grid.device)
