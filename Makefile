@@ -80,7 +80,8 @@ reproduce-quick: $(STAMP) ## the same presets at a small scale (minutes), then t
 	$(DCOMM) experiment=cora_levels $(QUICK_CORA) hydra.sweep.dir=outputs/quick/cora_levels \
 	  'hydra.sweeper.params.seed="range(2)"'
 	$(DCOMM) experiment=cora_penalty $(QUICK_CORA) loss.delay=20 loss.ramp=20 hydra.sweep.dir=outputs/quick/cora_penalty \
-	  'hydra.sweeper.params.arm="m8_lam0,m8_lam0.3,m8_lam1,real8"' 'hydra.sweeper.params.seed="range(1)"'
+	  'hydra.sweeper.arms=["channel=discrete channel.levels=8 loss.lam=0,0.3,1","channel=real"]' \
+	  'hydra.sweeper.params.seed="range(1)"'
 	$(DCOMM) experiment=grid_channels $(QUICK_GRID) hydra.sweep.dir=outputs/quick/grid_channels \
 	  'hydra.sweeper.params.seed="range(1)"'
 	$(REPORT) outputs/quick

@@ -1,5 +1,5 @@
 # dcomm: the composed run. Pick one option per group; override any key on the command line,
-# e.g.  dcomm channel=discrete channel.levels=8 loss.lam=1e-3 seed=1
+# e.g.  dcomm channel=discrete channel.levels=8 loss.lam=1e-3 seed=1      (dcomm --help lists them)
 defaults:
   - channel: discrete   # how messages travel: real | discrete | gumbel | bernoulli | none
   - loss: length        # task loss + lam * length penalty
@@ -9,12 +9,12 @@ defaults:
   # task comes after the groups it may override (Hydra reads a defaults list bottom-up):
   # task=gridnav selects env: gridnav, model: ffcomm, train: a2c
   - task: cora          # what is learned: cora (GAT on a citation graph) | gridnav (two robots, RL)
-  - arm: null           # a named (channel, model, loss) combination used by sweep presets
-  - grid_arm: null      # the same for task=gridnav presets
+  - arm: null           # a named combination of keys, e.g. arm=m2_wide (presets list their arms as keys)
   - logger: wandb       # tracking: wandb (CSV + wandb, offline) | tensorboard (CSV + TensorBoard) | csv
   - launcher: local     # how sweep jobs run: local (one after another) | joblib | ray | slurm
   - _self_
   - experiment: null    # a sweep preset: cora_levels | cora_penalty | cora_optuna | grid_channels | grid_capacity
+  - override hydra/help: dcomm   # dcomm --help (conf/hydra/help/dcomm.yaml)
 
 seed: 0                 # seeds torch; the same seed gives the same metrics on CPU
 objectives: null        # metrics.json keys returned to an optimizing sweeper (experiment=cora_optuna),

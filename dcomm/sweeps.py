@@ -1,25 +1,31 @@
-"""Sweep expansion for the pre-flight: compose every value a sweep can give a job, before any job runs.
+"""Sweep expansion: the job list of the dcomm sweeper, and the pre-flight's configs to check.
 
-Hydra's basic sweeper and the Optuna sweeper take their search space from ``hydra.sweeper.params``
-(a preset's, or ``'hydra.sweeper.params.k="..."'`` on the command line) followed by the command
-line's own overrides; a key given twice keeps the last. Each key is one dimension with the values a
-job can get: every item of a list, ``choice()`` or ``range()`` (Optuna includes the end of an
-unshuffled ``range()``), and for Optuna the two ends of an ``interval()``. The first value of every
-dimension gives the base config; each other value is composed once on top of it, so the number of
-configs is the sum of the dimensions' sizes, not their product.
+Hydra's basic sweeper, the dcomm sweeper (``hydra/sweeper=dcomm``, hydra_plugins/dcomm_sweeper) and
+the Optuna sweeper take their search space from ``hydra.sweeper.params`` (a preset's, or
+``'hydra.sweeper.params.k="..."'`` on the command line) followed by the command line's own
+overrides; a key given twice keeps the last. The dcomm sweeper adds ``hydra.sweeper.arms``: override
+lines, each expanded as a product of its own sweeps and put before the params (see ``job_list``).
+
+Pre-flight (``sweep_configs``): each key is one dimension with the values a job can get: every item
+of a list, ``choice()`` or ``range()`` (Optuna includes the end of an unshuffled ``range()``), and
+for Optuna the two ends of an ``interval()``. The first value of every dimension gives the base
+config; each other value is composed once on top of it, so the number of configs is the sum of the
+dimensions' sizes, not their product. With arms this is done once per arm line (its keys first).
 """
 
 from __future__ import annotations
 
 from collections import OrderedDict
+from collections.abc import Mapping, Sequence
 from typing import Any, Callable, Literal
 
 from hydra.core.override_parser.types import IntervalSweep, Override, RangeSweep, ValueType
 from omegaconf import DictConfig, ListConfig
 
-Sweeper = Literal["basic", "optuna", "other"]
+Sweeper = Literal["basic", "dcomm", "optuna", "other"]
 SWEEPERS: dict[str, Sweeper] = {
     "hydra._internal.core_plugins.basic_sweeper.BasicSweeper": "basic",
+    "hydra_plugins.dcomm_sweeper.dcomm_sweeper.DcommSweeper": "dcomm",
     "hydra_plugins.hydra_optuna_sweeper.optuna_sweeper.OptunaSweeper": "optuna",
 }
 DIRECTIONS = ("minimize", "maximize")
@@ -63,8 +69,8 @@ def job_values(override: Override, sweeper: Sweeper) -> list[str]:
         return [f"{key}={override.get_value_element_as_str()}"]
     value = override.value()
     if isinstance(value, IntervalSweep):
-        if sweeper == "basic":
-            raise SweepError(f"{override.input_line}: the basic sweeper takes lists, choice() and range(); "
+        if sweeper in ("basic", "dcomm"):
+            raise SweepError(f"{override.input_line}: the {sweeper} sweeper takes lists, choice() and range(); "
                              f"interval() needs an optimizing sweeper (e.g. experiment=cora_optuna)")
         return [f"{key}={_number(value.start)}", f"{key}={_number(value.end)}"]
     if override.value_type == ValueType.GLOB_CHOICE_SWEEP and sweeper == "optuna":
@@ -99,6 +105,89 @@ def one_at_a_time(dims: list[list[str]], fixed: list[str]) -> list[list[str]]:
     for i, dim in enumerate(dims):
         out += [fixed + base[:i] + [v] + base[i + 1:] for v in dim[1:]]
     return out
+
+
+def split_line(line: str) -> list[str]:
+    """The overrides of one arm line: split at whitespace outside quotes, brackets and parentheses.
+
+    ``"channel=discrete channel.levels=16,8 model.tags=[a, b]"`` gives three overrides; a space
+    after a comma continues the override (``loss.lam=0, 1`` is one sweep), as in Hydra's grammar.
+    """
+    out: list[str] = []
+    cur: list[str] = []
+    depth, quote, escaped = 0, "", False
+    for ch in line:
+        if quote:
+            cur.append(ch)
+            if escaped:
+                escaped = False
+            elif ch == "\\":
+                escaped = True
+            elif ch == quote:
+                quote = ""
+        elif ch in "'\"":
+            quote = ch
+            cur.append(ch)
+        elif ch.isspace() and depth == 0:
+            if cur and cur[-1] != ",":
+                out.append("".join(cur))
+                cur = []
+        else:
+            depth += (ch in "([{") - (ch in ")]}")
+            cur.append(ch)
+    if cur:
+        out.append("".join(cur))
+    return out
+
+
+def _product(parsed: list[Override], sweeper: str = "dcomm") -> list[list[str]]:
+    """BasicSweeper's product of ``parsed`` (a key given twice keeps its first place and last value)."""
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+
+    for override in parsed:
+        if not override.is_sweep_override():
+            continue
+        if not override.is_discrete_sweep():
+            raise SweepError(f"{override.input_line}: the {sweeper} sweeper takes lists, choice() and range(); "
+                             f"interval() needs an optimizing sweeper (e.g. experiment=cora_optuna)")
+        try:
+            list(override.sweep_string_iterator())
+        except Exception as exc:  # e.g. a range() with a zero step
+            raise SweepError(f"{override.input_line}: {str(exc).strip().splitlines()[0]}") from exc
+    return [list(job) for job in BasicSweeper.split_arguments(parsed, None)[0]]
+
+
+def job_list(params: Mapping[str, Any] | None, arms: Sequence[str] | None,
+             overrides: Sequence[str]) -> list[list[str]]:
+    """The jobs of a dcomm-sweeper sweep in job order: job ``i`` (``hydra.job.num``) gets ``[i]``.
+
+    ``params`` is ``hydra.sweeper.params`` (key -> sweep string, crossed with everything), ``arms``
+    is ``hydra.sweeper.arms`` (override lines) and ``overrides`` are the job overrides of the
+    command line (``hydra.overrides.task`` of a multirun.yaml, without ``hydra.*`` keys).
+
+    Without arms this is exactly BasicSweeper's list for ``params`` + ``overrides``. With arms, each
+    arm line in turn is that list for ``arm line + params + overrides``: the product of the arm
+    line's own sweeps and the params, later keys replacing earlier ones (so a command-line key,
+    plain or swept, replaces that key in every arm and in the params; a new key applies to every
+    job). A job that an earlier arm already gave (the same overrides in any order) is not
+    repeated. The order is the arms in order, then the params (the last params key varies fastest).
+
+    Each job is a list of ``key=value`` strings; raises ``SweepError`` with one line on a bad override.
+    """
+    tail = [o for k, v in (params or {}).items() for o in parse([f"{k}={v}"], f" in hydra.sweeper.params.{k}")]
+    tail += parse(list(overrides))
+    if not arms:
+        return _product(tail, "basic")
+    jobs: list[list[str]] = []
+    seen: set[tuple[str, ...]] = set()
+    for i, line in enumerate(arms):
+        arm = parse(split_line(str(line)), f" in hydra.sweeper.arms[{i}]")
+        for job in _product([*arm, *tail]):
+            key = tuple(sorted(job))
+            if key not in seen:
+                seen.add(key)
+                jobs.append(job)
+    return jobs
 
 
 def check_objectives(cfg: DictConfig) -> None:
@@ -139,9 +228,17 @@ def sweep_configs(overrides: list[str], compose: Callable[[list[str]], DictConfi
     sweeper = sweeper_of(probe)
     params: dict[str, Any] = dict(probe.hydra.sweeper.get("params") or {}) if sweeper != "other" else {}
     preset = [o for k, v in params.items() for o in parse([f"{k}={v}"], f" in hydra.sweeper.params.{k}")]
+    arm_lines = list(probe.hydra.sweeper.get("arms") or []) if sweeper == "dcomm" else []
+    arms = [parse(split_line(str(line)), f" in hydra.sweeper.arms[{i}]") for i, line in enumerate(arm_lines)]
     fixed = [o.input_line for o in parsed if o.is_hydra_override()]
-    dims = dimensions(preset, [o for o in parsed if not o.is_hydra_override()], sweeper)
-    configs = [compose(lines) for lines in one_at_a_time(dims, fixed)]
+    command_line = [o for o in parsed if not o.is_hydra_override()]
+    todo: dict[tuple[str, ...], list[str]] = {}  # in order, each set of overrides composed once
+    for arm in arms or [[]]:
+        for lines in one_at_a_time(dimensions([*arm, *preset], command_line, sweeper), fixed):
+            todo.setdefault(tuple(lines), lines)
+    if sweeper == "dcomm":  # the sweeper's own expansion must succeed too (what the launcher gets)
+        job_list(params, arm_lines, [o.input_line for o in command_line])
+    configs = [compose(lines) for lines in todo.values()]
     if sweeper == "optuna":
         check_objectives(configs[0])
     return configs

@@ -1,13 +1,18 @@
-"""Pre-flight sweep expansion (dcomm.sweeps): preset and command-line sweep values, checked in-process."""
+"""Sweep expansion (dcomm.sweeps): the dcomm sweeper's job list, and the pre-flight's preset and
+command-line sweep values, checked in-process."""
 
 from __future__ import annotations
 
+import itertools
+
 import pytest
 from hydra import compose, initialize_config_dir
+from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
 
 from dcomm.cli import CONF_DIR, UserError, preflight
 from dcomm.config import register_schemas, to_objects
-from dcomm.sweeps import SweepError, dimensions, job_values, one_at_a_time, parse, sweep_configs
+from dcomm.sweeps import (SweepError, dimensions, job_list, job_values, one_at_a_time, parse, split_line,
+                          sweep_configs)
 
 
 def _one(line: str):
@@ -18,7 +23,8 @@ def _one(line: str):
     "line, sweeper, values",
     [
         ("seed=3", "basic", ["seed=3"]),
-        ("arm=m16,m8", "basic", ["arm=m16", "arm=m8"]),
+        ("channel=real,discrete", "basic", ["channel=real", "channel=discrete"]),
+        ("channel.levels=16,8", "dcomm", ["channel.levels=16", "channel.levels=8"]),
         ("seed=range(3)", "basic", ["seed=0", "seed=1", "seed=2"]),
         ("channel.levels=choice(2,4)", "optuna", ["channel.levels=2", "channel.levels=4"]),
         # Optuna's int distribution for an unshuffled range includes the end; the basic sweeper's does not
@@ -39,8 +45,11 @@ def test_job_values(line, sweeper, values):
         ("loss.lam=interval(0,1)", "basic",
          "loss.lam=interval(0,1): the basic sweeper takes lists, choice() and range(); interval() needs an "
          "optimizing sweeper (e.g. experiment=cora_optuna)"),
-        ("arm=glob(m1*)", "optuna",
-         "arm=glob(m1*): the Optuna sweeper takes lists, choice(), range() and interval(), not glob()"),
+        ("loss.lam=interval(0,1)", "dcomm",
+         "loss.lam=interval(0,1): the dcomm sweeper takes lists, choice() and range(); interval() needs an "
+         "optimizing sweeper (e.g. experiment=cora_optuna)"),
+        ("channel=glob(d*)", "optuna",
+         "channel=glob(d*): the Optuna sweeper takes lists, choice(), range() and interval(), not glob()"),
         ("seed=range(0,5,0)", "basic", "seed=range(0,5,0): range() arg 3 must not be zero"),
     ],
 )
@@ -57,9 +66,9 @@ def test_bad_override_names_the_params_key():
 
 
 def test_a_later_override_of_a_key_replaces_the_preset_dimension():
-    preset = parse(["arm=m16,m8", "seed=range(2)"])
-    dims = dimensions(preset, parse(["arm=m4", "train.epochs=5"]), "basic")
-    assert dims == [["arm=m4"], ["seed=0", "seed=1"], ["train.epochs=5"]]
+    preset = parse(["channel.levels=16,8", "seed=range(2)"])
+    dims = dimensions(preset, parse(["channel.levels=4", "train.epochs=5"]), "basic")
+    assert dims == [["channel.levels=4"], ["seed=0", "seed=1"], ["train.epochs=5"]]
 
 
 def test_one_at_a_time_composes_the_sum_not_the_product():
@@ -79,36 +88,59 @@ def _configs(*overrides: str, multirun: bool = False):
                              multirun)
 
 
-def test_preset_params_are_expanded():
+def _levels(c):
+    return c.channel.get("levels")
+
+
+def test_preset_arms_and_params_are_expanded_per_arm_line():
+    """cora_levels: each arm line's base (its first values, seed 0), each of its other values, each other
+    seed; the arm lines in order."""
     configs = _configs("experiment=cora_levels")
-    got = [(c.hydra.runtime.choices.arm, c.seed) for c in configs]
-    assert got == [("real8", 0), ("m16", 0), ("m8", 0), ("m4", 0), ("m2", 0), ("m2_wide", 0),
-                   ("real8", 1), ("real8", 2), ("real8", 3), ("real8", 4)]
+    got = [(c.hydra.runtime.choices.arm, c.channel.name, _levels(c), c.model.heads, c.seed) for c in configs]
+    real = [(None, "real", None, 8, s) for s in range(5)]
+    discrete = [(None, "discrete", m, 8, 0) for m in (16, 8, 4, 2)] + [(None, "discrete", 16, 8, s) for s in range(1, 5)]
+    wide = [("m2_wide", "discrete", 2, 16, s) for s in range(5)]
+    assert got == real + discrete + wide
 
 
-@pytest.mark.parametrize("group", ["arm", "grid_arm"])
-def test_every_named_arm_composes_and_validates(group):
-    task = ["task=gridnav"] if group == "grid_arm" else []
-    names = sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml"))
-    assert len(names) >= 10
+def test_every_named_arm_composes_and_validates():
+    names = sorted(p.stem for p in (CONF_DIR / "arm").glob("*.yaml"))
+    assert names == ["m2_wide"]
     for name in names:
-        (cfg,) = _configs(*task, f"{group}={name}")
-        objs = to_objects(cfg)
-        assert objs["task"].name == ("gridnav" if task else "cora"), name
-    wide = to_objects(_configs("arm=m2_wide")[0])["model"]
-    assert (wide.heads, wide.hidden, wide.out_heads) == (16, 8, 8)
+        (cfg,) = _configs(f"arm={name}")
+        assert to_objects(cfg)["task"].name == "cora", name
+    wide = to_objects(_configs("arm=m2_wide")[0])
+    assert (wide["model"].heads, wide["model"].hidden, wide["model"].out_heads) == (16, 8, 8)
+    assert (wide["channel"].name, wide["channel"].levels, wide["loss"].lam) == ("discrete", 2, 0.0)
 
 
 def test_command_line_fixes_a_preset_dimension():
-    configs = _configs("experiment=cora_levels", "arm=m8")
-    assert [(c.hydra.runtime.choices.arm, c.seed) for c in configs] == [("m8", s) for s in range(5)]
+    configs = _configs("experiment=cora_levels", "seed=3")
+    assert [(c.channel.name, _levels(c), c.seed) for c in configs] == [
+        ("real", None, 3), ("discrete", 16, 3), ("discrete", 8, 3), ("discrete", 4, 3), ("discrete", 2, 3),
+        ("discrete", 2, 3)]
+    assert configs[-1].model.heads == 16
+
+
+def test_penalty_preset_checks_every_value_of_every_arm_line():
+    configs = _configs("experiment=cora_penalty")
+    seen = {(c.channel.name, _levels(c), c.model.hidden, c.loss.lam, c.loss.delay, c.loss.ramp) for c in configs}
+    lams = (1e-6, 1e-5, 1e-4, 1e-3, 5e-3, 1e-2, 5e-2, 1e-1, 0.3, 1.0, 3.0)
+    assert {("discrete", m, 8, 0.0, 0, 0) for m in (16, 8)} <= seen
+    assert {("discrete", 16, 8, lam, 100, 100) for lam in lams} <= seen  # the lambda values at M's first value
+    assert ("discrete", 8, 8, 1e-6, 100, 100) in seen  # M's other value at lambda's first
+    assert {("real", None, h, 0.0, 0, 0) for h in (8, 1)} <= seen
+    assert {("discrete", 16, h, 0.0, 0, 0) for h in (4, 2)} <= seen
+    assert {("discrete", 16, 4, lam, 100, 100) for lam in (0.1, 0.3, 1.0)} <= seen
+    assert {c.seed for c in configs} == set(range(5))
+    assert len(configs) == len({tuple(c.hydra.overrides.task) for c in configs})  # none composed twice
 
 
 def test_optuna_preset_checks_choices_and_interval_ends():
     configs = _configs("experiment=cora_optuna")
     got = [(c.loss.lam, c.channel.levels) for c in configs]
     assert got == [(1e-4, 2), (3.0, 2), (1e-4, 4), (1e-4, 8), (1e-4, 16)]
-    assert all(not c.model.norm and c.model.receiver_offset == 0 and c.loss.delay == 100 for c in configs)
+    assert all(c.model.receiver_offset == 0 and c.model.hidden == 8 and c.loss.delay == 100 for c in configs)
     assert list(configs[0].objectives) == ["val_acc", "expected_bits_per_edge"]
 
 
@@ -137,7 +169,7 @@ def typo_preset(tmp_path):
 @pytest.mark.parametrize(
     "params, message",
     [
-        ("      arm: m16,m8x\n", "arm=m8x: no such option -- allowed arm: "),
+        ("      arm: m2_wide,m2x\n", "arm=m2x: no such option -- allowed arm: m2_wide"),
         ("      channel.levels: 4,1\n", "channel.levels must be an integer >= 2, got 1"),
         ("      seed: range(1,3\n", "bad override in hydra.sweeper.params.seed: "),
         ("      loss.lam: interval(0,1)\n", "loss.lam=interval(0,1): the basic sweeper takes lists"),
@@ -154,7 +186,8 @@ def test_typo_in_a_preset_fails_the_preflight(tmp_path, typo_preset, params, mes
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (["experiment=cora_levels", 'hydra.sweeper.params.arm="m16,nope"'], "arm=nope: no such option"),
+        (["experiment=cora_levels", 'hydra.sweeper.arms=["channel.levels=16"]', '+hydra.sweeper.params.arm="m2_wide,nope"'],
+         "arm=nope: no such option"),
         (["-m", "hydra.sweeper.params.seed=range(3)"],
          "hydra.sweeper.params.seed=range(3): Hydra's own settings cannot be swept; to hand a sweep to the "
          "sweeper, quote it: 'hydra.sweeper.params.seed=\"range(3)\"'"),
@@ -174,5 +207,207 @@ def test_typo_in_a_preset_fails_the_preflight(tmp_path, typo_preset, params, mes
 def test_sweep_mistakes_fail_the_preflight(tmp_path, argv, message):
     with pytest.raises(UserError) as err:
         preflight([*argv, f"data.root={tmp_path / 'data'}"])
+    assert str(err.value).startswith(message), str(err.value)
+    assert not (tmp_path / "data").exists()
+
+
+# -- the dcomm sweeper's job list (dcomm.sweeps.job_list) ---------------------------------------------------
+@pytest.mark.parametrize(
+    "line, items",
+    [
+        ("channel=discrete channel.levels=16,8", ["channel=discrete", "channel.levels=16,8"]),
+        ("  a=1\tb=2  ", ["a=1", "b=2"]),
+        ("model.x=[1, 2] loss.lam=0, 1", ["model.x=[1, 2]", "loss.lam=0,1"]),
+        ("x='a b' y=\"c d\" z=choice(1, 2)", ["x='a b'", 'y="c d"', "z=choice(1, 2)"]),
+        (r"x='it\'s a' y=2", [r"x='it\'s a'", "y=2"]),
+        ("", []),
+    ],
+)
+def test_split_line(line, items):
+    assert split_line(line) == items
+
+
+@pytest.mark.parametrize(
+    "params, overrides",
+    [
+        ({"seed": "range(3)", "channel.levels": "16,8"}, []),
+        ({"seed": "range(3)"}, ["seed=7,8", "train.epochs=5"]),
+        ({"seed": "range(2)", "loss.lam": "0,1"}, ["loss.lam=3", "channel=real,discrete"]),
+        (None, ["channel.levels=4,2", "seed=0"]),
+        ({}, []),
+    ],
+)
+def test_without_arms_the_job_list_is_the_basic_sweepers(params, overrides):
+    lines = [f"{k}={v}" for k, v in (params or {}).items()] + overrides
+    basic = [list(j) for j in BasicSweeper.split_arguments(parse(lines), None)[0]]
+    assert job_list(params, None, overrides) == basic
+    assert job_list(params, [], overrides) == basic
+
+
+def test_arm_lines_are_products_concatenated_then_crossed_with_params():
+    arms = ["channel.levels=16,8 loss.lam=0,1e-6,3 loss.delay=100 loss.ramp=100", "channel=real"]
+    jobs = job_list({"seed": "range(2)"}, arms, [])
+    penalty = [["channel.levels=" + m, "loss.lam=" + lam, "loss.delay=100", "loss.ramp=100", "seed=" + s]
+               for m, lam, s in itertools.product(("16", "8"), ("0", "1e-06", "3"), ("0", "1"))]
+    assert jobs == penalty + [["channel=real", "seed=0"], ["channel=real", "seed=1"]]
+    assert len(jobs) == 2 * 3 * 2 + 2
+
+
+def test_command_line_replaces_a_dimension_or_applies_to_every_job():
+    arms = ["channel=discrete channel.levels=16,8 loss.lam=0,1", "channel=real"]
+    params = {"seed": "range(5)"}
+    # a swept key of the params: the command line's values instead
+    assert [j[-2:] for j in job_list(params, arms, ["seed=7,8", "train.epochs=5"])][:2] == [
+        ["seed=7", "train.epochs=5"], ["seed=8", "train.epochs=5"]]
+    assert len(job_list(params, arms, ["seed=7,8"])) == (2 * 2 + 1) * 2
+    # a key an arm line sweeps: replaced in that arm, added to the others; repeats are dropped
+    jobs = job_list(params, arms, ["loss.lam=3", "seed=0"])
+    assert jobs == [["channel=discrete", "channel.levels=16", "loss.lam=3", "seed=0"],
+                    ["channel=discrete", "channel.levels=8", "loss.lam=3", "seed=0"],
+                    ["channel=real", "seed=0", "loss.lam=3"]]
+    # a new sweep: crossed with everything (last key fastest)
+    jobs = job_list(params, ["channel=real"], ["seed=0", "train.lr=0.01,0.1"])
+    assert jobs == [["channel=real", "seed=0", "train.lr=0.01"], ["channel=real", "seed=0", "train.lr=0.1"]]
+
+
+def test_an_arm_repeating_an_earlier_one_is_dropped_in_order():
+    jobs = job_list(None, ["channel.levels=16,8", "channel.levels=4,16", "channel.levels=8 channel=discrete"], [])
+    assert jobs == [["channel.levels=16"], ["channel.levels=8"], ["channel.levels=4"],
+                    ["channel.levels=8", "channel=discrete"]]
+
+
+@pytest.mark.parametrize(
+    "arms, params, overrides, message",
+    [
+        (["channel=real", "channel.levels=16,"], None, [], "bad override in hydra.sweeper.arms[1]: "),
+        (["loss.lam=interval(0,1)"], None, [], "loss.lam=interval(0,1): the dcomm sweeper takes lists"),
+        (["channel=real"], {"seed": "range(1,3"}, [], "bad override in hydra.sweeper.params.seed: "),
+        (["seed=range(0,5,0)"], None, [], "seed=range(0,5,0): range() arg 3 must not be zero"),
+    ],
+)
+def test_job_list_errors_are_one_line(arms, params, overrides, message):
+    with pytest.raises(SweepError) as err:
+        job_list(params, arms, overrides)
+    assert str(err.value).startswith(message), str(err.value)
+    assert "\n" not in str(err.value)
+
+
+def _preset_jobs(name: str, *overrides: str):
+    """The preset's composed config (seed 0 of its first job) and its job list."""
+    register_schemas()
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        cfg = compose("config", overrides=[f"experiment={name}", *overrides], return_hydra_config=True)
+        sw = cfg.hydra.sweeper
+        assert sw._target_ == "hydra_plugins.dcomm_sweeper.dcomm_sweeper.DcommSweeper"
+        assert sw.max_batch_size is None
+        assert cfg.hydra.sweep.dir == f"outputs/sweeps/{name}"
+        task = [f"experiment={name}", *overrides]
+        jobs = job_list(sw.params, sw.arms, task)
+        # the effective config of every arm (at its first seed): what the job would run
+        arms = {}
+        for job in jobs:
+            key = tuple(o for o in job if not o.startswith("seed="))
+            if key not in arms:
+                arms[key] = to_objects(compose("config", overrides=job))
+        return jobs, arms
+
+
+def _seeds(jobs):
+    out: dict[tuple, list[int]] = {}
+    for job in jobs:
+        out.setdefault(tuple(o for o in job if not o.startswith("seed=")), []).extend(
+            int(o.split("=")[1]) for o in job if o.startswith("seed="))
+    return out
+
+
+def _cora(objs):
+    c, m, loss = objs["channel"], objs["model"], objs["loss"]
+    return (c.name, getattr(c, "levels", None), m.hidden, m.heads, m.out_heads, loss.lam, loss.delay, loss.ramp)
+
+
+def _grid(objs):
+    c = objs["channel"]
+    return (objs["task"].name, c.name, getattr(c, "levels", None), getattr(c, "bits", None),
+            objs["model"].message_size, objs["loss"].lam)
+
+
+def test_cora_levels_jobs():
+    jobs, arms = _preset_jobs("cora_levels")
+    assert len(jobs) == 6 * 5
+    assert all(s == list(range(5)) for s in _seeds(jobs).values())
+    assert [_cora(o) for o in arms.values()] == [
+        ("real", None, 8, 8, 1, 0.0, 0, 0),
+        *[("discrete", m, 8, 8, 1, 0.0, 0, 0) for m in (16, 8, 4, 2)],
+        ("discrete", 2, 8, 16, 8, 0.0, 0, 0)]
+
+
+def test_cora_penalty_jobs():
+    jobs, arms = _preset_jobs("cora_penalty")
+    assert len(jobs) == (2 * 12 + 2 + 2 + 3) * 5 == 155
+    assert all(s == list(range(5)) for s in _seeds(jobs).values())
+    lams = (1e-6, 1e-5, 1e-4, 1e-3, 5e-3, 1e-2, 5e-2, 1e-1, 0.3, 1.0, 3.0)
+    expected = [("discrete", m, 8, 8, 1, 0.0, 0, 0) for m in (16, 8)]  # lambda 0: no schedule
+    expected += [("discrete", m, 8, 8, 1, lam, 100, 100) for m in (16, 8) for lam in lams]
+    expected += [("real", None, h, 8, 1, 0.0, 0, 0) for h in (8, 1)]
+    expected += [("discrete", 16, h, 8, 1, 0.0, 0, 0) for h in (4, 2)]
+    expected += [("discrete", 16, 4, 8, 1, lam, 100, 100) for lam in (0.1, 0.3, 1.0)]
+    assert [_cora(o) for o in arms.values()] == expected
+
+
+def test_grid_channels_jobs():
+    jobs, arms = _preset_jobs("grid_channels")
+    assert len(jobs) == 5 * 3
+    assert all(s == list(range(3)) for s in _seeds(jobs).values())
+    assert [_grid(o) for o in arms.values()] == [
+        ("gridnav", "real", None, None, 10, 0.0), ("gridnav", "discrete", 16, None, 10, 0.0),
+        ("gridnav", "bernoulli", None, 40, 10, 0.0), ("gridnav", "gumbel", 16, None, 10, 0.0),
+        ("gridnav", "none", None, None, 10, 0.0)]
+
+
+def test_grid_capacity_jobs():
+    jobs, arms = _preset_jobs("grid_capacity")
+    assert len(jobs) == 7 * 3
+    assert all(s == list(range(3)) for s in _seeds(jobs).values())
+    assert [_grid(o) for o in arms.values()] == [
+        ("gridnav", "real", None, None, 10, 0.0), *[("gridnav", "discrete", m, None, 10, 0.0) for m in (16, 8, 4, 2)],
+        ("gridnav", "discrete", 2, None, 5, 0.0), ("gridnav", "discrete", 2, None, 2, 0.0)]
+
+
+def test_job_order_is_deterministic_and_seed_varies_fastest():
+    jobs, _ = _preset_jobs("grid_capacity")
+    assert jobs[:4] == [["channel=real", "seed=0", "experiment=grid_capacity"],
+                        ["channel=real", "seed=1", "experiment=grid_capacity"],
+                        ["channel=real", "seed=2", "experiment=grid_capacity"],
+                        ["channel=discrete", "channel.levels=16", "seed=0", "experiment=grid_capacity"]]
+    assert jobs[-1] == ["channel=discrete", "channel.levels=2", "model.message_size=2", "seed=2",
+                        "experiment=grid_capacity"]
+    assert _preset_jobs("grid_capacity")[0] == jobs
+
+
+def test_the_quick_penalty_sweep_of_the_makefile():
+    """make reproduce-quick cuts cora_penalty down by replacing its arms on the command line."""
+    arms = 'hydra.sweeper.arms=["channel=discrete channel.levels=8 loss.lam=0,0.3,1","channel=real"]'
+    jobs, objs = _preset_jobs("cora_penalty", arms, 'hydra.sweeper.params.seed="range(1)"', "loss.delay=20",
+                              "loss.ramp=20")
+    assert len(jobs) == 4
+    assert [_cora(o) for o in objs.values()] == [
+        ("discrete", 8, 8, 8, 1, lam, 20, 20) for lam in (0.0, 0.3, 1.0)] + [("real", None, 8, 8, 1, 0.0, 20, 20)]
+
+
+# -- the pre-flight on arm lines: a mistake in any arm is one UserError, before data is copied ---------------
+@pytest.mark.parametrize(
+    "arms, message",
+    [
+        ('["channel=real","channel=discrete channel.levels=16,1"]', "channel.levels must be an integer >= 2, got 1"),
+        ('["arm=m2_wide,m2_wid"]', "arm=m2_wid: no such option -- allowed arm: m2_wide"),
+        ('["channel=discrte"]', "channel=discrte: no such option -- allowed channel: "),
+        ('["channel=real","channel.levels=16,"]', "bad override in hydra.sweeper.arms[1]: "),
+        ('["channel=discrete loss.lam=interval(0,1)"]', "loss.lam=interval(0,1): the dcomm sweeper takes lists"),
+    ],
+    ids=["bad-value-in-a-later-value", "group-option", "group-option-base", "syntax", "interval"],
+)
+def test_a_mistake_in_an_arm_line_fails_the_preflight(tmp_path, arms, message):
+    with pytest.raises(UserError) as err:
+        preflight(["experiment=cora_levels", f"hydra.sweeper.arms={arms}", f"data.root={tmp_path / 'data'}"])
     assert str(err.value).startswith(message), str(err.value)
     assert not (tmp_path / "data").exists()

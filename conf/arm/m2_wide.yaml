@@ -1,14 +1,12 @@
 # @package _global_
-# discrete channel, M=2, no length penalty, a wider GAT against the 1-bit channel's noise:
-# 16 heads in layer 1 and 8 averaged output heads (M=2 within 3 points of real, see README)
+# Discrete channel with M=2 on a wider GAT against the 1-bit channel's noise: 16 heads in layer 1
+# and 8 averaged output heads (the GAT default is 8 and 1). Cora only (model: gat).
+# Run: dcomm arm=m2_wide      (experiment=cora_levels sweeps it as one of its arms)
 defaults:
   - override /channel: discrete
   - _self_
 channel:
   levels: 2
-loss:
-  lam: 0
 model:
-  hidden: 8
   heads: 16
   out_heads: 8

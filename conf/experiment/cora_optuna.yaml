@@ -24,9 +24,7 @@ hydra:
     dir: outputs/sweeps/cora_optuna
   sweeper:
     direction: [maximize, minimize]
-    # With early stopping a trial takes about 50-150 s on one core here (300-700 epochs), so 40
-    # trials take about an hour one at a time.
-    n_trials: 40
+    n_trials: 40        # trials in all (each a full Cora run with early stopping)
     n_jobs: 2           # trials asked for at once: what launcher=joblib (n_jobs 2) runs in parallel
     sampler:
       seed: 0           # the same seed asks for the same trials

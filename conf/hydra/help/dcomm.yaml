@@ -1,0 +1,46 @@
+# dcomm --help: what dcomm is, its config groups and presets. The group lists are written here
+# (Hydra's $APP_CONFIG_GROUPS would list the *_schema entries too); tests/test_sweeper_plugin.py
+# checks them against conf/. "selected" is the option this command line selects (None: none).
+app_name: dcomm
+header: |
+  dcomm: learning discrete, bandwidth-limited communication by backpropagation.
+  Graph nodes (a GAT on Cora) or two robots on a grid (A2C) send each other messages through a
+  digital channel: integers on the wire, counted in bits. Every run reports accuracy against bits.
+footer: |
+  Print the composed config: dcomm --cfg job [overrides]. Hydra's own flags: dcomm --hydra-help.
+template: |
+  ${hydra.help.header}
+  Usage:
+    dcomm [group=option ...] [key=value ...]     one run, e.g. dcomm channel.levels=8 seed=1
+    dcomm -m key=a,b seed=0,1 [...]              a sweep: one job per combination
+    dcomm experiment=<preset> [...]              a sweep preset (below); relaunching resumes it
+  From the repository:
+    make run     install into .venv if needed, then train the default (GAT on Cora, discrete M=16)
+    make test    install into .venv if needed, then run the test suite
+
+  == Config groups: group=option ==
+    group       options                                  what                      selected
+    task        cora, gridnav                            what is learned           ${hydra.runtime.choices.task}
+    channel     bernoulli, discrete, gumbel, none, real  how messages travel       ${hydra.runtime.choices.channel}
+    loss        length                                   task loss + lam x length  ${hydra.runtime.choices.loss}
+    model       ffcomm, gat                              sender/receiver network   ${hydra.runtime.choices.model}
+    train       a2c, cora                                optimizer and schedule    ${hydra.runtime.choices.train}
+    env         gridnav                                  RL environment            ${hydra.runtime.choices.env}
+    arm         m2_wide                                  named key combination     ${hydra.runtime.choices.arm}
+    logger      csv, tensorboard, wandb                  run tracking              ${hydra.runtime.choices.logger}
+    launcher    joblib, local, ray, slurm                how sweep jobs run        ${hydra.runtime.choices.launcher}
+    experiment  the presets below                        sweep preset              ${hydra.runtime.choices.experiment}
+  Any key of a group can be overridden too (channel.levels=4, train.epochs=300, env.size=5).
+  task=gridnav selects env gridnav, model ffcomm, train a2c; bernoulli is for RL only.
+
+  == Presets: experiment=<preset>, into outputs/sweeps/<preset>/ ==
+    cora_levels     real (8 features per head), M in 16, 8, 4, 2, M=2 on a wider GAT; 5 seeds
+    cora_penalty    M in 16, 8 x 12 penalty weights lambda, real with 8 and 1 features per head,
+                    M=16 with 4 and 2 features per head; 5 seeds
+    cora_optuna     Optuna search over lambda (log scale) and M: val accuracy vs bits per edge
+    grid_channels   grid: real, discrete M=16, RCL 40 bits, Gumbel M=16, no messages; 3 seeds
+    grid_capacity   grid: real and M in 16, 8, 4, 2 at 10 elements, M=2 at 5 and 2 elements; 3 seeds
+  A preset's arms and params are keys: dcomm experiment=cora_levels --cfg hydra -p hydra.sweeper
+  Fewer seeds: dcomm experiment=cora_levels 'hydra.sweeper.params.seed="range(2)"'
+
+  ${hydra.help.footer}

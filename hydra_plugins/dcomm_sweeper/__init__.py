@@ -1,0 +1,1 @@
+"""dcomm's Hydra sweeper plugin (``hydra/sweeper=dcomm``): the basic sweeper plus ``arms``."""
