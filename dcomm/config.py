@@ -37,6 +37,7 @@ def _has_defaults(config: type) -> bool:
 def register_schemas() -> None:
     """Load the plugins and store every registered schema (idempotent)."""
     load_plugins()
+    OmegaConf.register_new_resolver("dcomm_groups", groups_help, replace=True)
     cs = ConfigStore.instance()
     for group, reg in REGISTRIES.items():
         for name, entry in reg.entries.items():
@@ -46,6 +47,40 @@ def register_schemas() -> None:
     for root in CONFIG_DIRS:
         for path in sorted(root.glob("*/*.yaml")):
             cs.store(group=path.parent.name, name=path.stem, node=OmegaConf.load(path), package=_package(path))
+
+
+# What each config group is, for ``dcomm --help`` (conf/hydra/help/dcomm.yaml: ${dcomm_groups:}).
+GROUP_HELP = {"task": "what is learned", "channel": "how messages travel", "loss": "task loss + lam x length",
+              "model": "sender/receiver network", "train": "optimizer and schedule", "env": "RL environment",
+              "arm": "named key combination", "logger": "run tracking", "launcher": "how sweep jobs run",
+              "experiment": "sweep preset"}
+
+
+def group_options() -> dict[str, list[str]]:
+    """Every selectable option of every config group: ``conf/`` and plugins' YAML files, and
+    registered options stored without a file (``_schema`` entries are not options)."""
+    out: dict[str, set[str]] = {}
+    for root in (CONF_DIR, *CONFIG_DIRS):
+        for path in root.glob("*/*.yaml"):
+            if path.parent.name != "hydra":
+                out.setdefault(path.parent.name, set()).add(path.stem)
+    for group, reg in REGISTRIES.items():
+        for name, entry in reg.entries.items():
+            if _has_defaults(entry.config):
+                out.setdefault(group, set()).add(name)
+    return {g: sorted(v) for g, v in sorted(out.items())}
+
+
+def groups_help(*, _root_: Any) -> str:
+    """The ``dcomm --help`` table of groups, options and what this command line selects."""
+    choices = _root_.hydra.runtime.choices
+    options = group_options()
+    rows = [("group", "options", "what", "selected")]
+    for group, names in options.items():
+        shown = "the presets below" if group == "experiment" else ", ".join(names)
+        rows.append((group, shown, GROUP_HELP.get(group, ""), str(choices.get(group))))
+    widths = [max(len(r[i]) for r in rows) for i in range(3)]
+    return "\n".join("  " + "  ".join(c.ljust(w) for c, w in zip(r[:3], widths)) + "  " + r[3] for r in rows)
 
 
 def _package(path: Path) -> str | None:

@@ -135,3 +135,20 @@ def test_report_names_plugin_arms(plugin_runs, tmp_path):
     assert "stochastic rounding M=4" in text
     assert "relay" in text and "accuracy" in text  # the unknown task gets the generic table
     assert list(out.glob("*.png"))
+
+
+def test_help_lists_plugin_options(tmp_path):
+    proc = subprocess.run([str(BIN / "dcomm"), "--help"], cwd=tmp_path, env=_env("stochastic_rounding,relay_task"),
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    rows = {line.split()[0]: line for line in proc.stdout.splitlines() if line.startswith("  ") and line.split()}
+    assert "stochround" in rows["channel"] and "discrete" in rows["channel"]
+    assert "relay" in rows["task"] and "relay" in rows["model"] and "relay" in rows["train"]
+    assert "_schema" not in proc.stdout
+
+
+def test_a_missing_plugin_is_one_line(tmp_path):
+    proc = subprocess.run([str(BIN / "dcomm"), "train.epochs=1"], cwd=tmp_path, env=_env("no_such_plugin_module"),
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("dcomm: error: dcomm plugin 'no_such_plugin_module'") and "Traceback" not in proc.stderr

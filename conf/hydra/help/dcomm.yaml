@@ -1,6 +1,6 @@
-# dcomm --help: what dcomm is, its config groups and presets. The group lists are written here
-# (Hydra's $APP_CONFIG_GROUPS would list the *_schema entries too); tests/test_sweeper_plugin.py
-# checks them against conf/. "selected" is the option this command line selects (None: none).
+# dcomm --help: what dcomm is, its config groups and presets. The groups table comes from
+# dcomm.config.groups_help (conf/ and plugins' options, no *_schema entries, which Hydra's
+# $APP_CONFIG_GROUPS would list); "selected" is the option this command line selects (None: none).
 app_name: dcomm
 header: |
   dcomm: learning discrete, bandwidth-limited communication by backpropagation.
@@ -19,17 +19,7 @@ template: |
     make test    install into .venv if needed, then run the test suite
 
   == Config groups: group=option ==
-    group       options                                  what                      selected
-    task        cora, gridnav                            what is learned           ${hydra.runtime.choices.task}
-    channel     bernoulli, discrete, gumbel, none, real  how messages travel       ${hydra.runtime.choices.channel}
-    loss        length                                   task loss + lam x length  ${hydra.runtime.choices.loss}
-    model       ffcomm, gat                              sender/receiver network   ${hydra.runtime.choices.model}
-    train       a2c, cora                                optimizer and schedule    ${hydra.runtime.choices.train}
-    env         gridnav                                  RL environment            ${hydra.runtime.choices.env}
-    arm         m2_wide                                  named key combination     ${hydra.runtime.choices.arm}
-    logger      csv, tensorboard, wandb                  run tracking              ${hydra.runtime.choices.logger}
-    launcher    joblib, local, ray, slurm                how sweep jobs run        ${hydra.runtime.choices.launcher}
-    experiment  the presets below                        sweep preset              ${hydra.runtime.choices.experiment}
+  ${dcomm_groups:}
   Any key of a group can be overridden too (channel.levels=4, train.epochs=300, env.size=5).
   task=gridnav selects env gridnav, model ffcomm, train a2c; bernoulli is for RL only.
 
