@@ -45,7 +45,10 @@ def explain_config_error(exc: BaseException) -> str:
     """One line from a Hydra/OmegaConf composition error."""
     cause = exc.__cause__ or exc
     key = getattr(cause, "full_key", None)
-    first = str(cause).strip().splitlines()[0] if str(cause).strip() else type(cause).__name__
+    lines = [line.strip() for line in str(cause).strip().splitlines() if line.strip()]
+    first = lines[0] if lines else type(cause).__name__
+    if first.endswith(":") and len(lines) > 1:  # "In 'arm/x': ... while composing config:" + the cause
+        first = f"{first} {lines[1]}"
     missing = getattr(exc, "missing_cfg_file", None)
     if missing and "/" in missing:  # MissingConfigException for a group option, e.g. channel=nope
         group, choice = missing.rsplit("/", 1)
