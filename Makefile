@@ -8,7 +8,7 @@ REPORT := $(VENV)/bin/dcomm-report
 
 .DEFAULT_GOAL := help
 .PHONY: help install run test test-slow bench sweep-levels sweep-penalty sweep-optuna grid grid-channels \
-	grid-capacity report resume tensorboard reproduce reproduce-quick clean
+	grid-capacity report results resume tensorboard reproduce reproduce-quick clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-14s %s\n", $$1, $$2}'
@@ -64,13 +64,16 @@ tensorboard: $(STAMP) ## serve runs logged with logger=tensorboard on 127.0.0.1:
 	$(VENV)/bin/tensorboard --logdir outputs --host 127.0.0.1 --port 6006
 
 # Every thesis preset at full scale, two jobs at a time (joblib), then one report over all sweeps.
-# Relaunching skips finished jobs and resumes interrupted ones. Time on 2 cores: see README.
+# Relaunching skips finished jobs and resumes interrupted ones; the result pages list what each took (docs/results/).
 reproduce: $(STAMP) ## all thesis presets at full scale (hours), then dcomm-report outputs/sweeps
 	$(DCOMM) experiment=cora_levels launcher=joblib train.threads=1
 	$(DCOMM) experiment=cora_penalty launcher=joblib train.threads=1
 	$(DCOMM) experiment=grid_channels launcher=joblib train.threads=1
 	$(DCOMM) experiment=grid_capacity launcher=joblib train.threads=1
 	$(REPORT) outputs/sweeps
+
+results: $(STAMP) ## a results page per sweep under outputs/sweeps/ into docs/results/<sweep>/ (dcomm-report)
+	@for d in outputs/sweeps/*/; do n=$$(basename $$d); $(REPORT) $$d --out docs/results/$$n --title "$$n" || exit 1; done
 
 # The same presets cut down (fewer seeds and arms, short training, a 5x5 grid) into outputs/quick/.
 QUICK := launcher=joblib train.threads=1 logger=csv
