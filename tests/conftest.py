@@ -1,12 +1,22 @@
+"""Shared fixtures: the Cora data, the raw seed folder, composed configs, the ``dcomm`` subprocess environment.
+
+The test tree mirrors the package (``tests/channels/test_discrete.py`` tests ``dcomm/channels/discrete.py``,
+...); file basenames are unique across folders (pytest's default import mode, no ``__init__.py``).
+"""
+
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 from hypothesis import settings
 
 os.environ.setdefault("WANDB_MODE", "disabled")
+
+REPO = Path(__file__).resolve().parents[1]
 
 # CI runs the same hypothesis examples every time (a failure there is reproducible, never luck);
 # a local run explores new ones.
@@ -32,3 +42,125 @@ def seed_dir() -> Path:
     if not (seed / "Cora" / "raw").is_dir() or not (seed / "Cora.sha256").is_file():
         pytest.skip(f"raw Cora seed files not found at {seed} (expected Cora/raw/ and Cora.sha256)")
     return seed
+
+
+def compose_config(*overrides: str, hydra: bool = False):
+    """The config ``dcomm`` composes for ``overrides`` (Hydra's own node too with ``hydra=True``)."""
+    from hydra import compose, initialize_config_dir
+
+    from dcomm.config import CONF_DIR, register_schemas
+
+    register_schemas()
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        return compose("config", overrides=list(overrides), return_hydra_config=hydra)
+
+
+@pytest.fixture
+def compose(tmp_path):
+    """``compose(*overrides)``: each group's config object (:func:`dcomm.config.to_objects`), composed
+    like the command line with the data root under ``tmp_path``; a later override of a key replaces an
+    earlier one (so a test can add to a base list)."""
+    from dcomm.config import to_objects
+
+    def make(*overrides: str) -> dict:
+        merged = {o.split("=", 1)[0]: o for o in [f"data.root={tmp_path / 'data'}", *overrides]}
+        return to_objects(compose_config(*merged.values()))
+
+    return make
+
+
+@pytest.fixture
+def cli_env() -> dict[str, str]:
+    """The environment of a ``python -m dcomm.cli`` subprocess: one thread, wandb off, this checkout first."""
+    return {**os.environ, "WANDB_MODE": "disabled", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+            "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))}
+
+
+@pytest.fixture
+def dcomm_cmd():
+    """``dcomm_cmd(*args)``: the command line of the ``dcomm`` CLI as a subprocess of this interpreter."""
+    return lambda *args: [sys.executable, "-m", "dcomm.cli", *args]
+
+
+@pytest.fixture
+def compose_cfg():
+    """``compose_cfg(*overrides, hydra=False)``: the composed DictConfig (no data root set)."""
+    return compose_config
+
+
+@pytest.fixture
+def dcomm(tmp_path, dcomm_cmd, cli_env):
+    """``dcomm(*args, run_dir=True)``: the real command as a subprocess in ``tmp/cwd``, outputs and data under tmp."""
+
+    def call(*args: str, run_dir: bool = True) -> subprocess.CompletedProcess:
+        cwd = tmp_path / "cwd"
+        cwd.mkdir(exist_ok=True)
+        cmd = dcomm_cmd(*args)
+        if run_dir:
+            cmd.append(f"hydra.run.dir={tmp_path}/run")
+        if not any(a.startswith("data.root=") for a in args):
+            cmd.append(f"data.root={tmp_path}/data")
+        return subprocess.run(cmd, cwd=cwd, env=cli_env, capture_output=True, text=True, timeout=180)
+
+    return call
+
+
+@pytest.fixture
+def dcomm_main(tmp_path, monkeypatch, capsys):
+    """``dcomm_main(*args)``: :func:`dcomm.cli.main` in-process, in ``tmp/cwd``, for an error that the
+    pre-flight reports; returns a CompletedProcess-like result."""
+    from dcomm.cli import main
+    from dcomm.tracking import TELEMETRY_OFF
+
+    def call(*args: str, run_dir: bool = True) -> subprocess.CompletedProcess:
+        cwd = tmp_path / "cwd"
+        cwd.mkdir(exist_ok=True)
+        for key in TELEMETRY_OFF:  # main() sets them where unset; keep this process's environment as it was
+            monkeypatch.delenv(key, raising=False)
+        monkeypatch.chdir(cwd)
+        argv = ["dcomm", *args]
+        if run_dir:
+            argv.append(f"hydra.run.dir={tmp_path}/run")
+        if not any(a.startswith("data.root=") for a in args):
+            argv.append(f"data.root={tmp_path}/data")
+        monkeypatch.setattr(sys, "argv", argv)
+        capsys.readouterr()
+        with pytest.raises(SystemExit) as exc:
+            main()  # an error must end in sys.exit, never in an exception (a traceback)
+        out, err = capsys.readouterr()
+        return subprocess.CompletedProcess(argv, exc.value.code, out, err)
+
+    return call
+
+
+def _one_line_error(proc: subprocess.CompletedProcess, *needles: str) -> str:
+    out = proc.stdout + proc.stderr
+    assert proc.returncode != 0, out
+    assert "Traceback" not in out, out
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, f"expected one stderr line, got {len(lines)}:\n{proc.stderr}"
+    line = lines[0]
+    assert line.startswith("dcomm: error: "), line
+    for needle in needles:
+        assert needle in line, f"{needle!r} not in {line!r}"
+    return line
+
+
+def _nothing_written(tmp: Path) -> None:
+    assert not (tmp / "run").exists()
+    assert not (tmp / "sweep").exists()
+    assert not (tmp / "data").exists()  # pre-flight fails before copying any data
+    assert list((tmp / "cwd").iterdir()) == []  # no stray outputs/ (Hydra's default dirs)
+
+
+@pytest.fixture
+def assert_one_line_error():
+    """``assert_one_line_error(proc, *needles)``: a failed command said one stderr line
+    ``dcomm: error: ...`` holding every needle, and no traceback; returns the line."""
+    return _one_line_error
+
+
+@pytest.fixture
+def assert_nothing_written():
+    """``assert_nothing_written(tmp)``: no run, sweep or data folder under ``tmp``, nothing in ``tmp/cwd``."""
+    return _nothing_written

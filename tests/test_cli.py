@@ -1,58 +1,18 @@
-"""The ``dcomm`` command end to end, as a subprocess: one-line errors, a tiny run, a sweep pre-flight.
+"""The ``dcomm`` command: one-line errors, a tiny run, a sweep pre-flight.
 
-Each subprocess imports torch (a few seconds), so the file runs 8 of them in all.
+A mistake in the command line, config or data is one stderr line (``dcomm: error: ...``), a non-zero
+exit code and nothing written. Most cases call :func:`dcomm.cli.main` in-process (the same entry point,
+a fraction of a second each); a few run the real command as a subprocess (imports, interpreter and
+stderr as a user sees them: a few seconds each).
 """
 
 from __future__ import annotations
 
 import csv
 import json
-import os
 import shutil
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
-
-import dcomm.data as data
-
-REPO = Path(__file__).resolve().parents[1]
-
-
-def _dcomm(tmp: Path, *args: str, run_dir: bool = True) -> subprocess.CompletedProcess:
-    """Run ``python -m dcomm.cli`` in ``tmp/cwd`` with outputs and data under ``tmp``."""
-    cwd = tmp / "cwd"
-    cwd.mkdir(exist_ok=True)
-    env = {**os.environ, "WANDB_MODE": "disabled", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-           "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))}
-    cmd = [sys.executable, "-m", "dcomm.cli", *args]
-    if run_dir:
-        cmd.append(f"hydra.run.dir={tmp}/run")
-    if not any(a.startswith("data.root=") for a in args):
-        cmd.append(f"data.root={tmp}/data")
-    return subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=180)
-
-
-def _assert_one_line_error(proc: subprocess.CompletedProcess, *needles: str) -> str:
-    out = proc.stdout + proc.stderr
-    assert proc.returncode != 0, out
-    assert "Traceback" not in out, out
-    lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1, f"expected one stderr line, got {len(lines)}:\n{proc.stderr}"
-    line = lines[0]
-    assert line.startswith("dcomm: error: "), line
-    for needle in needles:
-        assert needle in line, f"{needle!r} not in {line!r}"
-    return line
-
-
-def _assert_nothing_written(tmp: Path) -> None:
-    assert not (tmp / "run").exists()
-    assert not (tmp / "sweep").exists()
-    assert not (tmp / "data").exists()  # pre-flight fails before copying any data
-    assert list((tmp / "cwd").iterdir()) == []  # no stray outputs/ (Hydra's default dirs)
-
 
 # -- bad input: one line, non-zero exit, nothing written ---------------------------------------
 @pytest.mark.parametrize(
@@ -64,30 +24,41 @@ def _assert_nothing_written(tmp: Path) -> None:
     ],
     ids=["levels-too-small", "levels-not-int", "lam-negative"],
 )
-def test_bad_value_is_one_line(tmp_path, override, needles):
-    proc = _dcomm(tmp_path, override)
-    _assert_one_line_error(proc, *needles)
-    _assert_nothing_written(tmp_path)
+def test_bad_value_is_one_line(tmp_path, dcomm_main, assert_one_line_error, assert_nothing_written, override,
+                               needles):
+    proc = dcomm_main(override)
+    assert proc.returncode == 2
+    assert_one_line_error(proc, *needles)
+    assert_nothing_written(tmp_path)
 
 
-def test_unknown_channel_lists_allowed_options(tmp_path):
-    proc = _dcomm(tmp_path, "channel=nope")
-    line = _assert_one_line_error(proc, "channel", "nope")
+def test_bad_value_is_one_line_from_the_real_command(tmp_path, dcomm, assert_one_line_error, assert_nothing_written):
+    proc = dcomm("channel.levels=1")
+    assert proc.returncode == 2
+    line = assert_one_line_error(proc, "channel.levels", ">= 2", "got 1")
+    assert line == "dcomm: error: channel.levels must be an integer >= 2, got 1"
+    assert_nothing_written(tmp_path)
+
+
+def test_unknown_channel_lists_allowed_options(tmp_path, dcomm_main, assert_one_line_error, assert_nothing_written):
+    proc = dcomm_main("channel=nope")
+    line = assert_one_line_error(proc, "channel", "nope")
     allowed = line.split("allowed", 1)[1]
     for option in ("real", "discrete", "gumbel", "bernoulli", "none"):
         assert option in allowed, line
     assert "_schema" not in line, line
     assert "provider=" not in line and "path=" not in line, line
-    _assert_nothing_written(tmp_path)
+    assert_nothing_written(tmp_path)
 
 
-def test_missing_seed_dir_is_one_line(tmp_path):
-    proc = _dcomm(tmp_path, "data.seed_dir=/nonexistent")
-    _assert_one_line_error(proc, "data.seed_dir", "/nonexistent", "Cora/raw")
-    _assert_nothing_written(tmp_path)
+def test_missing_seed_dir_is_one_line(tmp_path, dcomm_main, assert_one_line_error, assert_nothing_written):
+    proc = dcomm_main("data.seed_dir=/nonexistent")
+    assert_one_line_error(proc, "data.seed_dir", "/nonexistent", "Cora/raw")
+    assert_nothing_written(tmp_path)
 
 
-def test_corrupt_seed_file_is_one_line(tmp_path, seed_dir):
+def test_corrupt_seed_file_is_one_line(tmp_path, seed_dir, dcomm_main, assert_one_line_error,
+                                      assert_nothing_written):
     seed = tmp_path / "seed"
     (seed / "Cora" / "raw").mkdir(parents=True)
     shutil.copyfile(seed_dir / "Cora.sha256", seed / "Cora.sha256")
@@ -98,21 +69,30 @@ def test_corrupt_seed_file_is_one_line(tmp_path, seed_dir):
     buf[100] ^= 0xFF
     bad.write_bytes(bytes(buf))
 
-    proc = _dcomm(tmp_path, f"data.seed_dir={seed}")
-    _assert_one_line_error(proc, "ind.cora.x", "sha256 mismatch")
-    _assert_nothing_written(tmp_path)
+    proc = dcomm_main(f"data.seed_dir={seed}")
+    assert_one_line_error(proc, "ind.cora.x", "sha256 mismatch")
+    assert_nothing_written(tmp_path)
 
 
-def test_sweep_with_one_bad_variant_fails_before_any_job(tmp_path):
-    proc = _dcomm(tmp_path, "-m", "channel.levels=4,1", "train.epochs=1", f"hydra.sweep.dir={tmp_path}/sweep",
-                  run_dir=False)
-    _assert_one_line_error(proc, "channel.levels", ">= 2", "got 1")
-    _assert_nothing_written(tmp_path)
+def test_sweep_with_one_bad_variant_fails_before_any_job(tmp_path, dcomm, assert_one_line_error,
+                                                        assert_nothing_written):
+    proc = dcomm("-m", "channel.levels=4,1", "train.epochs=1", f"hydra.sweep.dir={tmp_path}/sweep", run_dir=False)
+    assert_one_line_error(proc, "channel.levels", ">= 2", "got 1")
+    assert_nothing_written(tmp_path)
+
+
+def test_plugin_that_does_not_import_is_one_line(tmp_path, dcomm_main, monkeypatch, assert_one_line_error,
+                                                 assert_nothing_written):
+    monkeypatch.setenv("DCOMM_PLUGINS", "no_such_dcomm_plugin_module")
+    proc = dcomm_main()
+    assert proc.returncode == 2
+    assert_one_line_error(proc, "dcomm plugin 'no_such_dcomm_plugin_module'", "DCOMM_PLUGINS")
+    assert_nothing_written(tmp_path)
 
 
 # -- a tiny successful run ---------------------------------------------------------------------
-def test_tiny_run_writes_metrics_and_train_csv(tmp_path, seed_dir):
-    proc = _dcomm(tmp_path, "train.epochs=3", "channel=discrete", "channel.levels=4", f"data.seed_dir={seed_dir}")
+def test_tiny_run_writes_metrics_and_train_csv(tmp_path, seed_dir, dcomm):
+    proc = dcomm("train.epochs=3", "channel=discrete", "channel.levels=4", f"data.seed_dir={seed_dir}")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "Traceback" not in proc.stdout + proc.stderr
     run = tmp_path / "run"
@@ -124,11 +104,13 @@ def test_tiny_run_writes_metrics_and_train_csv(tmp_path, seed_dir):
         assert metrics[key] > 0, (key, metrics[key])
     assert metrics["wire_bits_per_edge"] >= metrics["payload_bits_per_edge"]
     assert metrics["channel"] == "discrete" and metrics["levels"] == 4
+    assert metrics["channel_label"] == "M=4" and metrics["config"]["channel"]["levels"] == 4
 
     with (run / "train.csv").open(newline="") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 3
     assert [int(r["epoch"]) for r in rows] == [1, 2, 3]
+    assert (run / "model.pt").is_file() and not (run / "checkpoint.pt").exists()
 
 
 def test_preflight_processes_the_dataset_once_for_a_sweep_only(tmp_path, seed_dir):
@@ -141,3 +123,14 @@ def test_preflight_processes_the_dataset_once_for_a_sweep_only(tmp_path, seed_di
     preflight(["-m", "seed=0,1", f"data.root={sweep}", f"data.seed_dir={seed_dir}"])
     assert sorted(p.name for p in (sweep / "Cora" / "processed").iterdir()) == ["data.pt", "pre_filter.pt",
                                                                                "pre_transform.pt"]
+
+
+def test_objective_values_name_what_is_missing():
+    from dcomm.cli import objective_values
+    from dcomm.config import ConfigError
+
+    metrics = {"val_acc": 0.8, "bits": 3, "channel": "discrete"}
+    assert objective_values(metrics, None) is metrics
+    assert objective_values(metrics, ["bits", "val_acc"]) == [3.0, 0.8]
+    with pytest.raises(ConfigError, match=r"objectives: nope not in this task's metrics \(available: bits, val_acc\)"):
+        objective_values(metrics, ["val_acc", "nope"])

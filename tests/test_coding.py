@@ -247,12 +247,3 @@ def test_stream_bytes_are_unchanged() -> None:
     data = encode_stream(k, 8)
     assert data.hex() == "444302000000080000000000000006d6d6902fa64107"
     assert decode_stream(bytes.fromhex("444302000000080000000000000006d6d6902fa64107"))[0].tolist() == k.tolist()
-
-
-def test_thesis_reference_tables_ship_with_the_package():
-    from dcomm.reference import load
-
-    t2 = {r["levels"]: float(r["val_accuracy"]) for r in load("table2")}
-    assert t2["16"] == 0.7767 and set(t2) == {"real", "16", "8", "4", "2"}
-    t3 = load("table3")
-    assert len(t3) == 20 and t3[-2]["bits_per_edge"] == "3840"

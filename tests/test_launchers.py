@@ -24,7 +24,7 @@ from dcomm.cli import CONF_DIR
 from dcomm.config import register_schemas
 
 REPO = Path(__file__).resolve().parents[1]
-JOBS = ["arm=m16,m8", "seed=0,1", "train.epochs=5", "train.patience=0", "train.threads=1", "train.log_every=0"]
+JOBS = ["channel=discrete", "channel.levels=16,8", "seed=0,1", "train.epochs=5", "train.patience=0", "train.threads=1", "train.log_every=0"]
 LOOPBACK = {"127.0.0.1", "::1", "::ffff:127.0.0.1"}
 
 
@@ -121,23 +121,22 @@ def test_ray_callback_joins_a_cluster_without_local_settings(monkeypatch):
     assert ray_constants.ENABLE_RAY_CLUSTER == before
 
 
-def test_unknown_launcher_is_one_line(tmp_path):
-    proc = subprocess.run(_cmd("-m", "launcher=nope", f"hydra.sweep.dir={tmp_path / 'sweep'}",
-                               f"data.root={tmp_path / 'data'}"), cwd=tmp_path, env=_env(),
-                          capture_output=True, text=True, timeout=120)
+def test_unknown_launcher_is_one_line(tmp_path, dcomm_main, assert_nothing_written):
+    """In-process (dcomm.cli.main, as ``dcomm`` runs it): the pre-flight names the allowed launchers."""
+    proc = dcomm_main("-m", "launcher=nope", f"hydra.sweep.dir={tmp_path / 'sweep'}", run_dir=False)
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [
         "dcomm: error: launcher=nope: no such option -- allowed launcher: joblib, local, ray, slurm"]
-    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    assert_nothing_written(tmp_path)  # no sweep dir, no data, nothing in the working directory
 
 
 # -- real sweeps ----------------------------------------------------------------------------------------
 def test_local_sweep_runs_the_four_jobs(local_metrics):
     assert sorted(local_metrics) == [
-        "0_arm=m16,seed=0,train.epochs=5,train.log_every=0,train.patience=0,train.threads=1",
-        "1_arm=m16,seed=1,train.epochs=5,train.log_every=0,train.patience=0,train.threads=1",
-        "2_arm=m8,seed=0,train.epochs=5,train.log_every=0,train.patience=0,train.threads=1",
-        "3_arm=m8,seed=1,train.epochs=5,train.log_every=0,train.patience=0,train.threads=1",
+        "0_channel.levels=16,channel=discrete,seed=0,train.epochs=5,train.log_every=0,train.patience=0,train.threads=1",
+        "1_channel.levels=16,channel=discrete,seed=1,train.epochs=5,train.log_every=0,train.patience=0,train.threads=1",
+        "2_channel.levels=8,channel=discrete,seed=0,train.epochs=5,train.log_every=0,train.patience=0,train.threads=1",
+        "3_channel.levels=8,channel=discrete,seed=1,train.epochs=5,train.log_every=0,train.patience=0,train.threads=1",
     ]
     assert [(m["levels"], m["seed"], m["epochs_run"]) for m in local_metrics.values()] == [
         (16, 0, 5), (16, 1, 5), (8, 0, 5), (8, 1, 5)]

@@ -40,9 +40,9 @@ ENV_SCRIPT = """
 import json, resource, torch
 from dcomm.memory import keep_freed_memory
 outcome = keep_freed_memory()
-from dcomm.rl import GROUP, GridNavConfig, GridNavEnv
+from dcomm.rl import GROUP, GridNavEnv
 torch.set_num_threads(1)
-env = GridNavEnv(GridNavConfig("gridnav", 10, 2, 50, 1024, 1.0, 0.1, 0.1), seed=0)
+env = GridNavEnv(size=10, max_steps=50, num_envs=1024, seed=0)
 td = env.reset()
 gen = torch.Generator().manual_seed(0)
 for t in range(150):

@@ -84,22 +84,6 @@ def test_corruption_and_truncation_raise():
         book.encode(torch.tensor([[0, 1, 2]]))
 
 
-def test_gridnav_wire_bits_encode_for_real_and_fit_on_held_out_messages():
-    from dcomm.coding import encode_stream
-    from dcomm.tasks.gridnav import wire_bits
-
-    g = torch.Generator().manual_seed(4)
-    vocab = torch.randint(0, 2, (20, 10), generator=g)
-    fit, test = vocab[torch.randint(0, 20, (500,), generator=g)], vocab[torch.randint(0, 20, (300,), generator=g)]
-    test[0] = 1 - vocab[0]  # most likely unseen: escaped
-    out = wire_bits(fit, test, levels=2)
-    book = MessageCodebook.fit(fit, 2)
-    assert out["wire_bits_per_message"] == 8 * len(book.encode(test)) / 300
-    assert out["wire_bits_per_message_framed"] == 8 * len(encode_stream(test, 2)) / 300
-    assert out["distinct_messages"] == int(torch.unique(test, dim=0).shape[0])
-    assert out["wire_bits_per_message"] < math.log2(20) + 1 + HEADER_BITS / 300 + 0.2
-
-
 def _episodes(g: torch.Generator, vocab: torch.Tensor, episodes: int, steps: int, stay: float):
     """Messages of senders that keep their message with probability ``stay`` per step."""
     msgs, prev = [], []

@@ -1,4 +1,4 @@
-"""Length penalty and the exact expected code length, checked against real encodings."""
+"""Length penalty and the exact expected code length, checked against real encodings; the ``loss`` group."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from dcomm.channels import DiscreteChannel
 from dcomm.coding import code_length
-from dcomm.penalty import expected_code_length, length_penalty, max_code_length
+from dcomm.penalty import LengthLossConfig, expected_code_length, length_penalty, max_code_length
 
 LEVELS = (2, 4, 8, 16, 32)
 Z_POINTS = (0.0, 0.013, 0.2, 2.5 / 7, 0.5, 0.77, 0.9, 1.0)
@@ -132,10 +132,29 @@ def test_penalty_is_differentiable(M: int) -> None:
 
 
 def test_penalty_schedule_delay_then_linear_ramp():
-    from dcomm.config import LengthLossConfig
-
     cfg = LengthLossConfig("length", 0.4, delay=100, ramp=50)
     assert [cfg.weight(p) for p in (0, 99, 100, 125, 150, 10_000)] == [0.0, 0.0, 0.0, 0.2, 0.4, 0.4]
     assert LengthLossConfig("length", 0.4, 0, 0).weight(0) == 0.4
     with pytest.raises(ValueError, match="loss.delay"):
         LengthLossConfig("length", 0.4, -1, 0)
+
+
+@pytest.mark.parametrize("values, message", [
+    (("length", -0.1, 0, 0), "loss.lam must be a float >= 0, got -0.1"),
+    (("length", True, 0, 0), "loss.lam must be a float >= 0, got True"),
+    (("length", float("nan"), 0, 0), "loss.lam must be a float >= 0, got nan"),
+    (("length", 0.1, 1.5, 0), "loss.delay must be an integer >= 0, got 1.5"),
+    (("length", 0.1, 0, -2), "loss.ramp must be an integer >= 0, got -2"),
+])
+def test_loss_config_ranges(values, message):
+    with pytest.raises(ValueError) as exc:
+        LengthLossConfig(*values)
+    assert str(exc.value) == message
+
+
+def test_schedule_is_irrelevant_only_without_a_penalty():
+    """At lam = 0 the schedule changes nothing (dcomm.config.effective_config drops it)."""
+    assert LengthLossConfig.irrelevant_keys({"lam": 0.0, "delay": 5, "ramp": 5}) == {"delay", "ramp"}
+    assert LengthLossConfig.irrelevant_keys({"lam": 0.1, "delay": 5, "ramp": 5}) == set()
+    zero = LengthLossConfig("length", 0.0, 5, 5)
+    assert [zero.weight(p) for p in (0, 5, 7, 100)] == [0.0] * 4

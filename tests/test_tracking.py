@@ -11,15 +11,11 @@ import sys
 from pathlib import Path
 
 import pytest
-from hydra import compose, initialize_config_dir
 
 import dcomm.tracking as tracking
-from dcomm.cli import CONF_DIR
-from dcomm.config import ConfigError, register_schemas, to_objects
-from dcomm.tasks.cora import run as run_cora
+from dcomm.runner import run as run_cora
 from dcomm.tracking import TELEMETRY_OFF, Tracker, disable_telemetry, progress_enabled
 
-REPO = Path(__file__).resolve().parents[1]
 TINY = ["train.epochs=3", "train.patience=0", "model.heads=2", "train.threads=1", "train.log_every=0"]
 
 
@@ -63,11 +59,10 @@ def _csv_scalars(run: Path, name: str) -> list[tuple[int, float]]:
     return [(int(s), float(v)) for s, v in (line.split(",") for line in text.splitlines())]
 
 
-def test_wandb_offline_run_without_network_logs_every_scalar(tmp_path, seed_dir):
+def test_wandb_offline_run_without_network_logs_every_scalar(tmp_path, seed_dir, cli_env):
     prefix = _no_network()
-    env = {**os.environ, "WANDB_MODE": "offline", "OMP_NUM_THREADS": "1", "HTTPS_PROXY": "http://127.0.0.1:9",
-           "HTTP_PROXY": "http://127.0.0.1:9", "WANDB_BASE_URL": "http://127.0.0.1:9",
-           "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))}
+    env = {**cli_env, "WANDB_MODE": "offline", "HTTPS_PROXY": "http://127.0.0.1:9", "HTTP_PROXY": "http://127.0.0.1:9",
+           "WANDB_BASE_URL": "http://127.0.0.1:9"}
     for key in (*TELEMETRY_OFF, "CI"):
         env.pop(key, None)
     sweep = tmp_path / "my_sweep"  # a one-job sweep: its runs share the wandb group "my_sweep"
@@ -102,14 +97,8 @@ def test_wandb_offline_run_without_network_logs_every_scalar(tmp_path, seed_dir)
 
 
 @pytest.fixture
-def objs(tmp_path, seed_dir):
-    def make(*overrides: str) -> dict:
-        register_schemas()
-        with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
-            cfg = compose("config", overrides=[*TINY, f"data.root={tmp_path}/data", f"data.seed_dir={seed_dir}",
-                                               *overrides])
-        return to_objects(cfg)
-    return make
+def objs(compose, seed_dir):
+    return lambda *overrides: compose(*TINY, f"data.seed_dir={seed_dir}", *overrides)
 
 
 def test_tensorboard_logger_writes_the_epochs(tmp_path, objs):
@@ -172,14 +161,3 @@ def test_progress_bar_shows_the_key_metric_unless_ci(tmp_path, objs, capsys, mon
     metrics = run_cora(objs("logger=csv"), tmp_path / "shown", seed=0, progress=True)
     err = capsys.readouterr().err
     assert "3/3" in err and f"best={metrics['val_acc']:.4g}" in err, err
-
-
-def test_bad_logger_config_is_a_config_error(tmp_path):
-    register_schemas()
-    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
-        cfg = compose("config", overrides=["logger.mode=cloud"])
-        with pytest.raises(ConfigError, match="logger.mode must be one of offline, online, disabled"):
-            to_objects(cfg)
-        cfg = compose("config", overrides=["resume=maybe"])
-        with pytest.raises(ConfigError, match="resume must be true, false or null; got 'maybe'"):
-            to_objects(cfg)

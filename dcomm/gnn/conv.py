@@ -175,6 +175,6 @@ class ChannelGATConv(GATConv):
         if self.training:  # bits are measured at evaluation; keep the training step lean
             return EdgeMessages(self.channel, u, None, None, elements)
         with torch.no_grad():
-            expected = self.channel.expected_bits(u).reshape(u.shape[0], -1).sum(-1)
-            payload = self.channel.payload_bits(sent).reshape(u.shape[0], -1).sum(-1)
+            expected = self.channel.expected_bits(u).flatten(1).sum(-1)  # per link (no link: empty)
+            payload = self.channel.payload_bits(sent).flatten(1).sum(-1)
         return EdgeMessages(self.channel, u, expected, payload, elements, sent.sent.detach())

@@ -205,7 +205,7 @@ class GridNavTask(Task):
             **{f"final_{k}": v for k, v in loop["last"].items() if k not in ("env_steps", "updates", "seconds")},
             **{f"eval_{k}": v for k, v in sample.items()},
             **{f"greedy_{k}": v for k, v in greedy.items()},
-            "env_steps_per_s": loop["steps"] / seconds,
+            "env_steps_per_s": loop["steps"] / seconds if seconds > 0 else math.nan,
         }
 
     def state_dict(self) -> dict[str, Any]:

@@ -1,4 +1,4 @@
-"""Numerics of the subtractively dithered quantizer (``DiscreteChannel``) and ``SharedNoise``.
+"""Numerics of the subtractively dithered quantizer (``DiscreteChannel``), its config, state and replay.
 
 Every statistical test uses a fixed seed, so it is deterministic; the thresholds are chosen so
 that the right formula passes with a wide margin and a wrong one fails by orders of magnitude.
@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from scipy.stats import kstest
 
 from dcomm.channels import DiscreteChannel, SharedNoise
-from dcomm.channels.discrete import DiscreteChannelConfig
+from dcomm.channels.discrete import REPLAY_STEP, DiscreteChannelConfig
 from dcomm.coding import decode_stream, encode_stream
 
 LEVELS = (2, 4, 8, 16)
@@ -126,7 +126,7 @@ def test_clamp_gradient_is_one_outside_the_interval() -> None:
     assert torch.all(u.grad == 1.0)
 
 
-# -- shared noise: two ends, same seed ----------------------------------------------------------
+# -- two ends, same seed ----------------------------------------------------------
 @pytest.mark.parametrize("M", LEVELS)
 def test_receiver_with_same_seed_reconstructs_exactly(M: int) -> None:
     torch.manual_seed(M)
@@ -148,43 +148,6 @@ def test_receiver_with_same_seed_reconstructs_exactly(M: int) -> None:
         assert not torch.equal(zhat_bad, t.value)
         assert float((zhat_bad != t.value).float().mean()) > 0.99
     assert sender.noise.step == rx_noise.step == 3
-
-
-def test_shared_noise_deterministic_per_seed_and_step() -> None:
-    a, b = SharedNoise(7), SharedNoise(7)
-    shape = (1000, 7)
-    x = a.draw(shape, step=3)
-    assert x.dtype == torch.float32 and x.shape == shape
-    assert torch.equal(x, a.draw(shape, step=3))
-    assert torch.equal(x, b.draw(shape, step=3))
-    assert not torch.equal(x, a.draw(shape, step=4))
-    assert not torch.equal(x, SharedNoise(8).draw(shape, step=3))
-    assert not torch.equal(a.draw(shape, 0), SharedNoise(0).draw(shape, 0))
-    # next() is draw() at the running step, and draw() does not move the step
-    assert a.step == 0
-    assert torch.equal(a.next(shape), b.draw(shape, 0))
-    assert torch.equal(a.next(shape), b.draw(shape, 1))
-    assert a.step == 2 and b.step == 0
-
-
-def test_shared_noise_range_and_distribution() -> None:
-    x = torch.cat([SharedNoise(s).draw((50_000,), step=s) for s in range(4)])
-    assert float(x.min()) >= -0.5 and float(x.max()) < 0.5
-    assert float(kstest((x.double() + 0.5).numpy(), "uniform").pvalue) > P_MIN
-
-
-@settings(max_examples=50, deadline=None)
-@given(seed=st.integers(0, 2**62), step=st.integers(0, 2**40))
-def test_shared_noise_any_seed_step(seed: int, step: int) -> None:
-    x = SharedNoise(seed).draw((256,), step)
-    assert torch.equal(x, SharedNoise(seed).draw((256,), step))
-    assert float(x.min()) >= -0.5 and float(x.max()) < 0.5
-
-
-def test_shared_noise_rejects_bad_seed() -> None:
-    for bad in (-1, 1.5, "7"):
-        with pytest.raises(ValueError):
-            SharedNoise(bad)  # type: ignore[arg-type]
 
 
 # -- explicit modes ----------------------------------------------------------------------------
@@ -250,21 +213,30 @@ def test_out_of_range_error_and_clamp() -> None:
     assert torch.equal(clamp.encode(u, eps), strict.encode(u.clamp(0, 1), eps))
 
 
-def test_bad_constructor_args() -> None:
-    for kwargs in (
-        {"levels": 1},
-        {"levels": 0},
-        {"levels": -3},
-        {"levels": 4.0},
-        {"levels": 4, "dither": "x"},
-        {"levels": 4, "out_of_range": "wrap"},
-    ):
-        with pytest.raises(ValueError):
-            DiscreteChannel(**kwargs)  # type: ignore[arg-type]
-    for kwargs in ({"levels": 1}, {"dither": "x"}, {"out_of_range": "x"}):
-        base = {"name": "discrete", "levels": 4, "dither": "shared", "out_of_range": "error", "seed": None}
-        with pytest.raises(ValueError):
-            DiscreteChannelConfig(**{**base, **kwargs})
+@pytest.mark.parametrize("kwargs, message", [
+    ({"levels": 1}, "channel.levels must be an integer >= 2, got 1"),
+    ({"levels": 0}, "channel.levels must be an integer >= 2, got 0"),
+    ({"levels": -3}, "channel.levels must be an integer >= 2, got -3"),
+    ({"levels": 4.0}, "channel.levels must be an integer >= 2, got 4.0"),
+    ({"levels": True}, "channel.levels must be an integer >= 2, got True"),
+    ({"levels": 4, "dither": "x"}, "channel.dither must be one of shared, none; got 'x'"),
+    ({"levels": 4, "out_of_range": "wrap"}, "channel.out_of_range must be one of error, clamp; got 'wrap'"),
+])
+def test_bad_constructor_args(kwargs, message) -> None:
+    """The constructor validates through the config dataclass: the same one-line message, naming the key."""
+    with pytest.raises(ValueError) as exc:
+        DiscreteChannel(**kwargs)  # type: ignore[arg-type]
+    assert str(exc.value) == message
+    base = {"name": "discrete", "levels": 4, "dither": "shared", "out_of_range": "error", "seed": None}
+    with pytest.raises(ValueError) as exc:
+        DiscreteChannelConfig(**{**base, **kwargs})
+    assert str(exc.value) == message
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, True, "7"])
+def test_bad_config_seed(seed) -> None:
+    with pytest.raises(ValueError, match=r"^channel.seed must be null or an integer >= 0, got "):
+        DiscreteChannelConfig(seed=seed)
 
 
 def test_decode_rejects_bad_symbols() -> None:
@@ -297,3 +269,55 @@ def test_from_config_uses_shared_seed() -> None:
     a, b = DiscreteChannel.from_config(cfg), DiscreteChannel.from_config(cfg)
     z = torch.rand(100)
     assert torch.equal(a(z).value, b(z).value)
+
+
+def test_from_config_without_seed_draws_from_torch() -> None:
+    ch = DiscreteChannel.from_config(DiscreteChannelConfig(levels=8))
+    assert ch.noise is None and ch.get_state() == {}
+    torch.manual_seed(5)
+    a = ch(torch.rand(100))
+    torch.manual_seed(5)
+    b = ch(torch.rand(100))
+    assert torch.equal(a.eps, b.eps)
+
+
+# -- state and replay (the interface-wide checks are in test_interface.py) ----------------------
+def test_state_is_the_shared_noise_position() -> None:
+    ch = DiscreteChannel.from_config(DiscreteChannelConfig(levels=8, seed=11))
+    z = torch.rand(50)
+    assert ch.get_state() == {"noise_step": 0}
+    ch(z), ch(z)
+    state = ch.get_state()
+    assert state == {"noise_step": 2}
+    nxt = ch(z)
+    other = DiscreteChannel.from_config(DiscreteChannelConfig(levels=8, seed=11))
+    other.set_state(state)  # a fresh channel continues the stream exactly where the first one was
+    assert torch.equal(other(z).eps, nxt.eps) and other.get_state() == {"noise_step": 3}
+    with pytest.raises(ValueError, match="channel state has keys"):
+        ch.set_state({})
+    with pytest.raises(ValueError, match="channel state has keys"):
+        DiscreteChannel(8).set_state(state)  # no stream to restore
+
+
+def test_replay_rewinds_the_stream_and_restores_it() -> None:
+    """Inside replay(seed) the dither is a fixed draw for that seed; on exit the stream continues
+    where training left it, as if the evaluation had not happened."""
+    ch, ref = (DiscreteChannel.from_config(DiscreteChannelConfig(levels=16, seed=3)) for _ in range(2))
+    z = torch.rand(20, 7)
+    ch(z), ref(z)
+    with ch.replay(1):
+        first = ch(z).eps
+        assert ch.noise.step == REPLAY_STEP + 1 + 1
+    with ch.replay(1):
+        assert torch.equal(ch(z).eps, first)
+    with ch.replay(2):
+        assert not torch.equal(ch(z).eps, first)
+    assert ch.get_state() == ref.get_state() == {"noise_step": 1}
+    assert torch.equal(ch(z).eps, ref(z).eps)
+    assert torch.equal(first, SharedNoise(3).draw(z.shape, REPLAY_STEP + 1))  # the documented position
+
+
+def test_label_and_alphabet() -> None:
+    ch = DiscreteChannel(8)
+    assert ch.label() == "M=8" and ch.alphabet_size == 8 and ch.input_kind == "unit"
+    assert ch.fixed_length is None and ch.differentiable

@@ -1,14 +1,14 @@
-"""The channel GAT: equivalence with GATConv, no leak around the channel, gradients, accounting."""
+"""ChannelGATConv: equivalence with GATConv, no leak around the channel, gradients, accounting,
+self-loops versus bipartite links."""
 
 from __future__ import annotations
 
 import pytest
 import torch
-import torch.nn.functional as F
 from torch_geometric.nn import GATConv
 
 from dcomm.channels import BernoulliChannel, DiscreteChannel, GumbelChannel, NoneChannel, RealChannel
-from dcomm.gnn import ChannelGAT, ChannelGATConv, GATConfig
+from dcomm.gnn import ChannelGATConv
 
 
 @pytest.fixture
@@ -61,8 +61,8 @@ def test_receiver_sees_only_symbols(graph):
     x2 = x.clone()
     others = torch.arange(40) != target
     x2[others] += 1e-5
-    out, k = conv(x, ei), conv.messages.symbols
-    out2, k2 = conv(x2, ei), conv.messages.symbols
+    out, k = conv(x, ei), conv.messages.sent
+    out2, k2 = conv(x2, ei), conv.messages.sent
     into = ei[1] == target
     assert torch.equal(k[into], k2[into])
     assert torch.equal(out[target], out2[target])
@@ -97,21 +97,21 @@ def test_bits_are_counted_on_real_edges_only(graph):
     m = conv.messages
     assert m.payload_bits.shape == (ei.shape[1],)  # self-loops excluded
     assert m.elements == 15
-    assert torch.equal(m.payload_bits, (torch.floor(torch.log2(m.symbols.double() + 1))).sum((1, 2)).float())
+    assert torch.equal(m.payload_bits, (torch.floor(torch.log2(m.sent.double() + 1))).sum((1, 2)).float())
 
 
 def test_node_dither_broadcasts_one_message_per_sender(graph):
     x, ei = graph
     conv = _conv(DiscreteChannel(16), dither="node").eval()
     conv(x, ei)
-    k = conv.messages.symbols
+    k = conv.messages.sent
     src = ei[0]
     for s in src.unique()[:10]:
         rows = k[src == s]
         assert (rows == rows[0]).all()
     conv_e = _conv(DiscreteChannel(16), dither="edge").eval()
     conv_e(x, ei)
-    ke = conv_e.messages.symbols
+    ke = conv_e.messages.sent
     s = src.bincount().argmax()
     assert not (ke[src == s] == ke[src == s][0]).all()
 
@@ -121,35 +121,7 @@ def test_penalty_gradient_lowers_sender_bias(graph):
     conv = _conv(DiscreteChannel(16))
     conv(x, ei)
     conv.messages.penalty.backward()
-    assert (conv.msg_bias.grad > 0).all()  # descending the penalty lowers z everywhere
-
-
-def _cfg(**kw):
-    base = dict(name="gat", hidden=8, heads=8, out_heads=1, dropout=0.6, dither="edge", sender_gain=10.0,
-                bias_gain=20.0, bias_init=0.0, receiver_gain=1.0, receiver_offset=0.5, norm=False)
-    return GATConfig(**{**base, **kw})
-
-
-@pytest.mark.parametrize("bad", [dict(hidden=0), dict(dropout=1.0), dict(dither="x"), dict(sender_gain=0.0)])
-def test_gat_config_ranges(bad):
-    with pytest.raises(ValueError, match="model."):
-        _cfg(**bad)
-
-
-def test_discrete_gat_learns_cora(cora):
-    """60 epochs of the default discrete GAT (M=16) classify Cora far above chance (1/7)."""
-    torch.manual_seed(0)
-    model = ChannelGAT(cora.num_features, 7, DiscreteChannel(16), _cfg())
-    opt = torch.optim.Adam(model.parameters(), lr=0.005, weight_decay=5e-4)
-    for _ in range(60):
-        model.train()
-        opt.zero_grad()
-        F.cross_entropy(model(cora.x, cora.edge_index)[cora.train_mask], cora.y[cora.train_mask]).backward()
-        opt.step()
-    model.eval()
-    pred = model(cora.x, cora.edge_index).argmax(-1)
-    acc = float((pred[cora.val_mask] == cora.y[cora.val_mask]).float().mean())
-    assert acc > 0.7
+    assert (conv.codec.bias.grad > 0).all()  # descending the penalty lowers z everywhere
 
 
 def test_self_loops_anywhere_in_edge_index_bypass_the_channel(graph):
@@ -173,6 +145,89 @@ def test_receiver_offset_sets_what_the_free_symbol_means(offset):
     z = torch.zeros(20000, 2, 8)  # a sender that is off
     sent = conv.channel(z)
     assert int(sent.symbols.max()) == 0 and float(conv.channel.payload_bits(sent).sum()) == 0.0
-    value = conv.receive(sent.value)
+    value = conv.codec.decode(sent.value)
     assert torch.allclose(value, 2.0 * (sent.value - offset))
     assert abs(float(value.mean()) + 2.0 * offset) < 0.01
+
+
+# -- bipartite graphs: every edge is a link ------------------------------------------------------
+def _bipartite():
+    g = torch.Generator().manual_seed(2)
+    x_src, x_dst = torch.randn(30, 12, generator=g), torch.randn(20, 12, generator=g)
+    ei = torch.stack([torch.randint(0, 30, (120,), generator=g), torch.randint(0, 20, (120,), generator=g)])
+    ei = torch.cat([ei, torch.tensor([[0, 3, 7], [0, 3, 7]])], 1)  # edges j == i: other nodes, same numbers
+    return x_src, x_dst, ei
+
+
+def test_bipartite_real_channel_equals_gatconv():
+    x_src, x_dst, ei = _bipartite()
+    for loops in (False, True):
+        torch.manual_seed(1)
+        ref = GATConv(12, 5, heads=3, add_self_loops=loops)
+        conv = ChannelGATConv(12, 5, RealChannel(), heads=3, add_self_loops=loops)
+        conv.load_state_dict(ref.state_dict(), strict=False)
+        out_ref, (ei_ref, a_ref) = ref((x_src, x_dst), ei, return_attention_weights=True)
+        out, (ei_out, a) = conv((x_src, x_dst), ei, return_attention_weights=True)
+        assert out.shape == (20, 15) and torch.equal(ei_ref, ei_out)
+        torch.testing.assert_close(out, out_ref, rtol=0, atol=1e-6)
+        torch.testing.assert_close(a, a_ref, rtol=0, atol=1e-7)
+
+
+def test_bipartite_edge_j_equals_i_crosses_the_channel():
+    """In a bipartite graph source 0 and target 0 are different nodes: the edge 0 -> 0 is a link,
+    its bits are counted and the target reads the channel's reconstruction. On a plain graph the
+    same index pair is a self-loop: no bits, and the node reads its own value."""
+    x_src, x_dst, _ = _bipartite()
+    only = torch.tensor([[0], [0]])  # one edge, into target 0
+    conv = _conv(DiscreteChannel(4, dither="none"), add_self_loops=False).eval()
+    out = conv((x_src, x_dst), only)
+    m = conv.messages
+    assert m.payload_bits.shape == (1,) and m.sent.shape == (1, 3, 5) and m.elements == 15
+    # what the target gets: g_r (zhat - o) with zhat = round(3 z) / 3 of the sender's z, plus the bias
+    with torch.no_grad():
+        _, z = conv.codec.encode(conv.lin(x_src[:1]).view(1, 3, 5))
+        zhat = torch.round(z * 3) / 3
+    assert torch.equal(m.sent, torch.round(z * 3).long())
+    assert torch.equal(m.payload_bits, torch.floor(torch.log2(m.sent.double() + 1)).sum((1, 2)).float())
+    got = (out[0] - conv.bias).view(3, 5)
+    torch.testing.assert_close(got, conv.codec.decode(zhat[0]), rtol=0, atol=1e-6)
+    assert not torch.allclose(got, conv.codec.decode(z[0]), atol=1e-3)  # not the sender's own value
+    # the same index pair on a plain graph: a self-loop, free, read without the channel (plus one
+    # link 1 -> 2, which is all that is counted)
+    plain = conv(x_src, torch.tensor([[0, 1], [0, 2]]))
+    assert conv.messages.payload_bits.numel() == 1 and conv.messages.sent.shape[0] == 1
+    torch.testing.assert_close((plain[0] - conv.bias).view(3, 5), conv.codec.decode(z[0]), rtol=0, atol=1e-6)
+
+
+def test_a_graph_of_self_loops_only_sends_nothing_in_eval_mode():
+    """No link at all (every edge a self-loop): nothing crosses the channel and no bits are counted,
+    in training and in eval mode (the bit accounting of an empty link set)."""
+    x, _, _ = _bipartite()
+    conv = _conv(DiscreteChannel(4), add_self_loops=False)
+    conv(x, torch.tensor([[0], [0]]))  # training: fine
+    assert conv.messages.elements == 0
+    conv.eval()
+    conv(x, torch.tensor([[0], [0]]))
+    assert conv.messages.payload_bits.numel() == 0
+
+
+def test_bipartite_counts_every_edge_plain_graph_skips_self_loops():
+    x_src, x_dst, ei = _bipartite()
+    conv = _conv(DiscreteChannel(8), add_self_loops=False).eval()
+    conv((x_src, x_dst), ei)
+    assert conv.messages.payload_bits.numel() == ei.shape[1]  # the three j == i edges included
+    loops = int((ei[0] == ei[1]).sum())
+    assert loops >= 3
+    conv(x_src, ei)
+    assert conv.messages.payload_bits.numel() == ei.shape[1] - loops
+
+
+def test_bipartite_silent_channel_cuts_every_edge():
+    """With the none channel every bipartite edge carries zeros, also j == i: a target's output is
+    its bias alone (plain GATConv would read the sources' features)."""
+    x_src, x_dst, ei = _bipartite()
+    conv = _conv(NoneChannel(), add_self_loops=False).eval()
+    out = conv((x_src, x_dst), ei)
+    into = torch.unique(ei[1])
+    torch.testing.assert_close(out[into], conv.bias.expand(len(into), -1), rtol=0, atol=0)
+    assert conv.messages.payload_bits.numel() == ei.shape[1] and float(conv.messages.payload_bits.sum()) == 0.0

@@ -1,4 +1,4 @@
-"""The two-robot grid-navigation env: specs, dynamics, rewards, termination, resets, seeding."""
+"""The two-robot grid-navigation env (TorchRL): config, specs, rewards, termination, resets, seeding."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from torchrl.envs.utils import check_env_specs, step_mdp
 
 from dcomm.rl import ACTIONS, GridNavConfig, GridNavEnv, RewardWeights, observe_plain, step_plain
 
-YAML = Path(__file__).resolve().parents[1] / "conf" / "env" / "gridnav.yaml"
+YAML = Path(__file__).resolve().parents[2] / "conf" / "env" / "gridnav.yaml"
 STAY, UP, DOWN, LEFT, RIGHT = (ACTIONS[a] for a in ("stay", "up", "down", "left", "right"))
 
 
@@ -372,34 +372,3 @@ def test_oracle_steps_is_max_manhattan():
     assert (td["oracle_steps"] == 5).all()
     nxt = act(env, td, [RIGHT, STAY])
     assert (nxt["oracle_steps"] == 5).all()  # fixed for the episode
-
-
-def test_oracle_return_equals_the_return_of_shortest_paths_and_bounds_others():
-    """Walking straight to the goal (rows first, then stay) earns exactly ``oracle_return``;
-    random walks of the same episodes never earn more."""
-    from dcomm.rl import oracle_return
-
-    g = torch.Generator().manual_seed(3)
-    size, n, w = 6, 256, RewardWeights(1.0, 0.1, 0.1)
-    loc0 = torch.randint(0, size, (n, 2, 2), generator=g)
-    goal = torch.randint(0, size, (n, 2, 2), generator=g)
-
-    def rollout(policy):
-        loc, total = loc0.clone(), torch.zeros(n)
-        for _ in range(4 * size):
-            loc, reward, _ = step_plain(loc, goal, policy(loc), w, size=size)
-            total += reward.sum(-1)
-        return total
-
-    def straight(loc):
-        d = goal - loc
-        act = torch.full(loc.shape[:-1], ACTIONS["stay"])
-        act = torch.where(d[..., 1] > 0, ACTIONS["right"], act)
-        act = torch.where(d[..., 1] < 0, ACTIONS["left"], act)
-        act = torch.where(d[..., 0] > 0, ACTIONS["down"], act)
-        return torch.where(d[..., 0] < 0, ACTIONS["up"], act)
-
-    best = oracle_return(loc0, goal, w)
-    assert torch.allclose(rollout(straight), best)
-    rand = rollout(lambda loc: torch.randint(0, 5, loc.shape[:-1], generator=g))
-    assert bool((rand <= best + 1e-5).all()) and bool((rand < best - 1e-3).any())

@@ -54,7 +54,7 @@ def test_training_bench_times_the_task_defaults_with_overrides(capsys):
     bench_rl_main(["--envs", "8", "--steps", "2", "--rounds", "1", "--batches", "1",
                    "--train-override", "env.num_envs=4", "--train-override", "train.steps_per_update=2"])
     out = capsys.readouterr().out
-    assert "N=4 envs x 2 steps per update, channel discrete 16, a2c" in out
+    assert "N=4 envs x 2 steps per update, channel M=16, a2c" in out  # the channel's label
     rows = dict(re.findall(r"^  (env alone|collection|training) .*?([\d.]+)x$", out, re.M))
     assert set(rows) == {"env alone", "collection", "training"} and float(rows["env alone"]) == 1.0
     assert float(rows["training"]) < float(rows["collection"])

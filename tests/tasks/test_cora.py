@@ -1,0 +1,183 @@
+"""The Cora task (``dcomm.tasks.cora``) through the runner: determinism, bits accounting, model selection
+under a delayed penalty, the saved model; evaluation under the channel's replay; early stopping;
+(slow) the learning targets."""
+
+from __future__ import annotations
+
+import json
+from types import SimpleNamespace
+
+import pytest
+import torch
+
+from dcomm.channels import DiscreteChannel, build_channel
+from dcomm.channels.discrete import DiscreteChannelConfig
+from dcomm.checkpoint import MODEL_FILE, load_checkpoint
+from dcomm.config import ConfigError
+from dcomm.data import load_planetoid
+from dcomm.gnn import ChannelGAT, GATConfig
+from dcomm.runner import run
+from dcomm.tasks.cora import EVAL_SEED, CoraTask, EarlyStopping, EvalResult, evaluate, measure_bits, train_epoch
+
+TINY = ("train.log_every=0",)
+
+
+@pytest.fixture
+def objs(compose, seed_dir):
+    return lambda *overrides: compose(*TINY, f"data.seed_dir={seed_dir}", *overrides)
+
+
+def test_same_seed_gives_identical_metrics(tmp_path, objs):
+    o = objs("train.epochs=4", "channel.levels=8")
+    a = run(o, tmp_path / "a", seed=3)
+    b = run(o, tmp_path / "b", seed=3)
+    c = run(o, tmp_path / "c", seed=4)
+    keys = ("val_acc", "test_acc", "expected_bits_per_edge", "payload_bits_per_edge", "wire_bits_per_edge")
+    assert [a[k] for k in keys] == [b[k] for k in keys]
+    assert (tmp_path / "a" / "train.csv").read_text() == (tmp_path / "b" / "train.csv").read_text()
+    assert (tmp_path / "a" / "train.csv").read_text() != (tmp_path / "c" / "train.csv").read_text()
+    saved = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    assert saved["val_acc"] == a["val_acc"]
+
+
+def test_bits_accounting_is_consistent(tmp_path, objs):
+    m = run(objs("train.epochs=2", "channel.levels=16"), tmp_path / "r", seed=0)
+    assert m["edges"] == 10556 and m["elements_per_edge"] == 8 * 8 + 7
+    # measured payload of one dither draw is close to the exact expectation
+    assert abs(m["payload_bits_per_edge"] - m["expected_bits_per_edge"]) < 0.02 * m["expected_bits_per_edge"]
+    # Elias-gamma framing: wire = 2 * payload + elements per edge (+ header, padding)
+    assert m["wire_bits_per_edge"] == pytest.approx(2 * m["payload_bits_per_edge"] + 71, abs=0.05)
+    assert m["channel"] == "discrete" and m["levels"] == 16 and m["channel_label"] == "M=16"
+    real = run(objs("train.epochs=1", "channel=real"), tmp_path / "real", seed=0)
+    assert real["payload_bits_per_edge"] == real["wire_bits_per_edge"] == 32 * 71
+    assert real["channel_label"] == "real" and real["levels"] is None
+
+
+def test_delayed_penalty_selects_among_epochs_at_full_lambda(tmp_path, objs):
+    o = objs("train.epochs=8", "train.patience=0", "loss.lam=0.1", "loss.delay=3", "loss.ramp=2")
+    m = run(o, tmp_path / "r", seed=0)
+    rows = (tmp_path / "r" / "train.csv").read_text().splitlines()[1:]
+    assert len(rows) == 8 and m["epochs_run"] == 8
+    # the weight of epoch e's step is weight(e - 1): full (0.1) from epoch 6 on
+    assert [o["loss"].weight(e - 1) for e in range(1, 9)] == [0, 0, 0, 0, 0.05, 0.1, 0.1, 0.1]
+    val = [float(r.split(",")[6]) for r in rows]
+    assert m["best_epoch"] >= 6 and m["val_acc"] == pytest.approx(max(val[5:]), abs=1e-6)
+
+
+def test_schedule_longer_than_training_is_a_config_error(objs):
+    with pytest.raises(ConfigError, match=r"loss.delay \+ loss.ramp \(200\) must be < train.epochs \(150\)"):
+        objs("train.epochs=150", "loss.lam=0.1", "loss.delay=100", "loss.ramp=100")
+    objs("train.epochs=150", "loss.lam=0", "loss.delay=100", "loss.ramp=100")  # no penalty: fine
+
+
+def test_saved_model_reproduces_the_selected_epoch(tmp_path, objs):
+    o = objs("train.epochs=6", "channel.levels=4")
+    m = run(o, tmp_path / "r", seed=1)
+    state = load_checkpoint(tmp_path / "r" / MODEL_FILE, "cora")
+    assert set(state) == {"version", "kind", "model", "channel"} and state["kind"] == "cora"
+    data = load_planetoid("Cora", o["data"].root, o["data"].seed_dir, o["data"].verify)[0]
+    channel = build_channel(o["channel"])
+    channel.set_state(state["channel"])
+    model = ChannelGAT(data.num_features, 7, channel, o["model"])
+    model.load_state_dict(state["model"])
+    ev = evaluate(model, data, channel)
+    assert (ev.val_acc, ev.test_acc) == pytest.approx((m["val_acc"], m["test_acc"]), abs=1e-9)
+    assert torch.equal(model.conv1.lin.weight, state["model"]["conv1.lin.weight"])
+
+
+# -- evaluation, bits, early stopping (a small random graph) -------------------------------------------
+def _graph(n: int = 60, classes: int = 3):
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(n, 10, generator=g)
+    ei = torch.randint(0, n, (2, 240), generator=g)
+    y = torch.randint(0, classes, (n,), generator=g)
+    masks = torch.zeros(3, n, dtype=torch.bool)
+    masks[0, :20], masks[1, 20:40], masks[2, 40:] = True, True, True
+    return SimpleNamespace(x=x, edge_index=ei, y=y, train_mask=masks[0], val_mask=masks[1], test_mask=masks[2])
+
+
+def _gat_cfg(**kw) -> GATConfig:
+    return GATConfig(**{"name": "gat", "hidden": 4, "heads": 2, "out_heads": 1, "dropout": 0.6, "dither": "edge",
+                        "sender_gain": 10.0, "bias_gain": 20.0, "bias_init": 0.0, "receiver_gain": 1.0,
+                        "receiver_offset": 0.0, **kw})
+
+
+@pytest.mark.parametrize("seed", [None, 7])
+def test_two_evaluations_in_a_row_see_the_same_dither(seed):
+    """evaluate() replays one draw of the channel's randomness (EVAL_SEED), also with channel.seed set
+    (the fix: before, the shared-noise stream moved on between evaluations), and leaves torch's global
+    generator and the channel's training stream where they were."""
+    data = _graph()
+    channel = build_channel(DiscreteChannelConfig(levels=4, seed=seed))
+    torch.manual_seed(0)
+    model = ChannelGAT(10, 3, channel, _gat_cfg())
+    rng, state = torch.get_rng_state(), channel.get_state()
+    first = evaluate(model, data, channel)
+    sent = model.conv1.messages.sent.clone()
+    second = evaluate(model, data, channel)
+    assert first == second and torch.equal(model.conv1.messages.sent, sent)
+    assert torch.equal(torch.get_rng_state(), rng) and channel.get_state() == state
+    with channel.replay(EVAL_SEED + 1):
+        model(data.x, data.edge_index)
+    assert not torch.equal(model.conv1.messages.sent, sent)  # another replay seed, another draw
+    bits = measure_bits(model, data, channel)
+    assert bits == measure_bits(model, data, channel)
+    assert bits["edges"] == int((data.edge_index[0] != data.edge_index[1]).sum())
+    assert bits["elements_per_edge"] == 2 * 4 + 3
+
+
+def test_train_epoch_keeps_the_penalty_out_of_the_graph_at_lam_0():
+    data = _graph()
+    torch.manual_seed(0)
+    model = ChannelGAT(10, 3, DiscreteChannel(8), _gat_cfg())
+    opt = torch.optim.SGD(model.parameters(), lr=0.0)  # a zero step: only the gradients matter
+    loss, task_loss, penalty = train_epoch(model, opt, data, lam=0.0)
+    assert loss == task_loss and penalty > 0
+    bias_grad = model.conv1.codec.bias.grad.clone()
+    torch.manual_seed(0)
+    model2 = ChannelGAT(10, 3, DiscreteChannel(8), _gat_cfg())
+    loss2, task2, pen2 = train_epoch(model2, torch.optim.SGD(model2.parameters(), lr=0.0), data, lam=1.0)
+    assert task2 == task_loss and loss2 == pytest.approx(task2 + pen2)
+    assert not torch.equal(model2.conv1.codec.bias.grad, bias_grad)  # the penalty pushed on the bias
+
+
+def test_early_stopping_waits_for_neither_accuracy_nor_loss_to_improve():
+    stop = EarlyStopping(patience=2)
+    evs = [EvalResult(1.0, 0.5, 0, 0), EvalResult(0.9, 0.4, 0, 0),  # loss improved
+           EvalResult(0.95, 0.45, 0, 0), EvalResult(0.95, 0.5, 0, 0)]  # neither, twice
+    assert [stop.stop(e) for e in evs] == [False, False, False, True]
+    never = EarlyStopping(patience=0)
+    assert not any(never.stop(EvalResult(1.0, 0.1, 0, 0)) for _ in range(50))
+
+
+def test_task_state_round_trip(tmp_path, objs):
+    o = objs("train.epochs=3", "model.heads=2")
+    torch.manual_seed(0)
+    task = CoraTask.from_config(o, seed=0)
+    assert (task.total, task.unit, task.describe()) == (3, "epoch", "cora M=16")
+    row = task.train_iteration()
+    assert row["epoch"] == 1 and set(row) == set(CoraTask.fields)
+    state = task.state_dict()
+    assert state["epoch"] == 1 and state["channel"] == {}
+    torch.manual_seed(0)
+    other = CoraTask.from_config(o, seed=0)
+    other.load_state_dict(state)
+    assert (other.epoch, other.position, other.iteration, other.best["epoch"]) == (1, 1, 1, task.best["epoch"])
+    assert all(torch.equal(a, b) for a, b in zip(other.model.state_dict().values(), task.model.state_dict().values()))
+
+
+@pytest.mark.slow
+def test_penalty_shortens_messages(tmp_path, objs):
+    """With the plain sender (receiver_offset 0), lambda = 0.1 cuts the bits per edge by a third or more."""
+    base = run(objs("loss.lam=0"), tmp_path / "l0", seed=0)
+    pen = run(objs("loss.lam=0.1"), tmp_path / "l1", seed=0)
+    assert pen["expected_bits_per_edge"] < 0.75 * base["expected_bits_per_edge"]
+    assert pen["test_acc"] > 0.80
+
+
+@pytest.mark.slow
+def test_real_and_discrete_reach_gat_accuracy(tmp_path, objs):
+    real = run(objs("channel=real"), tmp_path / "real", seed=0)
+    disc = run(objs("channel.levels=16"), tmp_path / "m16", seed=0)
+    assert real["test_acc"] > 0.80
+    assert disc["test_acc"] > real["test_acc"] - 0.03
