@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any, Mapping, Optional
 
 import torch
+from omegaconf import OmegaConf
 
 from dcomm.checkpoint import CHECKPOINT, MODEL_FILE, CheckpointError, Every, load_checkpoint, rng_state, save_checkpoint, set_rng_state
 from dcomm.config import effective_config
@@ -37,7 +38,7 @@ def config_dicts(objs: Objects) -> dict[str, Any]:
     for group, obj in objs.items():
         if group in ("data", "logger"):
             continue
-        out[group] = asdict(obj) if is_dataclass(obj) else dict(obj)
+        out[group] = asdict(obj) if is_dataclass(obj) else OmegaConf.to_container(obj, resolve=True)
     return out
 
 
