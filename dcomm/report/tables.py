@@ -265,7 +265,7 @@ def rl_table(arms: list[Arm]) -> Optional[Table]:
                f"'{NOT_REACHED}' where it never did (a seed not reached counts as above every number for the "
                "median). Final evaluation (eval_*): one sampled episode per env, mean ± 95% t-CI over seeds; "
                "return / oracle is the team return over the shortest-path return; wire bits: the "
-               "whole-message Huffman code fitted on held-out episodes (discrete channels only); with memory: "
+               "whole-message Huffman code fitted on held-out episodes (channels that send symbols); with memory: "
                "the same code plus a codeword for 'same as the sender's previous message'.")
     return Table("rl_steps_to_target", "RL: env steps to target per channel arm", caption, rows, md)
 
