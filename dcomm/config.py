@@ -139,6 +139,7 @@ def effective_config(config: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     :func:`to_objects`' dataclasses) without :data:`RUN_KEYS` and without the keys its config
     dataclass names in ``irrelevant_keys(values)`` (e.g. the penalty schedule at ``lam = 0``).
     Top-level scalars (``seed``) and :data:`NOT_RESULTS` groups are left out."""
+    load_plugins()  # the config dataclasses name their irrelevant keys
     out: dict[str, dict[str, Any]] = {}
     for group, values in config.items():
         if group in NOT_RESULTS or not isinstance(values, Mapping):

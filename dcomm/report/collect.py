@@ -8,14 +8,12 @@ there before launching; the Optuna sweeper does not, so its settings are read fr
 What a run computed is its *effective config*: ``{group: {key: value}}`` for the config groups it
 used, without the keys that do not change results. A finished run states it in ``metrics.json``
 (``config``, written with ``channel_label``); an unfinished one is reduced here from
-``.hydra/config.yaml`` by :func:`dcomm.config.effective_config` (or, where that cannot be imported,
-the same reduction done here: :func:`fallback_effective_config`).
+``.hydra/config.yaml`` by :func:`dcomm.config.effective_config`.
 """
 
 from __future__ import annotations
 
 import csv
-import functools
 import json
 import logging
 import math
@@ -23,7 +21,7 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Literal, Mapping, Optional
+from typing import Any, Literal, Mapping, Optional
 
 import numpy as np
 import yaml
@@ -31,10 +29,6 @@ import yaml
 log = logging.getLogger(__name__)
 RunStatus = Literal["finished", "unfinished", "empty"]
 SKIP_DIRS = {".hydra", "report", "__pycache__", "superseded", "logs"}
-NOT_RESULTS = ("data", "logger", "hydra")  # config groups that never change what a run computes
-RUN_KEYS = ("threads", "checkpoint_every", "log_every")  # keys of any group that say how a run is run
-# loss keys that act only through a penalty weight: nothing at lam == 0
-PENALTY_SCHEDULE = ("delay", "ramp")
 ConfigSource = Literal["metrics", "hydra", "metrics (old format)", "descriptor"]
 
 
@@ -51,44 +45,12 @@ def _yaml(path: Path) -> Any:
         return None
 
 
-def fallback_effective_config(config: Mapping[str, Any]) -> dict[str, Any]:
-    """The effective config of a composed config, reduced here as :func:`dcomm.config.effective_config`
-    does: every group (a mapping) but :data:`NOT_RESULTS`, without :data:`RUN_KEYS` and, at
-    ``loss.lam == 0``, the penalty schedule; top-level scalars (``seed``) left out."""
-    out: dict[str, Any] = {}
-    for group, node in config.items():
-        if group in NOT_RESULTS or not isinstance(node, Mapping):
-            continue
-        node = {k: v for k, v in node.items() if k not in RUN_KEYS}
-        if group == "loss" and not node.get("lam"):
-            node = {k: v for k, v in node.items() if k not in PENALTY_SCHEDULE}
-        out[group] = node
-    return json.loads(json.dumps(out, default=str))
-
-
-@functools.lru_cache(maxsize=1)
-def _project_reducer() -> Optional[Callable[[Mapping[str, Any]], dict]]:
-    """``dcomm.config.effective_config`` when it imports (once per process), else None."""
-    try:
-        from dcomm.config import effective_config
-    except Exception as exc:  # not there (yet), or the module does not import: reduce here
-        log.debug("dcomm.config.effective_config unavailable (%s); reducing configs here", exc)
-        return None
-    return effective_config
-
-
 def effective_config(config: Mapping[str, Any]) -> dict[str, Any]:
-    """What changes a run's results, from its composed config (``.hydra/config.yaml``)."""
-    reducer = _project_reducer()
-    if reducer is not None:
-        try:
-            out = reducer(dict(config))
-            out = {k: v for k, v in dict(out).items() if k != "seed"}
-            return json.loads(json.dumps(out, default=str))
-        except Exception as exc:
-            log.warning("dcomm.config.effective_config failed (%s); reducing the config here",
-                        str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
-    return fallback_effective_config(config)
+    """What changes a run's results, from its composed config (``.hydra/config.yaml``), as plain JSON
+    values: :func:`dcomm.config.effective_config`, the reduction the runner writes into metrics.json."""
+    from dcomm.config import effective_config as reduce
+
+    return json.loads(json.dumps(reduce(dict(config)), default=str))
 
 
 def override_key(override: str) -> str:
@@ -251,7 +213,7 @@ def _effective(run: Run) -> tuple[dict[str, Any], ConfigSource]:
             cfg.setdefault("channel", {}).setdefault("levels", m["levels"])
         if m.get("lam") is not None:
             cfg.setdefault("loss", {}).setdefault("lam", m["lam"])
-        return fallback_effective_config(cfg), "metrics (old format)"
+        return effective_config(cfg), "metrics (old format)"
     cfg: dict[str, Any] = {}
     for group, key, leaf in (("task", "task", "name"), ("channel", "channel", "name"),
                              ("channel", "levels", "levels"), ("loss", "lam", "lam")):

@@ -8,7 +8,7 @@ import shutil
 
 import yaml
 
-from dcomm.report.collect import (collect, effective_config, expand_basic, fallback_effective_config, load_run,
+from dcomm.report.collect import (collect, effective_config, expand_basic, load_run,
                                   read_curve)
 
 from report_synth import COMMIT, compose, write_run, write_sweep
@@ -62,13 +62,12 @@ def test_effective_config_from_metrics_then_hydra_config(sweeps, tmp_path):
 
 def test_the_reduction_drops_what_does_not_change_results():
     cfg = compose(["arm=m16_lam0", "loss.delay=20", "loss.ramp=20", "train.threads=4"])
-    for reduce in (fallback_effective_config, effective_config):
-        eff = reduce(cfg)
-        assert set(eff) == {"task", "channel", "loss", "model", "train"}  # no data, logger, seed; env: None here
-        assert not {"threads", "checkpoint_every", "log_every"} & set(eff["train"])
-        assert "delay" not in eff["loss"] and "ramp" not in eff["loss"]  # lam == 0: no schedule
-        assert eff["channel"]["levels"] == 16 and eff["model"]["hidden"] == 8
-    penalized = fallback_effective_config(compose(["arm=m16_lam1e-1"]))
+    eff = effective_config(cfg)
+    assert set(eff) == {"task", "channel", "loss", "model", "train"}  # no data, logger, seed; env: None here
+    assert not {"threads", "checkpoint_every", "log_every"} & set(eff["train"])
+    assert "delay" not in eff["loss"] and "ramp" not in eff["loss"]  # lam == 0: no schedule
+    assert eff["channel"]["levels"] == 16 and eff["model"]["hidden"] == 8
+    penalized = effective_config(compose(["arm=m16_lam1e-1"]))
     assert penalized["loss"] == {"name": "length", "lam": 0.1, "delay": 100, "ramp": 100}
 
 
