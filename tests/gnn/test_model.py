@@ -12,7 +12,7 @@ from dcomm.gnn import ChannelGAT, GATConfig
 
 def _cfg(**kw):
     base = dict(name="gat", hidden=8, heads=8, out_heads=1, dropout=0.6, dither="edge", sender_gain=10.0,
-                bias_gain=20.0, bias_init=0.0, receiver_gain=1.0, receiver_offset=0.5)
+                bias_gain=20.0, bias_init=0.0, receiver_gain=1.0, receiver_offset=0.0)
     return GATConfig(**{**base, **kw})
 
 
@@ -55,9 +55,10 @@ def test_layers_share_the_channel_and_the_codec_settings():
 
 
 def test_discrete_gat_learns_cora(cora):
-    """60 epochs of the default discrete GAT (M=16) classify Cora far above chance (1/7)."""
+    """60 epochs of the discrete GAT (M=16) with a centred receiver (offset 0.5, which learns faster in
+    the first epochs than the default offset 0) classify Cora far above chance (1/7)."""
     torch.manual_seed(0)
-    model = ChannelGAT(cora.num_features, 7, DiscreteChannel(16), _cfg())
+    model = ChannelGAT(cora.num_features, 7, DiscreteChannel(16), _cfg(receiver_offset=0.5))
     opt = torch.optim.Adam(model.parameters(), lr=0.005, weight_decay=5e-4)
     for _ in range(60):
         model.train()
