@@ -16,7 +16,8 @@ from dcomm.rl import GridNavConfig, GridNavEnv
 from dcomm.rl.agents import (LOGITS, MSG_BITS, MSG_LOG_PROB, MSG_NOISE, OBS, CommModelConfig, FreshNoise,
                              make_agents, message_length)
 
-SIZE = 5
+from grid_configs import SIZE, env_cfg, model_cfg
+
 CHANNELS = {
     "real": RealChannel,
     "discrete": lambda: DiscreteChannel(16),
@@ -26,14 +27,6 @@ CHANNELS = {
 }
 
 
-def model_cfg(**over) -> CommModelConfig:
-    return CommModelConfig(**{"name": "ffcomm", "message_size": 6, "conv1": 4, "conv2": 8, "hidden": 32,
-                              "critic_hidden": 32, "sender_gain": 1.0, "receiver_gain": 4.0, **over})
-
-
-def env_cfg(**over) -> GridNavConfig:
-    return GridNavConfig(**{"name": "gridnav", "size": SIZE, "agents": 2, "max_steps": 20, "num_envs": 16,
-                            "w_progress": 1.0, "w_step": 0.1, "w_stay": 0.1, **over})
 
 
 def observations(n: int = 16, seed: int = 0):

@@ -25,17 +25,7 @@ from dcomm.runner import run
 from dcomm.tasks.gridnav import (FIELDS, A2CTrainConfig, GridNavTask, GridNavTaskConfig, build, evaluate, update,
                                  wire_bits)
 
-SIZE = 5
-
-
-def model_cfg(**over) -> CommModelConfig:
-    return CommModelConfig(**{"name": "ffcomm", "message_size": 6, "conv1": 4, "conv2": 8, "hidden": 32,
-                              "critic_hidden": 32, "sender_gain": 1.0, "receiver_gain": 4.0, **over})
-
-
-def env_cfg(**over) -> GridNavConfig:
-    return GridNavConfig(**{"name": "gridnav", "size": SIZE, "agents": 2, "max_steps": 20, "num_envs": 16,
-                            "w_progress": 1.0, "w_step": 0.1, "w_stay": 0.1, **over})
+from grid_configs import SIZE, env_cfg, model_cfg
 
 
 def _objs(channel_cfg, algo: str = "a2c", lam: float = 0.0, **train_over):
