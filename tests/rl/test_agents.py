@@ -12,8 +12,8 @@ from omegaconf import OmegaConf
 
 from dcomm.channels import BernoulliChannel, DiscreteChannel, GumbelChannel, NoneChannel, RealChannel
 from dcomm.channels.noise import SharedNoise
-from dcomm.rl import GridNavConfig, GridNavEnv
-from dcomm.rl.agents import (LOGITS, MSG_BITS, MSG_LOG_PROB, MSG_NOISE, OBS, CommModelConfig, FreshNoise,
+from dcomm.rl import GridNavEnv
+from dcomm.rl.agents import (LOGITS, MSG_BITS, MSG_LOG_PROB, MSG_NOISE, OBS, FreshNoise,
                              make_agents, message_length)
 
 from grid_configs import SIZE, env_cfg, model_cfg

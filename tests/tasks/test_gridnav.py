@@ -19,8 +19,8 @@ from dcomm.channels.real import NoneChannelConfig, RealChannelConfig
 from dcomm.coding import encode_stream
 from dcomm.msgcode import HEADER_BITS, MessageCodebook
 from dcomm.penalty import LengthLossConfig
-from dcomm.rl import GridNavConfig, GridNavEnv
-from dcomm.rl.agents import MSG_NOISE, CommModelConfig, FreshNoise, make_agents, message_length
+from dcomm.rl import GridNavEnv
+from dcomm.rl.agents import MSG_NOISE, FreshNoise, make_agents, message_length
 from dcomm.runner import run
 from dcomm.tasks.gridnav import (FIELDS, A2CTrainConfig, GridNavTask, GridNavTaskConfig, build, evaluate, update,
                                  wire_bits)
