@@ -162,14 +162,20 @@ class Run:
         return len(next(iter(self.curve.values()))) if self.curve else 0
 
 
+def _json(path: Path, unreadable: str) -> Any:
+    """``path``'s JSON, or None when it is missing or unreadable (warned: ``unreadable`` says what follows)."""
+    if not path.is_file():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        log.warning("%s: unreadable %s (%s); %s", path.parent, path.name, exc, unreadable)
+        return None
+
+
 def load_run(path: Path) -> Run:
     """Read one run directory (any of its files may be missing)."""
-    metrics = None
-    if (path / "metrics.json").is_file():
-        try:
-            metrics = json.loads((path / "metrics.json").read_text())
-        except (OSError, ValueError) as exc:
-            log.warning("%s: unreadable metrics.json (%s); treated as unfinished", path, exc)
+    metrics = _json(path / "metrics.json", "treated as unfinished")
     hydra_dir = path / ".hydra"
     config = _yaml(hydra_dir / "config.yaml") if (hydra_dir / "config.yaml").is_file() else None
     overrides = _yaml(hydra_dir / "overrides.yaml") if (hydra_dir / "overrides.yaml").is_file() else None
@@ -178,12 +184,7 @@ def load_run(path: Path) -> Run:
     csv_path = path / "train.csv"
     curve = read_curve(csv_path) if csv_path.is_file() else {}
     status: RunStatus = "finished" if metrics is not None else ("unfinished" if curve else "empty")
-    info = None
-    if (path / "run_info.json").is_file():
-        try:
-            info = json.loads((path / "run_info.json").read_text())
-        except (OSError, ValueError) as exc:
-            log.warning("%s: unreadable run_info.json (%s); ignored", path, exc)
+    info = _json(path / "run_info.json", "ignored")
     run = Run(path=path, status=status, metrics=metrics, config=config if isinstance(config, dict) else None,
               overrides=[str(o) for o in overrides] if isinstance(overrides, list) else None, curve=curve,
               hydra=hydra_cfg, last_write=csv_path.stat().st_mtime if csv_path.is_file() else None,
@@ -267,13 +268,10 @@ class Sweep:
 
 
 def expand_basic(params: Optional[dict[str, Any]], task_overrides: list[str]) -> list[list[str]]:
-    """The basic sweeper's job list, in job order (its own cartesian product of the sweep overrides)."""
-    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
-    from hydra.core.override_parser.overrides_parser import OverridesParser
+    """The basic sweeper's job list, in job order (``dcomm.sweeps.job_list`` without arms)."""
+    from dcomm.sweeps import job_list
 
-    args = [f"{k}={v}" for k, v in (params or {}).items()] + list(task_overrides)
-    parsed = OverridesParser.create().parse_overrides(args)
-    return BasicSweeper.split_arguments(parsed, None)[0]
+    return job_list(params, None, task_overrides)
 
 
 def expand_dcomm(params: Optional[dict[str, Any]], arms: Optional[list[str]], task_overrides: list[str]
