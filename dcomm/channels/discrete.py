@@ -92,16 +92,13 @@ class DiscreteChannel(SymbolChannel):
         return cls(cfg.levels, cfg.dither, cfg.out_of_range, noise)  # type: ignore[arg-type]
 
     # -- the two ends ---------------------------------------------------------------------
-    def draw_eps(self, shape: torch.Size, device: torch.device) -> Tensor:
+    def shared_noise(self, shape: torch.Size, device: torch.device) -> Tensor:
         """Dither for one use, in units of ``d`` (``U(-1/2, 1/2)``), or zeros without dither."""
         if self.dither == "none":
             return torch.zeros(shape, device=device)
         if self.noise is not None:
             return self.noise.next(shape, device)
         return torch.rand(shape, device=device).sub_(0.5)
-
-    def shared_noise(self, shape: torch.Size, device: torch.device) -> Tensor:
-        return self.draw_eps(shape, device)
 
     def _check(self, z: Tensor) -> Tensor:
         if self.out_of_range == "clamp":
@@ -130,7 +127,7 @@ class DiscreteChannel(SymbolChannel):
     def forward(self, u: Tensor, eps: Tensor | None = None) -> Transmission:
         z = self._check(u)
         if eps is None:
-            eps = self.draw_eps(z.shape, z.device)
+            eps = self.shared_noise(z.shape, z.device)
         k = self._round(z, eps)
         # Straight-through: the value is bit for bit the receiver's decode(k, eps), and
         # d value / d u = 1, also where "clamp" moved u (an infinite u stays finite).
