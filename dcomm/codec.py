@@ -26,6 +26,7 @@ import torch
 from torch import Tensor, nn
 
 from dcomm.channels import Channel
+from dcomm.entropy import SymbolPrior
 
 LogitMode = Literal["from_unit", "raw"]
 
@@ -41,6 +42,9 @@ class Codec(nn.Module):
         receiver_gain, receiver_offset: ``g_r`` and ``o``.
         logits: how a ``"logit"`` channel is fed: ``"from_unit"`` (``channel.unit_to_input(z)``,
             one pre-activation per element) or ``"raw"`` (the pre-activations are the logits).
+        prior_shape: the message's element shape; with it, and a channel that sends symbols, the
+            codec holds the :class:`~dcomm.entropy.SymbolPrior` both ends code with (:attr:`prior`).
+        prior_decay: the prior's ``decay``.
 
     Shapes: :meth:`encode` ``a`` ``(..., width)`` with ``width = sender_width(n)`` ->
     ``(u, own)``: ``u`` ``(..., channel.input_size(n))`` and ``own`` ``(..., n)``, the value a
@@ -50,7 +54,8 @@ class Codec(nn.Module):
 
     def __init__(self, channel: Channel, *, sender_gain: float = 1.0, bias_shape: Optional[tuple[int, ...]] = None,
                  bias_gain: float = 1.0, bias_init: float = 0.0, receiver_gain: float = 1.0,
-                 receiver_offset: float = 0.0, logits: LogitMode = "from_unit") -> None:
+                 receiver_offset: float = 0.0, logits: LogitMode = "from_unit",
+                 prior_shape: Optional[tuple[int, ...]] = None, prior_decay: float = 0.9) -> None:
         super().__init__()
         if logits not in ("from_unit", "raw"):
             raise ValueError(f"logits must be 'from_unit' or 'raw', got {logits!r}")
@@ -62,6 +67,9 @@ class Codec(nn.Module):
         self.logits = logits
         self.bias = (nn.Parameter(torch.full(bias_shape, bias_init / bias_gain)) if bias_shape is not None
                      else None)
+        levels = channel.alphabet_size
+        self.prior = (SymbolPrior(prior_shape, levels, decay=prior_decay)
+                      if prior_shape is not None and levels is not None else None)
 
     @property
     def raw(self) -> bool:

@@ -51,16 +51,22 @@ def max_code_length(levels: int) -> int:
 @register_config("loss", "length")
 @dataclass
 class LengthLossConfig:
-    """Schema of ``conf/loss/length.yaml``: ``task loss + weight(progress) * mean length penalty``."""
+    """Schema of ``conf/loss/length.yaml``:
+    ``task loss + s(progress) * (lam * mean length penalty + rate * mean rate)``, where the rate is
+    the expected entropy-coded bits per element under the learned prior (:meth:`Channel.rate`) and
+    ``s`` the schedule (0 for ``delay``, then a linear ramp to 1 over ``ramp``)."""
 
     name: str
     lam: float
     delay: int
     ramp: int
+    rate: float = 0.0
 
     def __post_init__(self) -> None:
-        if isinstance(self.lam, bool) or not isinstance(self.lam, (int, float)) or not self.lam >= 0:
-            raise ValueError(f"loss.lam must be a float >= 0, got {self.lam!r}")
+        for key in ("lam", "rate"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
+                raise ValueError(f"loss.{key} must be a float >= 0, got {value!r}")
         for key in ("delay", "ramp"):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
@@ -68,14 +74,25 @@ class LengthLossConfig:
 
     @staticmethod
     def irrelevant_keys(values: Mapping[str, Any]) -> set[str]:
-        """At ``lam = 0`` the schedule changes nothing (see :func:`dcomm.config.effective_config`)."""
-        return set() if values.get("lam") else {"delay", "ramp"}
+        """At ``lam = rate = 0`` the schedule changes nothing (see :func:`dcomm.config.effective_config`)."""
+        return set() if values.get("lam") or values.get("rate") else {"delay", "ramp"}
 
     def weight(self, progress: int) -> float:
         """Penalty weight after ``progress`` epochs (Cora) or env steps (RL): 0 for ``delay``,
         then linear up to ``lam`` over ``ramp``."""
+        return self._scheduled(self.lam, progress)
+
+    def rate_weight(self, progress: int) -> float:
+        """The rate term's weight on the same schedule, up to ``rate``."""
+        return self._scheduled(self.rate, progress)
+
+    def full(self, progress: int) -> bool:
+        """Whether both weights have reached their final values (always, when both are 0)."""
+        return self.weight(progress) >= self.lam and self.rate_weight(progress) >= self.rate
+
+    def _scheduled(self, value: float, progress: int) -> float:
         if progress < self.delay:
             return 0.0
         if self.ramp == 0:
-            return self.lam
-        return self.lam * min(1.0, (progress - self.delay) / self.ramp)
+            return value
+        return value * min(1.0, (progress - self.delay) / self.ramp)

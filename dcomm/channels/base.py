@@ -19,6 +19,7 @@ import torch
 from torch import Tensor, nn
 
 from dcomm.coding import code_length, decode_stream, encode_stream
+from dcomm.entropy import AnsCoder, EntropyCoder
 
 InputKind = Literal["real", "unit", "logit"]
 
@@ -67,6 +68,11 @@ class Channel(nn.Module, ABC):
       after checking the round trip.
     * **accounting**: :meth:`payload_bits` (the thesis's count), :meth:`expected_bits`,
       :meth:`penalty` (differentiable, for ``loss.lam``).
+    * **entropy coding** (channels with an alphabet): :meth:`symbol_probs` (the distribution of
+      the sent symbol), :meth:`rate` (differentiable expected ``-log2 p(k)`` under a prior, for
+      ``loss.rate``), :meth:`symbol_counts` (to fit a :class:`~dcomm.entropy.SymbolPrior`), and
+      :meth:`entropy_compress` / :meth:`entropy_decompress` / :meth:`coded_bits` (a whole batch
+      of messages as one stream of the channel's :class:`~dcomm.entropy.EntropyCoder`).
     * **state**: :meth:`get_state` / :meth:`set_state` (shared-noise stream positions, for
       checkpoints), :meth:`replay` (a fixed draw of the channel's randomness, for evaluations).
     * :meth:`label`: a short human name for tables and figures.
@@ -149,6 +155,47 @@ class Channel(nn.Module, ABC):
     def penalty(self, u: Tensor) -> Tensor:
         """Differentiable per-element length penalty, ``(..., n)``; zero for fixed-length codes."""
         return u.new_zeros(self.message_shape(u))
+
+    # -- entropy coding ---------------------------------------------------------------------
+    #: The coder of :meth:`entropy_compress`.
+    coder: ClassVar[EntropyCoder] = AnsCoder()
+
+    def symbol_probs(self, u: Tensor) -> Tensor:
+        """Probability of each symbol for sender output ``u``, ``(*message_shape(u), M)``, under the
+        channel's randomness (differentiable where the channel is); channels with an alphabet only."""
+        raise NotImplementedError(f"{type(self).__name__} sends no symbols")
+
+    def rate(self, u: Tensor, log2p: Tensor) -> Tensor:
+        """Expected information ``-log2 p(k)`` per element, ``message_shape(u)``, of the symbol sent
+        for ``u`` under a prior with log2-probabilities ``log2p`` ``(*element_shape, M)`` (broadcast over
+        the leading dims); differentiable in ``u``."""
+        return -(self.symbol_probs(u) * log2p).sum(-1)
+
+    def symbol_counts(self, u: Tensor, element_ndim: int) -> Tensor:
+        """Expected count of each symbol per element, summed over all but the last ``element_ndim``
+        dims of the message: ``(*element_shape, M)`` (no gradient)."""
+        with torch.no_grad():
+            probs = self.symbol_probs(u.detach())
+            lead = probs.dim() - 1 - element_ndim
+            return probs.sum(tuple(range(lead))) if lead else probs
+
+    def entropy_compress(self, sent: Tensor, table: Tensor) -> bytes:
+        """One stream for the symbols ``sent`` ``(..., *element_shape)`` under the prior ``table``
+        ``(n, M)`` (:meth:`~dcomm.entropy.SymbolPrior.table`, ``n = prod(element_shape)``)."""
+        n = table.shape[0]
+        return self.coder.encode(sent.detach().reshape(-1, n).cpu().numpy(), table.detach().cpu().double().numpy())
+
+    def entropy_decompress(self, data: bytes, table: Tensor) -> Tensor:
+        """Inverse of :meth:`entropy_compress`: symbols ``(count, n)``."""
+        return torch.from_numpy(self.coder.decode(data, table.detach().cpu().double().numpy()))
+
+    def coded_bits(self, sent: Tensor, table: Tensor) -> int:
+        """Bits of :meth:`entropy_compress`, after decoding the stream and checking it matches."""
+        data = self.entropy_compress(sent, table)
+        back = self.entropy_decompress(data, table)
+        if not torch.equal(back, sent.detach().reshape(back.shape).cpu().long()):
+            raise RuntimeError(f"{type(self).__name__}: entropy-coded round trip failed")  # a bug
+        return 8 * len(data)
 
     # -- state ------------------------------------------------------------------------------
     def get_state(self) -> dict[str, Any]:

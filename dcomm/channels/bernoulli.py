@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import torch
 from torch import Tensor
 from torch.distributions import Bernoulli
 
@@ -60,6 +61,10 @@ class BernoulliChannel(SymbolChannel):
 
     def expected_bits(self, u: Tensor) -> Tensor:
         return u.new_ones(u.shape)
+
+    def symbol_probs(self, u: Tensor) -> Tensor:
+        p = torch.sigmoid(u)
+        return torch.stack((1 - p, p), -1)
 
     def label(self) -> str:
         return f"RCL {self.bits} bits"

@@ -141,6 +141,40 @@ class DiscreteChannel(SymbolChannel):
     def penalty(self, u: Tensor) -> Tensor:
         return length_penalty(u, self.levels)
 
+    def _neighbours(self, u: Tensor) -> tuple[Tensor, Tensor]:
+        """``(j, t)``: the dither sends level ``j + 1`` with probability ``t``, else ``j``."""
+        y = self._check(u) * (self.levels - 1)
+        j = torch.floor(y.detach()).clamp_(0, self.levels - 2)
+        t = y - j
+        if self.dither == "none":  # plain rounding: deterministic (and no gradient)
+            t = (t.detach() >= 0.5).to(y.dtype)
+        return j.long(), t
+
+    def symbol_probs(self, u: Tensor) -> Tensor:
+        j, t = self._neighbours(u)
+        probs = torch.zeros(*t.shape, self.levels, dtype=t.dtype, device=t.device)
+        return probs.scatter(-1, j.unsqueeze(-1), (1 - t).unsqueeze(-1)).scatter_add(
+            -1, (j + 1).unsqueeze(-1), t.unsqueeze(-1))
+
+    def rate(self, u: Tensor, log2p: Tensor) -> Tensor:
+        r"""Piecewise linear in ``z``: :math:`-(1-t)\log_2 p(j) - t \log_2 p(j+1)` with
+        :math:`z (M-1) = j + t` (the dither picks level ``j + 1`` with probability ``t``)."""
+        j, t = self._neighbours(u)
+        lp = log2p.expand(*t.shape, self.levels)
+        lo = lp.gather(-1, j.unsqueeze(-1)).squeeze(-1)
+        hi = lp.gather(-1, (j + 1).unsqueeze(-1)).squeeze(-1)
+        return -(lo + t * (hi - lo))
+
+    def symbol_counts(self, u: Tensor, element_ndim: int) -> Tensor:
+        with torch.no_grad():
+            j, t = self._neighbours(u.detach())
+            shape = t.shape[t.dim() - element_ndim:]
+            cell = torch.arange(shape.numel(), device=t.device).reshape(shape) * self.levels + j
+            size = shape.numel() * self.levels
+            counts = (torch.bincount(cell.reshape(-1), (1 - t).reshape(-1), size)
+                      + torch.bincount((cell + 1).reshape(-1), t.reshape(-1), size))
+            return counts.reshape(*shape, self.levels)
+
     # -- state ----------------------------------------------------------------------------
     def get_state(self) -> dict[str, Any]:
         return {} if self.noise is None else {"noise_step": self.noise.step}

@@ -90,6 +90,10 @@ class GumbelChannel(SymbolChannel):
     def expected_bits(self, u: Tensor) -> Tensor:
         return (F.softmax(self._logits(u.detach()), -1) * self._costs()).sum(-1)
 
+    def symbol_probs(self, u: Tensor) -> Tensor:
+        """The Gumbel-max sample is distributed as ``softmax(logits)`` (at any temperature)."""
+        return F.softmax(self._logits(u), -1)
+
     def penalty(self, u: Tensor) -> Tensor:
         """Exact, differentiable expected code length under the sampling distribution."""
         return (F.softmax(self._logits(u), -1) * self._costs()).sum(-1)

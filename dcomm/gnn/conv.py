@@ -11,6 +11,7 @@ from torch_geometric.nn import GATConv
 
 from dcomm.channels import Channel, Transmission
 from dcomm.codec import Codec
+from dcomm.entropy import SymbolPrior
 
 DitherScope = Literal["edge", "node"]
 
@@ -23,7 +24,9 @@ class EdgeMessages:
     (computed on first use, so a run without penalty does not pay for it);
     ``expected_bits`` and ``payload_bits`` are per edge (summed over the message elements);
     ``sent`` (what crossed the wire: symbols, or values of a real-valued channel, ``(E, ...)``) is
-    kept in eval mode only, for wire encoding (:meth:`Channel.wire_bits`).
+    kept in eval mode only, for wire encoding (:meth:`Channel.wire_bits`). With a ``prior``,
+    :attr:`rate` is the differentiable expected entropy-coded bits per element under it, averaged
+    like the penalty, and :meth:`update_prior` fits the prior to these messages.
     """
 
     channel: Channel
@@ -32,12 +35,23 @@ class EdgeMessages:
     payload_bits: Optional[Tensor]
     elements: int
     sent: Optional[Tensor] = None
+    prior: Optional[SymbolPrior] = None
 
     @property
     def penalty(self) -> Tensor:
         if not self.sender.numel():
             return self.sender.new_zeros(())
         return self.channel.penalty(self.sender).mean()
+
+    @property
+    def rate(self) -> Tensor:
+        if self.prior is None or not self.sender.numel():
+            return self.sender.new_zeros(())
+        return self.channel.rate(self.sender, self.prior.log2p()).mean()
+
+    def update_prior(self) -> None:
+        if self.prior is not None and self.sender.numel():
+            self.prior.update(self.channel.symbol_counts(self.sender, len(self.prior.shape)))
 
 
 class ChannelGATConv(GATConv):
@@ -70,7 +84,8 @@ class ChannelGATConv(GATConv):
         dither: ``"edge"`` (each edge its own link and dither, default) or ``"node"`` (one
             dithered message per sender, broadcast to all neighbours; channels without a shared
             dither draw per edge).
-        sender_gain, bias_gain, bias_init, receiver_gain, receiver_offset: the codec's parameters.
+        sender_gain, bias_gain, bias_init, receiver_gain, receiver_offset, prior_decay: the codec's
+            parameters (the codec holds a prior over each ``heads x out_channels`` message).
 
     Shapes: ``x`` ``(N, in_channels)``, ``edge_index`` ``(2, E)`` ->
     ``(N, heads * out_channels)`` if ``concat`` else ``(N, out_channels)``.
@@ -89,6 +104,7 @@ class ChannelGATConv(GATConv):
         bias_init: float = 0.0,
         receiver_gain: float = 1.0,
         receiver_offset: float = 0.5,
+        prior_decay: float = 0.9,
         **kwargs,
     ) -> None:
         if kwargs.get("edge_dim") is not None:
@@ -101,7 +117,8 @@ class ChannelGATConv(GATConv):
         self.channel = channel
         self.dither = dither
         self.codec = Codec(channel, sender_gain=sender_gain, bias_shape=(heads, out_channels), bias_gain=bias_gain,
-                           bias_init=bias_init, receiver_gain=receiver_gain, receiver_offset=receiver_offset)
+                           bias_init=bias_init, receiver_gain=receiver_gain, receiver_offset=receiver_offset,
+                           prior_shape=(heads, out_channels), prior_decay=prior_decay)
         self.messages: Optional[EdgeMessages] = None
         self._alpha: Optional[Tensor] = None
         self._bipartite = False
@@ -173,8 +190,8 @@ class ChannelGATConv(GATConv):
     def _account(self, u: Tensor, sent: Transmission) -> EdgeMessages:
         elements = sent.value[0].numel() if sent.value.shape[0] else 0
         if self.training:  # bits are measured at evaluation; keep the training step lean
-            return EdgeMessages(self.channel, u, None, None, elements)
+            return EdgeMessages(self.channel, u, None, None, elements, prior=self.codec.prior)
         with torch.no_grad():
             expected = self.channel.expected_bits(u).flatten(1).sum(-1)  # per link (no link: empty)
             payload = self.channel.payload_bits(sent).flatten(1).sum(-1)
-        return EdgeMessages(self.channel, u, expected, payload, elements, sent.sent.detach())
+        return EdgeMessages(self.channel, u, expected, payload, elements, sent.sent.detach(), self.codec.prior)

@@ -28,6 +28,7 @@ class GATConfig:
     bias_init: float
     receiver_gain: float
     receiver_offset: float
+    prior_decay: float = 0.9
 
     def __post_init__(self) -> None:
         for key in ("hidden", "heads", "out_heads"):
@@ -37,6 +38,8 @@ class GATConfig:
             raise ValueError(f"model.dropout must be in [0, 1), got {self.dropout}")
         if not (self.sender_gain > 0 and self.bias_gain > 0 and self.receiver_gain > 0):
             raise ValueError("model.sender_gain, model.bias_gain and model.receiver_gain must be > 0")
+        if not 0.0 <= self.prior_decay < 1.0:
+            raise ValueError(f"model.prior_decay must be in [0, 1), got {self.prior_decay}")
         if self.dither not in ("edge", "node"):
             raise ValueError(f"model.dither must be one of edge, node; got {self.dither!r}")
 
@@ -55,7 +58,7 @@ class ChannelGAT(nn.Module):
         self.dropout = cfg.dropout
         common = dict(channel=channel, dropout=cfg.dropout, dither=cfg.dither, sender_gain=cfg.sender_gain,
                       bias_gain=cfg.bias_gain, bias_init=cfg.bias_init, receiver_gain=cfg.receiver_gain,
-                      receiver_offset=cfg.receiver_offset)
+                      receiver_offset=cfg.receiver_offset, prior_decay=cfg.prior_decay)
         self.conv1 = ChannelGATConv(in_channels, cfg.hidden, heads=cfg.heads, **common)
         self.conv2 = ChannelGATConv(cfg.hidden * cfg.heads, classes, heads=cfg.out_heads, concat=False, **common)
 
@@ -71,6 +74,19 @@ class ChannelGAT(nn.Module):
 
     def penalty(self) -> Tensor:
         """Length penalty of the last forward, averaged over layers' edges and elements."""
+        return self._mean("penalty")
+
+    def rate(self) -> Tensor:
+        """Expected entropy-coded bits per element of the last forward under the priors, averaged
+        like :meth:`penalty` (0 for channels without an alphabet)."""
+        return self._mean("rate")
+
+    def update_priors(self) -> None:
+        """Fit each layer's prior to the messages of the last forward."""
+        for m in self.messages():
+            m.update_prior()
+
+    def _mean(self, key: str) -> Tensor:
         msgs = self.messages()
-        total = sum(m.penalty * m.elements for m in msgs)
+        total = sum(getattr(m, key) * m.elements for m in msgs)
         return total / max(sum(m.elements for m in msgs), 1)

@@ -321,3 +321,21 @@ def test_label_and_alphabet() -> None:
     ch = DiscreteChannel(8)
     assert ch.label() == "M=8" and ch.alphabet_size == 8 and ch.input_kind == "unit"
     assert ch.fixed_length is None and ch.differentiable
+
+
+def test_rate_is_piecewise_linear_between_levels_with_the_prior_slope():
+    """z (M - 1) = j + t: the rate is -(1 - t) log2 p(j) - t log2 p(j + 1), so its gradient in z is
+    (M - 1)(log2 p(j) - log2 p(j + 1)); without dither it is the cost of round(z (M - 1))."""
+    ch = DiscreteChannel(5)
+    log2p = torch.log2(torch.tensor([[0.5, 0.2, 0.15, 0.1, 0.05]]))
+    z = torch.tensor([[0.0], [0.1], [0.3], [0.5], [0.9], [1.0]], requires_grad=True)
+    rate = ch.rate(z, log2p)
+    y = z.detach() * 4
+    j = y.floor().clamp(max=3).long()
+    t = y - j
+    lp = log2p[0]
+    assert torch.allclose(rate, -((1 - t) * lp[j] + t * lp[j + 1]))
+    rate.sum().backward()
+    assert torch.allclose(z.grad, 4 * (lp[j] - lp[j + 1]))
+    plain = DiscreteChannel(5, dither="none")
+    assert torch.allclose(plain.rate(z.detach(), log2p), -lp[torch.round(y).long()])

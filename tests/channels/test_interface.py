@@ -229,3 +229,51 @@ def test_registry_entries_pair_each_class_with_its_config():
                               ("gumbel", GumbelChannel, GumbelChannelConfig)):
         assert (CHANNELS[name].cls, CHANNELS[name].config, cls.registry_name) == (cls, config, name)
         assert config().name == name
+
+
+def _skewed_log2p(levels: int) -> torch.Tensor:
+    p = torch.softmax(torch.randn(N, levels, generator=torch.Generator().manual_seed(3)), -1)
+    return torch.log2(p)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_rate_is_the_expected_information_of_the_sent_symbol(name):
+    """``rate`` equals the Monte Carlo mean of ``-log2 p(k)`` over the channel's randomness, and
+    ``symbol_counts`` the mean symbol histogram; channels without symbols have neither."""
+    ch = make(name)
+    if ch.alphabet_size is None:
+        with pytest.raises(NotImplementedError):
+            ch.symbol_probs(sender_output(ch))
+        return
+    torch.manual_seed(0)
+    u = sender_output(ch, batch=4)
+    log2p = _skewed_log2p(ch.alphabet_size)
+    draws = 4000
+    k = ch(u.unsqueeze(0).expand(draws, *u.shape).reshape(-1, u.shape[-1])).symbols.reshape(draws, 4, N)
+    info = -log2p.expand(draws, 4, N, ch.alphabet_size).gather(-1, k.unsqueeze(-1)).squeeze(-1)
+    rate = ch.rate(u, log2p)
+    assert rate.shape == (4, N)
+    assert torch.allclose(info.mean(0), rate, atol=6 * float(info.std(0).max()) / draws**0.5)
+    probs = ch.symbol_probs(u)
+    assert torch.allclose(probs.sum(-1), torch.ones(4, N), atol=1e-6)
+    hist = torch.nn.functional.one_hot(k, ch.alphabet_size).float().mean(0)
+    assert torch.allclose(hist, probs, atol=0.05)
+    assert torch.allclose(ch.symbol_counts(u, 1), probs.sum(0), atol=1e-4)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_entropy_coded_round_trip_is_checked_and_near_the_rate(name):
+    ch = make(name)
+    if ch.alphabet_size is None:
+        return
+    from dcomm.entropy import HEADER_BITS, information_bits
+
+    torch.manual_seed(1)
+    table = torch.softmax(torch.randn(N, ch.alphabet_size) * 2, -1)
+    k = torch.multinomial(table, 5000, replacement=True).t()  # 5000 messages from the prior itself
+    bits = ch.coded_bits(k, table)
+    assert torch.equal(ch.entropy_decompress(ch.entropy_compress(k, table), table), k)
+    info = information_bits(k, table)
+    assert info - 64 <= bits - HEADER_BITS <= 1.001 * info + 64
+    with pytest.raises(ValueError):
+        ch.entropy_decompress(ch.entropy_compress(k, table), table[:-1])  # another message length

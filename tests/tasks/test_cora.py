@@ -4,6 +4,7 @@ under a delayed penalty, the saved model; evaluation under the channel's replay;
 
 from __future__ import annotations
 
+import csv
 import json
 from types import SimpleNamespace
 
@@ -11,7 +12,9 @@ import pytest
 import torch
 
 from dcomm.channels import DiscreteChannel, build_channel
+from dcomm import entropy
 from dcomm.channels.discrete import DiscreteChannelConfig
+from dcomm.channels.real import RealChannelConfig
 from dcomm.checkpoint import MODEL_FILE, load_checkpoint
 from dcomm.config import ConfigError
 from dcomm.data import load_planetoid
@@ -60,7 +63,7 @@ def test_delayed_penalty_selects_among_epochs_at_full_lambda(tmp_path, objs):
     assert len(rows) == 8 and m["epochs_run"] == 8
     # the weight of epoch e's step is weight(e - 1): full (0.1) from epoch 6 on
     assert [o["loss"].weight(e - 1) for e in range(1, 9)] == [0, 0, 0, 0, 0.05, 0.1, 0.1, 0.1]
-    val = [float(r.split(",")[6]) for r in rows]
+    val = [float(r["val_acc"]) for r in csv.DictReader((tmp_path / "r" / "train.csv").open())]
     assert m["best_epoch"] >= 6 and m["val_acc"] == pytest.approx(max(val[5:]), abs=1e-6)
 
 
@@ -131,14 +134,18 @@ def test_train_epoch_keeps_the_penalty_out_of_the_graph_at_lam_0():
     torch.manual_seed(0)
     model = ChannelGAT(10, 3, DiscreteChannel(8), _gat_cfg())
     opt = torch.optim.SGD(model.parameters(), lr=0.0)  # a zero step: only the gradients matter
-    loss, task_loss, penalty = train_epoch(model, opt, data, lam=0.0)
-    assert loss == task_loss and penalty > 0
+    loss, task_loss, penalty, rate = train_epoch(model, opt, data, lam=0.0)
+    assert loss == task_loss and penalty > 0 and rate == pytest.approx(3.0)  # uniform prior over 8 levels
     bias_grad = model.conv1.codec.bias.grad.clone()
-    torch.manual_seed(0)
-    model2 = ChannelGAT(10, 3, DiscreteChannel(8), _gat_cfg())
-    loss2, task2, pen2 = train_epoch(model2, torch.optim.SGD(model2.parameters(), lr=0.0), data, lam=1.0)
-    assert task2 == task_loss and loss2 == pytest.approx(task2 + pen2)
-    assert not torch.equal(model2.conv1.codec.bias.grad, bias_grad)  # the penalty pushed on the bias
+    for lam, weight in ((1.0, 0.0), (0.0, 1.0)):  # the penalty, then the rate term, pushes on the bias
+        torch.manual_seed(0)
+        model2 = ChannelGAT(10, 3, DiscreteChannel(8), _gat_cfg())
+        for conv in (model2.conv1, model2.conv2):  # a skewed prior: a uniform one gives the rate no slope
+            conv.codec.prior.update(torch.arange(8.0).expand(*conv.codec.prior.shape, 8) * 10)
+        loss2, task2, pen2, rate2 = train_epoch(model2, torch.optim.SGD(model2.parameters(), lr=0.0), data,
+                                                lam=lam, rate=weight)
+        assert task2 == task_loss and loss2 == pytest.approx(task2 + lam * pen2 + weight * rate2)
+        assert not torch.equal(model2.conv1.codec.bias.grad, bias_grad)
 
 
 def test_early_stopping_waits_for_neither_accuracy_nor_loss_to_improve():
@@ -181,3 +188,29 @@ def test_real_and_discrete_reach_gat_accuracy(tmp_path, objs):
     disc = run(objs("channel.levels=16"), tmp_path / "m16", seed=0)
     assert real["test_acc"] > 0.80
     assert disc["test_acc"] > real["test_acc"] - 0.03
+
+
+def test_measure_bits_reports_every_accounting_and_the_rate_term_shortens_the_entropy_coded_stream():
+    """Each accounting is measured on decoded streams; entropy-coded bits track the prior's rate
+    (within the header and the coder's rounding); training with loss.rate lowers them."""
+    data = _graph(200)
+    data.edge_index = torch.randint(0, 200, (2, 2000), generator=torch.Generator().manual_seed(1))
+    result = {}
+    for weight in (0.0, 1.0):
+        torch.manual_seed(0)
+        model = ChannelGAT(10, 3, DiscreteChannel(8), _gat_cfg())
+        opt = torch.optim.Adam(model.parameters(), lr=0.01)
+        for _ in range(60):
+            train_epoch(model, opt, data, lam=0.0, rate=weight)
+        bits = measure_bits(model, data, model.conv1.channel)
+        overhead = 2 * entropy.HEADER_BITS / bits["edges"]
+        # at most 1% over the rate; ANS may code a little under it (its empty start state codes a
+        # leading run of symbol 0 for free)
+        assert 0.9 * bits["rate_bits_per_edge"] <= bits["entropy_bits_per_edge"] <= 1.01 * bits["rate_bits_per_edge"] + overhead
+        assert bits["prior_bits"] == 32 * 7 * (2 * 4 + 3)
+        assert bits["entropy_bits_per_edge"] < bits["wire_bits_per_edge"]
+        assert model.conv1.codec.prior.updates == 60
+        result[weight] = bits["entropy_bits_per_edge"]
+    assert result[1.0] < 0.8 * result[0.0]
+    real = ChannelGAT(10, 3, build_channel(RealChannelConfig()), _gat_cfg())
+    assert "entropy_bits_per_edge" not in measure_bits(real, data, real.conv1.channel)

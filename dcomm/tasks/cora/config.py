@@ -32,7 +32,7 @@ class CoraTaskConfig:
     def check(objs: Mapping[str, Any]) -> None:
         """Cross-group rule: a delayed penalty must reach its full weight before the last epoch."""
         train, loss = objs.get("train"), objs.get("loss")
-        if isinstance(train, CoraTrainConfig) and loss is not None and loss.lam \
+        if isinstance(train, CoraTrainConfig) and loss is not None and (loss.lam or loss.rate) \
                 and loss.delay + loss.ramp >= train.epochs:
             raise ValueError(f"loss.delay + loss.ramp ({loss.delay + loss.ramp}) must be < train.epochs "
                              f"({train.epochs}): models are selected among epochs at the full lambda")

@@ -10,7 +10,9 @@ import torch.nn.functional as F
 
 from dcomm.channels import Channel, build_channel
 from dcomm.data import load_planetoid
+from dcomm.entropy import information_bits
 from dcomm.gnn import ChannelGAT
+from dcomm.msgcode import MessageCodebook
 from dcomm.registry import TASKS
 from dcomm.tasks.base import Objects, Task
 from dcomm.tasks.cora.config import CoraTaskConfig
@@ -60,37 +62,78 @@ def evaluate(model: ChannelGAT, data, channel: Channel) -> EvalResult:
 
 @torch.no_grad()
 def measure_bits(model: ChannelGAT, data, channel: Channel) -> dict[str, float]:
-    """Expected (exact), payload (counted) and wire (encoded, decoded and checked) bits per edge."""
+    """Bits per edge, summed over both layers, under each accounting (every stream is decoded and checked):
+
+    * ``expected_bits_per_edge`` (exact expectation) and ``payload_bits_per_edge`` (counted): the
+      thesis's code, which is not uniquely decodable;
+    * ``wire_bits_per_edge``: the channel's Elias-gamma stream (:meth:`Channel.wire_bits`);
+    * ``huffman_bits_per_edge``: each layer's messages as whole words of a Huffman code fitted on
+      another draw of the channel's noise (:class:`~dcomm.msgcode.MessageCodebook`);
+    * ``entropy_bits_per_edge``: each layer's messages as one stream of the channel's entropy coder
+      under the learned prior, header included, beside ``rate_bits_per_edge`` (the prior's
+      information content of the same symbols, the model's estimate) and ``prior_bits`` (what
+      sending the priors once would cost, counted apart from the edges).
+
+    Channels without symbols report the first three only.
+    """
     model.eval()
+    with channel.replay(EVAL_SEED + 1):  # a draw to fit the Huffman codebook on
+        model(data.x, data.edge_index)
+    fit = [m.sent for m in model.messages()]
     with channel.replay(EVAL_SEED):
         model(data.x, data.edge_index)
     msgs = model.messages()
     edges = msgs[0].payload_bits.numel()
-    return {
+    out: dict[str, float] = {
         "edges": edges,
         "elements_per_edge": sum(m.elements for m in msgs),
         "expected_bits_per_edge": sum(float(m.expected_bits.mean()) for m in msgs),
         "payload_bits_per_edge": sum(float(m.payload_bits.mean()) for m in msgs),
         "wire_bits_per_edge": sum(channel.wire_bits(m.sent) for m in msgs) / edges,
     }
+    levels = channel.alphabet_size
+    if levels is None or not edges:
+        return out
+    huffman = 0
+    for m, f in zip(msgs, fit):
+        book = MessageCodebook.fit(f.reshape(edges, -1), levels)
+        sent = m.sent.reshape(edges, -1)
+        coded = book.encode(sent)
+        if not torch.equal(book.decode(coded), sent):
+            raise RuntimeError("message-code round trip failed")  # a bug, never a user error
+        huffman += 8 * len(coded)
+    out["huffman_bits_per_edge"] = huffman / edges
+    priors = [m.prior for m in msgs if m.prior is not None]
+    if len(priors) == len(msgs):
+        out["entropy_bits_per_edge"] = sum(channel.coded_bits(m.sent, m.prior.table()) for m in msgs) / edges
+        out["rate_bits_per_edge"] = sum(
+            information_bits(m.sent.reshape(edges, -1), m.prior.table()) for m in msgs) / edges
+        out["prior_bits"] = sum(p.parameter_bits for p in priors)
+    return out
 
 
-def train_epoch(model: ChannelGAT, opt: torch.optim.Optimizer, data, lam: float) -> tuple[float, float, float]:
-    """One full-batch Adam step; returns (loss, task loss, penalty)."""
+def train_epoch(model: ChannelGAT, opt: torch.optim.Optimizer, data, lam: float,
+                rate: float = 0.0) -> tuple[float, float, float, float]:
+    """One full-batch Adam step, then the priors' update; returns (loss, task loss, penalty, rate).
+
+    A term whose weight is 0 is logged but kept out of the graph."""
     model.train()
     opt.zero_grad()
     logits = model(data.x, data.edge_index)
-    task_loss = F.cross_entropy(logits[data.train_mask], data.y[data.train_mask])
-    if lam:
-        penalty = model.penalty()
-        loss = task_loss + lam * penalty
-    else:  # logged (a bits proxy) but kept out of the graph
-        with torch.no_grad():
-            penalty = model.penalty()
-        loss = task_loss
+    loss = task_loss = F.cross_entropy(logits[data.train_mask], data.y[data.train_mask])
+    terms = []
+    for weight, term in ((lam, model.penalty), (rate, model.rate)):
+        if weight:
+            value = term()
+            loss = loss + weight * value
+        else:
+            with torch.no_grad():
+                value = term()
+        terms.append(value.item())
     loss.backward()
     opt.step()
-    return loss.item(), task_loss.item(), penalty.item()
+    model.update_priors()
+    return loss.item(), task_loss.item(), terms[0], terms[1]
 
 
 @TASKS.register("cora", CoraTaskConfig)
@@ -102,10 +145,11 @@ class CoraTask(Task):
     ``loss.delay + loss.ramp``); early stopping (``train.patience``) counts only those epochs too.
     """
 
-    fields = ["epoch", "loss", "task_loss", "penalty", "train_acc", "val_loss", "val_acc", "test_acc"]
+    fields = ["epoch", "loss", "task_loss", "penalty", "rate", "train_acc", "val_loss", "val_acc", "test_acc"]
     step_key = "epoch"
     unit = "epoch"
-    summary_keys = ("val_acc", "test_acc", "expected_bits_per_edge", "payload_bits_per_edge", "wire_bits_per_edge")
+    summary_keys = ("val_acc", "test_acc", "expected_bits_per_edge", "payload_bits_per_edge", "wire_bits_per_edge",
+                    "entropy_bits_per_edge")
 
     def __init__(self, objs: Objects, data, channel: Channel, model: ChannelGAT, opt: torch.optim.Optimizer) -> None:
         self.cfg, self.loss_cfg, self.train_cfg = objs["task"], objs["loss"], objs["train"]
@@ -146,18 +190,19 @@ class CoraTask(Task):
 
     def train_iteration(self) -> dict[str, Any]:
         self.epoch += 1
-        epoch, lam = self.epoch, self.loss_cfg.weight(self.epoch - 1)
-        loss, task_loss, penalty = train_epoch(self.model, self.opt, self.data, lam)
+        epoch, progress = self.epoch, self.epoch - 1
+        loss, task_loss, penalty, rate = train_epoch(self.model, self.opt, self.data, self.loss_cfg.weight(progress),
+                                                     self.loss_cfg.rate_weight(progress))
         ev = evaluate(self.model, self.data, self.channel)
         # Model selection and early stopping count only epochs trained at the full lambda
         # (after loss.delay + loss.ramp), so a delayed penalty cannot select an unpenalized model.
-        full = lam >= self.loss_cfg.lam
+        full = self.loss_cfg.full(progress)
         if full and ev.val_acc > self.best["val_acc"]:
             self.best = {"epoch": epoch, "val_acc": ev.val_acc, "test_acc": ev.test_acc,
                          "state": {k: v.clone() for k, v in self.model.state_dict().items()}}
         if full and self.stopper.stop(ev):
             self.stopped = True
-        return dict(epoch=epoch, loss=loss, task_loss=task_loss, penalty=penalty, train_acc=ev.train_acc,
+        return dict(epoch=epoch, loss=loss, task_loss=task_loss, penalty=penalty, rate=rate, train_acc=ev.train_acc,
                     val_loss=ev.loss, val_acc=ev.val_acc, test_acc=ev.test_acc)
 
     def postfix(self) -> dict[str, float]:
