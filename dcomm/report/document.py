@@ -17,7 +17,7 @@ from typing import Any, Optional
 
 from dcomm.report.arms import Arm, group, key_rank
 from dcomm.report.collect import Collection, Run, age, public_overrides, public_value
-from dcomm.report.figures import Figure, fig5, fig6, fig_curves, fig_rl, palette, split_rl
+from dcomm.report.figures import Figure, fig5, fig6, fig_accounting, fig_curves, fig_rl, palette, split_rl
 from dcomm.report.provenance import markdown as provenance_md
 from dcomm.report.provenance import provenance
 from dcomm.report.tables import Table, metrics_table, rl_table, split_cora, table2, table3
@@ -25,7 +25,8 @@ from dcomm.report.tables import Table, metrics_table, rl_table, split_cora, tabl
 log = logging.getLogger(__name__)
 KNOWN_TASKS = ("cora", "gridnav")  # tasks with their own tables and figures; any other gets the generic ones
 RUN_FIELDS = ("val_acc", "test_acc", "expected_bits_per_edge", "payload_bits_per_edge", "wire_bits_per_edge",
-              "best_epoch", "epochs_run", "env_steps", "steps_to_target", "eval_success_rate", "eval_len_over_oracle",
+              "huffman_bits_per_edge", "entropy_bits_per_edge", "rate_bits_per_edge", "prior_bits", "best_epoch",
+              "epochs_run", "env_steps", "steps_to_target", "eval_success_rate", "eval_len_over_oracle",
               "eval_payload_bits_per_message")
 CHECKPOINT = "checkpoint.pt"  # dcomm.checkpoint.CHECKPOINT (not imported: that pulls in torch)
 
@@ -201,8 +202,8 @@ def build_report(col: Collection, out: Path, title: Optional[str] = None) -> Pat
             t2_arms, t3_arms = split_cora(arms)
             tables += [t for t in (table2(t2_arms), table3(t3_arms)) if t is not None]
             lam0 = [a for a in arms if a.task == "cora" and not a.lam]
-            figures += [f for f in (fig5(lam0, out, styles), fig6(arms, col.sweeps, out, bool(t3_arms), styles))
-                        if f is not None]
+            figures += [f for f in (fig5(lam0, out, styles), fig6(arms, col.sweeps, out, bool(t3_arms), styles),
+                                    fig_accounting(arms, out, styles)) if f is not None]
         elif task == "gridnav":
             t = rl_table(arms)
             tables += [t] if t is not None else []

@@ -1,6 +1,6 @@
-"""The report's figures (matplotlib, Agg): thesis Figs. 5 and 6 for Cora, Figs. 3 and 4 for the grid task,
-and for any other task its train.csv curves. Every channel has its own hue in every figure; the
-series of one channel are shades of it (and differ in line style and marker)."""
+"""The report's figures (matplotlib, Agg): thesis Figs. 5 and 6 and the bits accountings (Fig. 7) for Cora,
+Figs. 3 and 4 for the grid task, and for any other task its train.csv curves. Every channel has its own hue
+in every figure; the series of one channel are shades of it (and differ in line style and marker)."""
 
 from __future__ import annotations
 
@@ -314,6 +314,84 @@ def fig6(arms: Sequence[Arm], sweeps: Sequence[Sweep], out: Path, with_thesis: b
     if notes:
         caption += " " + " ".join(notes)
     return Figure(path, "Fig. 6: accuracy against bits per edge", caption)
+
+
+# the accountings of fig_accounting, in panel order: (metrics.json key, panel title)
+ACCOUNTINGS = (("payload_bits_per_edge", "payload (thesis)"), ("wire_bits_per_edge", "Elias-gamma wire"),
+               ("huffman_bits_per_edge", "whole-message Huffman"), ("entropy_bits_per_edge", "entropy-coded"))
+REAL_BITS = "wire_bits_per_edge"  # where the real-valued baselines sit in every panel (32 bits a value)
+REAL_MARGIN = 0.01  # the accuracy line: the best real arm's mean test accuracy less one point
+
+
+def _bits_text(v: float) -> str:
+    return f"{v:.0f}" if v >= 100 else f"{v:.3g}"
+
+
+def fig_accounting(arms: Sequence[Arm], out: Path, styles: Optional[dict] = None) -> Optional[Figure]:
+    """Test accuracy against bits per edge (log x), a panel per accounting; None without entropy-coded runs."""
+    cora = [a for a in arms if a.task == "cora" and a.summary("test_acc").n]
+    if not any(a.summary("entropy_bits_per_edge").n for a in cora):
+        return None
+    styles = styles or palette(cora)
+    reals = [a for a in cora if a.channel in BASELINES and a.summary(REAL_BITS).n]
+    coded = [a for a in cora if a.channel not in BASELINES]
+    line = max(a.summary("test_acc").mean for a in reals) - REAL_MARGIN if reals else None
+    fig, grid = plt.subplots(1, len(ACCOUNTINGS), figsize=(4.6 * len(ACCOUNTINGS), 4.8), sharex=True, sharey=True,
+                             squeeze=False)
+    axes = list(grid[0])
+    for ax, (key, name) in zip(axes, ACCOUNTINGS):
+        drawn = []  # (arm, bits, accuracy) of each point in the panel
+        for a, xkey in [(a, key) for a in coded] + [(a, REAL_BITS) for a in reals]:
+            sx, sy = a.summary(xkey), a.summary("test_acc")
+            if not sx.n or not sx.mean > 0:  # no such accounting, or nothing a log axis can show
+                continue
+            st, real = styles[a.key], a.channel in BASELINES
+            _point(ax, a, xkey, "test_acc", sx, sy, st.color, "*" if real else st.marker, 12 if real else 6.5)
+            ax.plot([], [], "*" if real else st.marker, color=st.color, ms=10 if real else 6,
+                    label=f"{_label_n(a)}{', 32-bit' if real else ''}")
+            drawn.append((a, sx.mean, sy.mean))
+        if line is not None:
+            ax.axhline(line, color="0.25", ls=":", lw=1.1, label="real − 1 point")
+            ok = [d for d in drawn if d[2] >= line - 1e-9]  # a mean on the line counts (float rounding)
+            if ok:
+                a, x, y = min(ok, key=lambda d: d[1])
+                ax.plot([x], [y], "o", ms=14, mfc="none", mec="k", mew=1.0)
+                ax.annotate(f"{a.label}\n{_bits_text(x)} bits", (x, y), textcoords="offset points", xytext=(9, -22),
+                            fontsize=7, arrowprops={"arrowstyle": "-", "color": "0.3", "lw": 0.6})
+        ax.set_title(name, fontsize=10)
+        ax.margins(x=0.12)  # room for the label
+        ax.set_xlabel("bits per edge (log scale)")
+        ax.grid(alpha=0.3, which="both")
+    axes[0].set_ylabel("test accuracy")
+    for ax in axes:
+        _log_x(ax)
+    handles: dict = {}
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(lab, h)
+    ncol = max(1, min(4, len(handles)))
+    fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=ncol, fontsize=8, frameon=False)
+    fig.suptitle("Cora: test accuracy against bits per edge, by accounting", fontsize=11)
+    rows = math.ceil(len(handles) / ncol)
+    fig.tight_layout(rect=(0, 0.04 + 0.045 * rows, 1, 1))
+    path = out / "fig7_acc_vs_accounting.png"
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    caption = ("Test accuracy (y) against bits per edge (x, log scale, the same in every panel), one panel per "
+               "accounting of the same messages. Payload: the thesis's code length, which is not uniquely "
+               "decodable. Elias-gamma wire: each element framed as "
+               "2L+1 bits, plus a 19-byte header. Whole-message Huffman: each layer's messages as codewords of a "
+               "code agreed in advance (fitted on another noise draw). Entropy-coded: one ANS stream per layer "
+               "under the learned prior, 23-byte header included, decoded and checked; the priors' own bits are "
+               "the tables' `prior_bits`, not counted per edge. An arm appears in a panel where its runs report "
+               "that accounting; the real-valued baselines (stars) sit at their wire bits (32 bits a value) in "
+               "every panel, for reference. Faint dots: the single seeds; error bars: 95% Student-t CI over "
+               f"seeds, where an arm has at least {MIN_BAND} finished seeds.")
+    if line is not None:
+        caption += (f" Dotted line: the best real arm's mean test accuracy less {REAL_MARGIN:g} "
+                    "(\"real − 1 point\"); the ringed, labelled arm in each panel is the one with the fewest mean "
+                    "bits per edge among those at or above it.")
+    return Figure(path, "Fig. 7: accuracy against bits per edge, by accounting", caption)
 
 
 def _log_x(ax) -> None:

@@ -15,7 +15,8 @@ from dcomm.report.stats import Summary, median_or_none
 CORA_KEYS = ("channel.levels", "loss.lam", "model.hidden")  # the thesis tables' columns, from the effective config
 RL_KEYS = ("channel.levels", "model.message_size", "loss.lam")
 CORA_METRICS = ("val_acc", "test_acc", "expected_bits_per_edge", "payload_bits_per_edge", "wire_bits_per_edge",
-                "best_epoch", "epochs_run")
+                "huffman_bits_per_edge", "entropy_bits_per_edge", "rate_bits_per_edge", "prior_bits",
+                "best_epoch", "epochs_run")  # the coded accountings and prior_bits: channels that send symbols
 RL_METRICS = ("eval_success_rate", "eval_len_over_oracle", "eval_mean_length", "eval_mean_return",
               "eval_return_over_oracle", "eval_payload_bits_per_message", "eval_wire_bits_per_message",
               "eval_wire_bits_per_message_memory")
@@ -176,8 +177,16 @@ def _cora_markdown(thesis_bits: bool) -> list[tuple[str, Callable[[dict[str, Any
                      lambda r: "–" if r["thesis_bits_per_edge"] is None else f"{r['thesis_bits_per_edge']:g}"))
     cols += [("payload bits/edge", lambda r: fmt_summary(r["_payload_bits_per_edge"], 1)),
              ("wire bits/edge", lambda r: fmt_summary(r["_wire_bits_per_edge"], 1)),
+             ("Huffman bits/edge", lambda r: fmt_summary(r["_huffman_bits_per_edge"], 1)),
+             ("entropy-coded bits/edge", lambda r: fmt_summary(r["_entropy_bits_per_edge"], 1)),
              ("epochs (best)", lambda r: f"{_num(r['epochs_run_mean'])} ({_num(r['best_epoch_mean'])})")]
     return cols
+
+
+CODED_NOTE = ("Huffman: each layer's whole messages as codewords of a Huffman code fitted on another noise draw; "
+              "entropy-coded: one ANS stream per layer under the learned prior, header included (the CSV adds "
+              "`rate_bits_per_edge`, the prior's own estimate of the same symbols, and `prior_bits`, the cost of "
+              "sending the priors once, not per edge); – for channels that send no symbols.")
 
 
 def table2(arms: list[Arm]) -> Optional[Table]:
@@ -196,7 +205,7 @@ def table2(arms: list[Arm]) -> Optional[Table]:
                "`dcomm.reference.load('table2')`), matched on M at λ = 0 and 8 features per head "
                "(`model.hidden`); its "
                "real row likewise. "
-               "Bits per edge summed over both layers' message elements.")
+               "Bits per edge summed over both layers' message elements. " + CODED_NOTE)
     return Table("table2_cora_levels", "Table 2: Cora accuracy by message levels M", caption, rows,
                  _cora_markdown(thesis_bits=False))
 
@@ -216,7 +225,7 @@ def table3(arms: list[Arm]) -> Optional[Table]:
                "(`dcomm.reference.load('table3')`, validation accuracy, its own bits accounting: its real "
                "baseline is 3840 bits per edge where ours is 32 x 71 = 2272), matched on M, lambda and "
                "features per head (`channel.levels`, `loss.lam`, `model.hidden`); – where the thesis has no "
-               "such row.")
+               "such row. " + CODED_NOTE)
     return Table("table3_cora_penalty", "Table 3: Cora accuracy and bits per edge by λ and M", caption, rows,
                  _cora_markdown(thesis_bits=True))
 
