@@ -26,7 +26,7 @@ import torch
 from torch import Tensor, nn
 
 from dcomm.channels import Channel
-from dcomm.entropy import SymbolPrior
+from dcomm.priors import Prior, build_prior
 
 LogitMode = Literal["from_unit", "raw"]
 
@@ -43,8 +43,8 @@ class Codec(nn.Module):
         logits: how a ``"logit"`` channel is fed: ``"from_unit"`` (``channel.unit_to_input(z)``,
             one pre-activation per element) or ``"raw"`` (the pre-activations are the logits).
         prior_shape: the message's element shape; with it, and a channel that sends symbols, the
-            codec holds the :class:`~dcomm.entropy.SymbolPrior` both ends code with (:attr:`prior`).
-        prior_decay: the prior's ``decay``.
+            codec holds the :class:`~dcomm.priors.Prior` both ends code with (:attr:`prior`).
+        prior, prior_decay: the prior's kind (``"factorized"`` or ``"dithered"``) and ``decay``.
 
     Shapes: :meth:`encode` ``a`` ``(..., width)`` with ``width = sender_width(n)`` ->
     ``(u, own)``: ``u`` ``(..., channel.input_size(n))`` and ``own`` ``(..., n)``, the value a
@@ -55,7 +55,8 @@ class Codec(nn.Module):
     def __init__(self, channel: Channel, *, sender_gain: float = 1.0, bias_shape: Optional[tuple[int, ...]] = None,
                  bias_gain: float = 1.0, bias_init: float = 0.0, receiver_gain: float = 1.0,
                  receiver_offset: float = 0.0, logits: LogitMode = "from_unit",
-                 prior_shape: Optional[tuple[int, ...]] = None, prior_decay: float = 0.9) -> None:
+                 prior_shape: Optional[tuple[int, ...]] = None, prior: str = "factorized",
+                 prior_decay: float = 0.9) -> None:
         super().__init__()
         if logits not in ("from_unit", "raw"):
             raise ValueError(f"logits must be 'from_unit' or 'raw', got {logits!r}")
@@ -67,9 +68,8 @@ class Codec(nn.Module):
         self.logits = logits
         self.bias = (nn.Parameter(torch.full(bias_shape, bias_init / bias_gain)) if bias_shape is not None
                      else None)
-        levels = channel.alphabet_size
-        self.prior = (SymbolPrior(prior_shape, levels, decay=prior_decay)
-                      if prior_shape is not None and levels is not None else None)
+        self.prior: Optional[Prior] = (build_prior(prior, channel, prior_shape, prior_decay)
+                                       if prior_shape is not None else None)
 
     @property
     def raw(self) -> bool:

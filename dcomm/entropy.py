@@ -1,10 +1,9 @@
-r"""Entropy-coded message streams: a learned prior over symbols and a range coder behind an interface.
+r"""Entropy-coded message streams: the coder behind an interface.
 
-A sender and a receiver that share a prior :math:`p_j(k)` for each message element ``j`` can send
-symbols ``k`` in about :math:`\sum -\log_2 p_j(k)` bits, the *rate*, instead of the Elias-gamma
-framing's :math:`2L+1` bits per element. :class:`SymbolPrior` is that prior (factorized: one
-categorical per element); :class:`EntropyCoder` is the interface of the coder, and
-:class:`AnsCoder` implements it with `constriction <https://bamler-lab.github.io/constriction/>`_'s
+A sender and a receiver that share a prior :math:`p(k)` for each message element (a
+:class:`~dcomm.priors.Prior`) can send symbols ``k`` in about :math:`\sum -\log_2 p(k)` bits, the
+*rate*, instead of the Elias-gamma framing's :math:`2L+1` bits per element.
+:class:`EntropyCoder` is the interface of the coder, and :class:`AnsCoder` implements it with `constriction <https://bamler-lab.github.io/constriction/>`_'s
 asymmetric numeral systems (ANS) coder, which codes a whole batch of messages as one stream.
 
 Stream layout (big-endian header, then the coder's 32-bit words, little-endian)::
@@ -25,7 +24,7 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 import torch
-from torch import Tensor, nn
+from torch import Tensor
 
 MAGIC = b"DA"
 VERSION = 1
@@ -35,7 +34,8 @@ HEADER_BITS = _HEADER.size * 8
 
 
 class EntropyCoder(ABC):
-    """Codes ``(count, n)`` symbols with per-element probability tables ``(n, levels)`` into bytes."""
+    """Codes ``(count, n)`` symbols into bytes under probability tables: one per element ``(n, levels)``
+    shared by all messages, or one per symbol ``(count, n, levels)`` (e.g. conditioned on the dither)."""
 
     @abstractmethod
     def encode(self, symbols: np.ndarray, probs: np.ndarray) -> bytes:
@@ -48,13 +48,16 @@ class EntropyCoder(ABC):
 
 class AnsCoder(EntropyCoder):
     """ANS with constriction's categorical models (24-bit fixed-point probabilities, every symbol
-    representable), one model per element, shared by all ``count`` messages of the stream."""
+    representable): per element, one model for all ``count`` messages or one per message."""
 
     @staticmethod
-    def _models(probs: np.ndarray) -> list:
+    def _column(probs: np.ndarray, j: int) -> tuple:
+        """``(model, *args)`` for element ``j``'s symbols in constriction's encode/decode calls."""
         import constriction
 
-        return [constriction.stream.model.Categorical(p, perfect=False) for p in probs]
+        if probs.ndim == 2:
+            return (constriction.stream.model.Categorical(probs[j], perfect=False),)
+        return constriction.stream.model.Categorical(perfect=False), np.ascontiguousarray(probs[:, j])
 
     def encode(self, symbols: np.ndarray, probs: np.ndarray) -> bytes:
         import constriction
@@ -62,12 +65,11 @@ class AnsCoder(EntropyCoder):
         symbols, probs = _check(symbols, probs)
         count, n = symbols.shape
         coder = constriction.stream.stack.AnsCoder()
-        models = self._models(probs)
         for j in reversed(range(n)):  # a stack: encode backwards, decode forwards
-            coder.encode_reverse(np.ascontiguousarray(symbols[:, j], dtype=np.int32), models[j])
+            coder.encode_reverse(np.ascontiguousarray(symbols[:, j], dtype=np.int32), *self._column(probs, j))
         words = coder.get_compressed().astype("<u4").tobytes()
-        prefix = _PREFIX.pack(MAGIC, VERSION, probs.shape[1], n, count)
-        return _HEADER.pack(MAGIC, VERSION, probs.shape[1], n, count, zlib.crc32(words, zlib.crc32(prefix))) + words
+        prefix = _PREFIX.pack(MAGIC, VERSION, probs.shape[-1], n, count)
+        return _HEADER.pack(MAGIC, VERSION, probs.shape[-1], n, count, zlib.crc32(words, zlib.crc32(prefix))) + words
 
     def decode(self, data: bytes, probs: np.ndarray) -> np.ndarray:
         import constriction
@@ -80,12 +82,14 @@ class AnsCoder(EntropyCoder):
         words = data[_HEADER.size:]
         if zlib.crc32(words, zlib.crc32(data[:_PREFIX.size])) != crc:
             raise ValueError("entropy-coded stream corrupted or truncated: CRC32 mismatch")
-        if (n, levels) != tuple(probs.shape):
-            raise ValueError(f"stream of {n} elements at {levels} levels, the prior has {tuple(probs.shape)}")
+        probs = np.asarray(probs, dtype=np.float64)
+        if (n, levels) != tuple(probs.shape[-2:]) or (probs.ndim == 3 and probs.shape[0] != count):
+            raise ValueError(f"stream of {count} x {n} elements at {levels} levels, the prior has {tuple(probs.shape)}")
         coder = constriction.stream.stack.AnsCoder(np.frombuffer(words, dtype="<u4").astype(np.uint32))
         out = np.empty((count, n), dtype=np.int64)
-        for j, model in enumerate(self._models(np.asarray(probs, dtype=np.float64))):
-            out[:, j] = coder.decode(model, count)
+        for j in range(n):
+            model, *args = self._column(probs, j)
+            out[:, j] = coder.decode(model, *args) if args else coder.decode(model, count)
         if not coder.is_empty():
             raise ValueError("entropy-coded stream corrupted: words left after the last symbol")
         return out
@@ -94,73 +98,32 @@ class AnsCoder(EntropyCoder):
 def _check(symbols: np.ndarray, probs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     symbols = np.asarray(symbols)
     probs = np.asarray(probs, dtype=np.float64)
-    if symbols.ndim != 2 or probs.ndim != 2 or symbols.shape[1] != probs.shape[0]:
-        raise ValueError(f"symbols (count, n) and probs (n, levels) expected, got {symbols.shape} and {probs.shape}")
-    if symbols.size and (symbols.min() < 0 or symbols.max() >= probs.shape[1]):
-        raise ValueError(f"symbols must lie in 0..{probs.shape[1] - 1}")
+    shared = probs.ndim == 2 and symbols.ndim == 2 and symbols.shape[1] == probs.shape[0]
+    if not (shared or (probs.ndim == 3 and symbols.shape == probs.shape[:2])):
+        raise ValueError(f"symbols (count, n) and probs (n, levels) or (count, n, levels) expected, "
+                         f"got {symbols.shape} and {probs.shape}")
+    if symbols.size and (symbols.min() < 0 or symbols.max() >= probs.shape[-1]):
+        raise ValueError(f"symbols must lie in 0..{probs.shape[-1] - 1}")
     return symbols, probs
 
 
+def stream_bits(symbols: Tensor, table: Tensor, coder: "EntropyCoder | None" = None) -> int:
+    """Bits of one coded stream of ``symbols`` (``(count, n)``, any shape that flattens to it) under
+    ``table`` (``(n, M)`` or ``(count, n, M)``), after decoding it and checking it matches (a mismatch
+    is a bug, never a user error)."""
+    coder = coder or AnsCoder()
+    sym = symbols.detach().reshape(-1, table.shape[-2]).cpu().numpy()
+    probs = table.detach().cpu().double().numpy()
+    data = coder.encode(sym, probs)
+    if not np.array_equal(coder.decode(data, probs), sym):
+        raise RuntimeError("entropy-coded round trip failed")
+    return 8 * len(data)
+
+
 def information_bits(symbols: Tensor, probs: Tensor) -> float:
-    """The model's rate of ``symbols`` ``(count, n)``: :math:`\\sum -\\log_2 p_j(k)` under ``probs`` ``(n, M)``."""
+    """The model's rate of ``symbols`` ``(count, n)``: :math:`\\sum -\\log_2 p(k)` under ``probs``
+    ``(n, M)`` or ``(count, n, M)``."""
+    symbols = symbols.reshape(-1, probs.shape[-2]).long()
     p = probs.double() / probs.double().sum(-1, keepdim=True)
-    return float(-torch.log2(p.gather(-1, symbols.long().t()).t()).sum())
-
-
-class SymbolPrior(nn.Module):
-    r"""A factorized categorical prior over the ``levels`` symbols of each element of a message.
-
-    The probabilities are a buffer fitted, not a parameter stepped: after every training batch
-    :meth:`update` moves them towards the batch's expected symbol frequencies (counts of the
-    channel's symbol distribution, e.g. the two neighbouring levels the dither picks between),
-
-    .. math:: p_j \leftarrow \beta\, p_j + (1 - \beta)\, \frac{c_j + \alpha}{\sum_k c_{jk} + \alpha M},
-
-    which is the minimiser of the rate term (expected :math:`-\log_2 p_j(k)`) at the current
-    messages, smoothed over batches. The sender is trained through the rate term against the
-    current prior (``loss.rate``); the prior never changes the model's gradients or randomness.
-
-    Args:
-        shape: the message's element shape (e.g. ``(heads, channels)`` or ``(n,)``).
-        levels: ``M``, the channel's alphabet size.
-        decay: ``beta`` in ``[0, 1)``.
-        smoothing: ``alpha > 0``, pseudo-counts that keep every symbol codable.
-
-    Shapes: :attr:`probs` ``(*shape, M)``; :meth:`table` ``(n, M)`` with ``n = prod(shape)``.
-    """
-
-    probs: Tensor
-
-    def __init__(self, shape: tuple[int, ...], levels: int, decay: float = 0.9, smoothing: float = 0.5) -> None:
-        super().__init__()
-        if not 0.0 <= decay < 1.0 or not smoothing > 0.0:
-            raise ValueError(f"prior decay must lie in [0, 1) and smoothing be > 0, got {decay}, {smoothing}")
-        self.shape, self.levels, self.decay, self.smoothing = tuple(shape), int(levels), float(decay), float(smoothing)
-        self.register_buffer("probs", torch.full((*self.shape, self.levels), 1.0 / self.levels))
-        self.register_buffer("updates", torch.zeros((), dtype=torch.long))
-
-    def log2p(self) -> Tensor:
-        """``log2`` of the probabilities, ``(*shape, M)`` (a constant: no gradient reaches the prior)."""
-        return torch.log2(self.probs)
-
-    def table(self) -> Tensor:
-        """The probabilities per element, flattened to ``(n, M)`` (what the coder and receiver use)."""
-        return self.probs.reshape(-1, self.levels)
-
-    @torch.no_grad()
-    def update(self, counts: Tensor) -> None:
-        """Fit to expected symbol counts ``(*shape, M)`` of one batch (the first update replaces the
-        uniform start)."""
-        fit = (counts.to(self.probs) + self.smoothing)
-        fit = fit / fit.sum(-1, keepdim=True)
-        beta = self.decay if int(self.updates) else 0.0
-        self.probs.mul_(beta).add_(fit, alpha=1.0 - beta)
-        self.updates += 1
-
-    @property
-    def parameter_bits(self) -> int:
-        """Bits to send the prior once (32-bit floats, ``M - 1`` free per element)."""
-        return 32 * (self.levels - 1) * math.prod(self.shape)
-
-    def extra_repr(self) -> str:
-        return f"shape={self.shape}, levels={self.levels}, decay={self.decay}, smoothing={self.smoothing}"
+    p = p.expand(symbols.shape[0], *p.shape[-2:])
+    return float(-torch.log2(p.gather(-1, symbols.unsqueeze(-1))).sum())

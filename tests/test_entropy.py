@@ -1,5 +1,5 @@
 """dcomm.entropy: the ANS stream (exact round trip, framing and checks, rate within a fraction of a
-percent of the information content) and the fitted prior (its update rule, the rate's minimiser)."""
+percent of the information content), with shared and per-message tables."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from dcomm.entropy import HEADER_BITS, AnsCoder, SymbolPrior, information_bits
+from dcomm.entropy import HEADER_BITS, AnsCoder, information_bits
 
 
 def _stream(count=20000, n=5, levels=16, seed=0):
@@ -51,32 +51,14 @@ def test_empty_stream_round_trips():
     assert coder.decode(coder.encode(empty, probs), probs).shape == (0, 3)
 
 
-def test_prior_update_is_the_smoothed_frequency_then_an_average():
-    prior = SymbolPrior((2,), levels=4, decay=0.5, smoothing=1.0)
-    assert torch.allclose(prior.probs, torch.full((2, 4), 0.25))
-    first = torch.tensor([[6.0, 2.0, 0.0, 0.0], [0.0, 0.0, 0.0, 8.0]])
-    prior.update(first)
-    assert torch.allclose(prior.probs[0], torch.tensor([7.0, 3.0, 1.0, 1.0]) / 12)
-    prior.update(torch.tensor([[0.0, 0.0, 0.0, 8.0]] * 2))
-    assert torch.allclose(prior.probs[0], 0.5 * torch.tensor([7.0, 3.0, 1.0, 1.0]) / 12
-                          + 0.5 * torch.tensor([1.0, 1.0, 1.0, 9.0]) / 12)
-    assert int(prior.updates) == 2 and prior.table().shape == (2, 4)
-    assert prior.parameter_bits == 32 * 3 * 2
-    assert set(prior.state_dict()) == {"probs", "updates"}  # saved with the model
-
-
-def test_the_fitted_prior_minimises_the_rate_of_the_counts_it_was_fitted_to():
-    """The update's fixed point is the frequency table, the minimiser of expected -log2 p."""
-    counts = torch.tensor([[50.0, 30.0, 15.0, 5.0]])
-    prior = SymbolPrior((1,), levels=4, decay=0.0, smoothing=1e-9)
-    prior.update(counts)
-    best = float(-(counts * prior.log2p()).sum())
-    for _ in range(20):
-        other = torch.softmax(torch.log(prior.probs) + 0.1 * torch.randn(1, 4), -1)
-        assert float(-(counts * torch.log2(other)).sum()) >= best - 1e-6
-
-
-@pytest.mark.parametrize("kw", [{"decay": 1.0}, {"decay": -0.1}, {"smoothing": 0.0}])
-def test_prior_rejects_bad_settings(kw):
+def test_per_message_tables_round_trip_and_match_their_information():
+    rng = np.random.default_rng(5)
+    probs = rng.dirichlet(np.full(8, 0.5), size=(3000, 4))
+    symbols = (probs.cumsum(-1) < rng.random((3000, 4, 1))).sum(-1)
+    coder = AnsCoder()
+    data = coder.encode(symbols, probs)
+    assert np.array_equal(coder.decode(data, probs), symbols)
+    info = information_bits(torch.from_numpy(symbols), torch.from_numpy(probs))
+    assert info - 64 <= 8 * len(data) - HEADER_BITS <= 1.01 * info + 64
     with pytest.raises(ValueError):
-        SymbolPrior((3,), 4, **kw)
+        coder.decode(data, probs[:100])

@@ -20,4 +20,6 @@ bias_init: 0.0          # initial sender bias (in units of pre-activation)
 receiver_gain: 1.0
 receiver_offset: 0.0    # 0: the free symbol (k = 0, no payload bits) is a silent element, so a short
                         # message is a sparse one; 0.5 centres the received values
-prior_decay: 0.9        # the entropy coder's prior: p <- decay * p + (1 - decay) * this epoch's symbol frequencies
+prior: factorized       # the entropy coder's prior: factorized (a categorical per element) | dithered (a
+                        # density of z per element, coding k given the shared dither; discrete channel only)
+prior_decay: 0.9        # the prior's update: p <- decay * p + (1 - decay) * this epoch's statistics

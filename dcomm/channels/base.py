@@ -19,7 +19,7 @@ import torch
 from torch import Tensor, nn
 
 from dcomm.coding import code_length, decode_stream, encode_stream
-from dcomm.entropy import AnsCoder, EntropyCoder
+from dcomm.entropy import AnsCoder, EntropyCoder, stream_bits
 
 InputKind = Literal["real", "unit", "logit"]
 
@@ -70,7 +70,7 @@ class Channel(nn.Module, ABC):
       :meth:`penalty` (differentiable, for ``loss.lam``).
     * **entropy coding** (channels with an alphabet): :meth:`symbol_probs` (the distribution of
       the sent symbol), :meth:`rate` (differentiable expected ``-log2 p(k)`` under a prior, for
-      ``loss.rate``), :meth:`symbol_counts` (to fit a :class:`~dcomm.entropy.SymbolPrior`), and
+      ``loss.rate``), :meth:`symbol_counts` (to fit a :class:`~dcomm.priors.SymbolPrior`), and
       :meth:`entropy_compress` / :meth:`entropy_decompress` / :meth:`coded_bits` (a whole batch
       of messages as one stream of the channel's :class:`~dcomm.entropy.EntropyCoder`).
     * **state**: :meth:`get_state` / :meth:`set_state` (shared-noise stream positions, for
@@ -160,6 +160,13 @@ class Channel(nn.Module, ABC):
     #: The coder of :meth:`entropy_compress`.
     coder: ClassVar[EntropyCoder] = AnsCoder()
 
+    @property
+    def quantizer_step(self) -> Optional[float]:
+        """The step ``d`` of a subtractively dithered uniform quantizer on ``[0, 1]`` (the symbol of
+        ``z`` under dither ``eps`` is the cell of width ``d`` around ``(k - eps) d`` that holds ``z``),
+        or None: what :class:`~dcomm.priors.DitherPrior` needs."""
+        return None
+
     def symbol_probs(self, u: Tensor) -> Tensor:
         """Probability of each symbol for sender output ``u``, ``(*message_shape(u), M)``, under the
         channel's randomness (differentiable where the channel is); channels with an alphabet only."""
@@ -180,9 +187,9 @@ class Channel(nn.Module, ABC):
             return probs.sum(tuple(range(lead))) if lead else probs
 
     def entropy_compress(self, sent: Tensor, table: Tensor) -> bytes:
-        """One stream for the symbols ``sent`` ``(..., *element_shape)`` under the prior ``table``
-        ``(n, M)`` (:meth:`~dcomm.entropy.SymbolPrior.table`, ``n = prod(element_shape)``)."""
-        n = table.shape[0]
+        """One stream for the symbols ``sent`` ``(..., *element_shape)`` under the prior's ``table``
+        (:meth:`~dcomm.priors.Prior.tables`: ``(n, M)`` or ``(count, n, M)``, ``n = prod(element_shape)``)."""
+        n = table.shape[-2]
         return self.coder.encode(sent.detach().reshape(-1, n).cpu().numpy(), table.detach().cpu().double().numpy())
 
     def entropy_decompress(self, data: bytes, table: Tensor) -> Tensor:
@@ -191,11 +198,7 @@ class Channel(nn.Module, ABC):
 
     def coded_bits(self, sent: Tensor, table: Tensor) -> int:
         """Bits of :meth:`entropy_compress`, after decoding the stream and checking it matches."""
-        data = self.entropy_compress(sent, table)
-        back = self.entropy_decompress(data, table)
-        if not torch.equal(back, sent.detach().reshape(back.shape).cpu().long()):
-            raise RuntimeError(f"{type(self).__name__}: entropy-coded round trip failed")  # a bug
-        return 8 * len(data)
+        return stream_bits(sent, table, self.coder)
 
     # -- state ------------------------------------------------------------------------------
     def get_state(self) -> dict[str, Any]:

@@ -86,6 +86,10 @@ class DiscreteChannel(SymbolChannel):
         """Quantizer step ``d = 1 / (M - 1)``."""
         return 1.0 / (self.levels - 1)
 
+    @property
+    def quantizer_step(self) -> Optional[float]:
+        return self.step if self.dither == "shared" else None
+
     @classmethod
     def from_config(cls, cfg: DiscreteChannelConfig) -> "DiscreteChannel":
         noise = SharedNoise(cfg.seed) if cfg.seed is not None else None

@@ -11,7 +11,7 @@ from torch_geometric.nn import GATConv
 
 from dcomm.channels import Channel, Transmission
 from dcomm.codec import Codec
-from dcomm.entropy import SymbolPrior
+from dcomm.priors import Prior
 
 DitherScope = Literal["edge", "node"]
 
@@ -35,7 +35,9 @@ class EdgeMessages:
     payload_bits: Optional[Tensor]
     elements: int
     sent: Optional[Tensor] = None
-    prior: Optional[SymbolPrior] = None
+    prior: Optional[Prior] = None
+    value: Optional[Tensor] = None  # the channel's output (what the receiver rebuilt), for the rate
+    eps: Optional[Tensor] = None  # the shared randomness, for a prior that codes given the dither
 
     @property
     def penalty(self) -> Tensor:
@@ -47,11 +49,16 @@ class EdgeMessages:
     def rate(self) -> Tensor:
         if self.prior is None or not self.sender.numel():
             return self.sender.new_zeros(())
-        return self.channel.rate(self.sender, self.prior.log2p()).mean()
+        return self.prior.rate(self.channel, self.sender, self.value).mean()
 
     def update_prior(self) -> None:
         if self.prior is not None and self.sender.numel():
-            self.prior.update(self.channel.symbol_counts(self.sender, len(self.prior.shape)))
+            self.prior.update(self.channel, self.sender)
+
+    def prior_table(self) -> Tensor:
+        """The coder's probabilities for :attr:`sent` (eval mode): ``(n, M)`` or ``(E, n, M)``."""
+        assert self.prior is not None
+        return self.prior.tables(self.eps)
 
 
 class ChannelGATConv(GATConv):
@@ -84,8 +91,8 @@ class ChannelGATConv(GATConv):
         dither: ``"edge"`` (each edge its own link and dither, default) or ``"node"`` (one
             dithered message per sender, broadcast to all neighbours; channels without a shared
             dither draw per edge).
-        sender_gain, bias_gain, bias_init, receiver_gain, receiver_offset, prior_decay: the codec's
-            parameters (the codec holds a prior over each ``heads x out_channels`` message).
+        sender_gain, bias_gain, bias_init, receiver_gain, receiver_offset, prior, prior_decay: the
+            codec's parameters (the codec holds a prior over each ``heads x out_channels`` message).
 
     Shapes: ``x`` ``(N, in_channels)``, ``edge_index`` ``(2, E)`` ->
     ``(N, heads * out_channels)`` if ``concat`` else ``(N, out_channels)``.
@@ -104,6 +111,7 @@ class ChannelGATConv(GATConv):
         bias_init: float = 0.0,
         receiver_gain: float = 1.0,
         receiver_offset: float = 0.5,
+        prior: str = "factorized",
         prior_decay: float = 0.9,
         **kwargs,
     ) -> None:
@@ -118,7 +126,7 @@ class ChannelGATConv(GATConv):
         self.dither = dither
         self.codec = Codec(channel, sender_gain=sender_gain, bias_shape=(heads, out_channels), bias_gain=bias_gain,
                            bias_init=bias_init, receiver_gain=receiver_gain, receiver_offset=receiver_offset,
-                           prior_shape=(heads, out_channels), prior_decay=prior_decay)
+                           prior_shape=(heads, out_channels), prior=prior, prior_decay=prior_decay)
         self.messages: Optional[EdgeMessages] = None
         self._alpha: Optional[Tensor] = None
         self._bipartite = False
@@ -190,8 +198,10 @@ class ChannelGATConv(GATConv):
     def _account(self, u: Tensor, sent: Transmission) -> EdgeMessages:
         elements = sent.value[0].numel() if sent.value.shape[0] else 0
         if self.training:  # bits are measured at evaluation; keep the training step lean
-            return EdgeMessages(self.channel, u, None, None, elements, prior=self.codec.prior)
+            return EdgeMessages(self.channel, u, None, None, elements, prior=self.codec.prior, value=sent.value,
+                                eps=sent.eps)
         with torch.no_grad():
             expected = self.channel.expected_bits(u).flatten(1).sum(-1)  # per link (no link: empty)
             payload = self.channel.payload_bits(sent).flatten(1).sum(-1)
-        return EdgeMessages(self.channel, u, expected, payload, elements, sent.sent.detach(), self.codec.prior)
+        return EdgeMessages(self.channel, u, expected, payload, elements, sent.sent.detach(), self.codec.prior,
+                            sent.value.detach(), None if sent.eps is None else sent.eps.detach())

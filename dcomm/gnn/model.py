@@ -9,6 +9,7 @@ from torch import Tensor, nn
 
 from dcomm.channels import Channel
 from dcomm.gnn.conv import ChannelGATConv, EdgeMessages
+from dcomm.priors import PRIOR_KINDS
 from dcomm.registry import register_config
 
 
@@ -28,6 +29,7 @@ class GATConfig:
     bias_init: float
     receiver_gain: float
     receiver_offset: float
+    prior: str = "factorized"
     prior_decay: float = 0.9
 
     def __post_init__(self) -> None:
@@ -38,6 +40,8 @@ class GATConfig:
             raise ValueError(f"model.dropout must be in [0, 1), got {self.dropout}")
         if not (self.sender_gain > 0 and self.bias_gain > 0 and self.receiver_gain > 0):
             raise ValueError("model.sender_gain, model.bias_gain and model.receiver_gain must be > 0")
+        if self.prior not in PRIOR_KINDS:
+            raise ValueError(f"model.prior must be one of {', '.join(PRIOR_KINDS)}; got {self.prior!r}")
         if not 0.0 <= self.prior_decay < 1.0:
             raise ValueError(f"model.prior_decay must be in [0, 1), got {self.prior_decay}")
         if self.dither not in ("edge", "node"):
@@ -58,7 +62,8 @@ class ChannelGAT(nn.Module):
         self.dropout = cfg.dropout
         common = dict(channel=channel, dropout=cfg.dropout, dither=cfg.dither, sender_gain=cfg.sender_gain,
                       bias_gain=cfg.bias_gain, bias_init=cfg.bias_init, receiver_gain=cfg.receiver_gain,
-                      receiver_offset=cfg.receiver_offset, prior_decay=cfg.prior_decay)
+                      receiver_offset=cfg.receiver_offset, prior=cfg.prior,
+                      prior_decay=cfg.prior_decay)
         self.conv1 = ChannelGATConv(in_channels, cfg.hidden, heads=cfg.heads, **common)
         self.conv2 = ChannelGATConv(cfg.hidden * cfg.heads, classes, heads=cfg.out_heads, concat=False, **common)
 

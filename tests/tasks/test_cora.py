@@ -141,7 +141,7 @@ def test_train_epoch_keeps_the_penalty_out_of_the_graph_at_lam_0():
         torch.manual_seed(0)
         model2 = ChannelGAT(10, 3, DiscreteChannel(8), _gat_cfg())
         for conv in (model2.conv1, model2.conv2):  # a skewed prior: a uniform one gives the rate no slope
-            conv.codec.prior.update(torch.arange(8.0).expand(*conv.codec.prior.shape, 8) * 10)
+            conv.codec.prior.fit_counts(torch.arange(8.0).expand(*conv.codec.prior.shape, 8) * 10)
         loss2, task2, pen2, rate2 = train_epoch(model2, torch.optim.SGD(model2.parameters(), lr=0.0), data,
                                                 lam=lam, rate=weight)
         assert task2 == task_loss and loss2 == pytest.approx(task2 + lam * pen2 + weight * rate2)

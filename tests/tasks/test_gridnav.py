@@ -17,12 +17,13 @@ from dcomm.channels import CHANNELS, DiscreteChannel, build_channel
 from dcomm.channels.discrete import DiscreteChannelConfig
 from dcomm.channels.real import NoneChannelConfig, RealChannelConfig
 from dcomm.coding import encode_stream
+from dcomm.entropy import HEADER_BITS as ENTROPY_HEADER_BITS
 from dcomm.msgcode import HEADER_BITS, MessageCodebook
 from dcomm.penalty import LengthLossConfig
 from dcomm.rl import GridNavEnv
 from dcomm.rl.agents import MSG_NOISE, FreshNoise, make_agents, message_length
 from dcomm.runner import run
-from dcomm.tasks.gridnav import (FIELDS, A2CTrainConfig, GridNavTask, GridNavTaskConfig, build, evaluate, update,
+from dcomm.tasks.gridnav import (FIELDS, A2CTrainConfig, GridNavTask, GridNavTaskConfig, build, entropy_bits, evaluate, update,
                                  wire_bits)
 
 from grid_configs import SIZE, env_cfg, model_cfg
@@ -201,3 +202,29 @@ def test_discrete_messages_beat_no_messages(tmp_path):
     assert disc["eval_success_rate"] > none["eval_success_rate"] + 0.3, summary
     assert disc["eval_len_over_oracle"] < none["eval_len_over_oracle"] - 2.0, summary
     assert disc["eval_mean_return"] > none["eval_mean_return"] + 3.0, summary
+
+
+def test_send_on_change_codes_an_episode_goal_once_and_silence_as_flags():
+    """Episodes whose sender repeats one message: per episode, about the message's information
+    (uniform over 16 goals: 4 bits) plus near-free 'no change' flags; every step coded costs more."""
+    g = torch.Generator().manual_seed(0)
+
+    def episodes(count: int, steps: int = 10):
+        goals = torch.randint(0, 16, (count,), generator=g)
+        msgs = torch.stack([(goals >> b) & 1 for b in range(4)], -1)  # 4 binary elements, fixed per episode
+        sym = msgs.repeat_interleave(steps, 0)
+        prev = sym.roll(1, 0)
+        prev[::steps] = -1
+        return sym, prev
+
+    (fit, fit_prev), (test, test_prev) = episodes(2000), episodes(500)
+    out = entropy_bits(DiscreteChannel(2), fit, test, fit_prev, test_prev)
+    assert out["messages_sent_per_episode"] == 1.0 and out["steps_per_episode"] == 10.0
+    headers = 2 * ENTROPY_HEADER_BITS / 500
+    assert 4.0 - 0.2 <= out["wire_bits_per_episode"] - headers <= 4.0 + 0.3  # 9 flags at p(change) ~ 1/4000
+    assert out["entropy_bits_per_message"] == pytest.approx(4.0, abs=0.1)  # every step pays the 4 bits
+    test[5] = 1 - test[5]  # one change in the middle of an episode: one more message and a costly flag
+    test_prev[6] = test[5]
+    changed = entropy_bits(DiscreteChannel(2), fit, test, fit_prev, test_prev)
+    assert changed["messages_sent_per_episode"] == pytest.approx(1 + 2 / 500)  # changed, then changed back
+    assert changed["wire_bits_per_episode"] > out["wire_bits_per_episode"]

@@ -105,9 +105,9 @@ def measure_bits(model: ChannelGAT, data, channel: Channel) -> dict[str, float]:
     out["huffman_bits_per_edge"] = huffman / edges
     priors = [m.prior for m in msgs if m.prior is not None]
     if len(priors) == len(msgs):
-        out["entropy_bits_per_edge"] = sum(channel.coded_bits(m.sent, m.prior.table()) for m in msgs) / edges
-        out["rate_bits_per_edge"] = sum(
-            information_bits(m.sent.reshape(edges, -1), m.prior.table()) for m in msgs) / edges
+        tables = [m.prior_table() for m in msgs]
+        out["entropy_bits_per_edge"] = sum(channel.coded_bits(m.sent, t) for m, t in zip(msgs, tables)) / edges
+        out["rate_bits_per_edge"] = sum(information_bits(m.sent, t) for m, t in zip(msgs, tables)) / edges
         out["prior_bits"] = sum(p.parameter_bits for p in priors)
     return out
 

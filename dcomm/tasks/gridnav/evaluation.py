@@ -10,7 +10,9 @@ from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from dcomm.channels import Channel
+from dcomm.entropy import stream_bits
 from dcomm.msgcode import MessageCodebook
+from dcomm.priors import fit_table
 from dcomm.rl.agents import MSG_BITS
 from dcomm.rl.dynamics import oracle_return
 from dcomm.rl.env import GROUP, GridNavEnv
@@ -133,6 +135,39 @@ def wire_bits(channel: Channel, fit: torch.Tensor, test: torch.Tensor, fit_previ
         out["wire_bits_per_message_memory"] = _coded_bits(memory, test, test_previous) / count
         out["repeat_rate"] = float((test == test_previous).all(-1).float().mean())
     return out
+
+
+def entropy_bits(channel: Channel, fit: torch.Tensor, test: torch.Tensor, fit_previous: torch.Tensor,
+                 test_previous: torch.Tensor) -> dict[str, float]:
+    """Entropy-coded bits of ``test`` messages ``(messages, n)``, under priors fitted on ``fit``
+    (held-out episodes), every stream decoded and checked, headers included:
+
+    * ``entropy_bits_per_message``: every step's message, one ANS stream under the factorized prior;
+    * send on change (the receiver holds the last message it got; a ``-1`` predecessor row marks
+      an episode's first step, whose message is always sent): after the first step, each step
+      carries a change flag (a binary stream under its fitted frequency; silence is one flag), and a
+      changed message follows under the prior fitted on the messages that were sent.
+      ``wire_bits_per_episode`` is that total per sender episode, beside ``messages_sent_per_episode``.
+    """
+    levels = channel.alphabet_size
+    out: dict[str, float] = {"entropy_bits_per_message": stream_bits(test, fit_table(fit, levels)) / test.shape[0]}
+    starts, bits = int((test_previous < 0).all(-1).sum()), 0
+    sent_fit, flags_fit = _changes(fit, fit_previous)
+    sent, flags = _changes(test, test_previous)
+    bits += stream_bits(flags.unsqueeze(-1), fit_table(flags_fit.unsqueeze(-1), 2))
+    bits += stream_bits(test[sent], fit_table(fit[sent_fit], levels))
+    out["wire_bits_per_episode"] = bits / max(starts, 1)
+    out["messages_sent_per_episode"] = float(sent.sum()) / max(starts, 1)
+    out["steps_per_episode"] = test.shape[0] / max(starts, 1)
+    return out
+
+
+def _changes(messages: torch.Tensor, previous: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(sent, flags)``: which messages a send-on-change sender transmits (episode starts and
+    changes), and the change flags of the steps that are not an episode start."""
+    start = (previous < 0).all(-1)
+    changed = (messages != previous).any(-1)
+    return start | changed, changed[~start].long()
 
 
 def _coded_bits(book: MessageCodebook, test: torch.Tensor, previous: Optional[torch.Tensor]) -> int:

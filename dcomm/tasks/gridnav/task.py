@@ -29,7 +29,7 @@ from dcomm.rl.agents import ACTION, VALUE, CommPolicy, FreshNoise, make_agents
 from dcomm.rl.env import GROUP, GridNavEnv
 from dcomm.tasks.base import Objects, Task
 from dcomm.tasks.gridnav.config import A2CTrainConfig, GridNavTaskConfig
-from dcomm.tasks.gridnav.evaluation import EpisodeStats, evaluate, wire_bits
+from dcomm.tasks.gridnav.evaluation import EpisodeStats, entropy_bits, evaluate, wire_bits
 
 EVAL_SEED_OFFSET = 10_000  # final evaluation episodes come from env seed (seed + offset)
 FIT_SEED_OFFSET = 20_000  # held-out episodes that the message code is fitted on
@@ -196,8 +196,10 @@ class GridNavTask(Task):
         if "symbols" in sample:  # fit the message code on other episodes than those it is measured on
             fits = [evaluate(GridNavEnv.from_config(env_cfg, seed=seed + FIT_SEED_OFFSET + r), self.actor,
                              ExplorationType.RANDOM, self.comm) for r in range(FIT_ROUNDS)]
-            sample.update(wire_bits(self.channel, torch.cat([f["symbols"] for f in fits]), sample.pop("symbols"),
-                                    torch.cat([f["previous"] for f in fits]), sample.pop("previous")))
+            fit, fit_prev = torch.cat([f["symbols"] for f in fits]), torch.cat([f["previous"] for f in fits])
+            test, test_prev = sample.pop("symbols"), sample.pop("previous")
+            sample.update(wire_bits(self.channel, fit, test, fit_prev, test_prev))
+            sample.update(entropy_bits(self.channel, fit, test, fit_prev, test_prev))
         return {
             "message_size": self.comm.n, "lam": self.loss_cfg.lam, "algo": self.train.algo,
             "env_steps": loop["steps"], "updates": loop["updates"], "target_ratio": self.cfg.target_ratio,

@@ -1,0 +1,103 @@
+"""dcomm.priors: the factorized prior (its update rule, the rate's minimiser) and the dither-conditioned
+prior (a constant element is free wherever it sits, tables are distributions that match the rate,
+the coded stream tracks the rate), and build_prior's rules."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from dcomm.channels import DiscreteChannel, GumbelChannel, RealChannel
+from dcomm.entropy import information_bits, stream_bits
+from dcomm.priors import DitherPrior, SymbolPrior, build_prior
+
+
+def test_prior_update_is_the_smoothed_frequency_then_an_average():
+    prior = SymbolPrior((2,), levels=4, decay=0.5, smoothing=1.0)
+    assert torch.allclose(prior.probs, torch.full((2, 4), 0.25))
+    first = torch.tensor([[6.0, 2.0, 0.0, 0.0], [0.0, 0.0, 0.0, 8.0]])
+    prior.fit_counts(first)
+    assert torch.allclose(prior.probs[0], torch.tensor([7.0, 3.0, 1.0, 1.0]) / 12)
+    prior.fit_counts(torch.tensor([[0.0, 0.0, 0.0, 8.0]] * 2))
+    assert torch.allclose(prior.probs[0], 0.5 * torch.tensor([7.0, 3.0, 1.0, 1.0]) / 12
+                          + 0.5 * torch.tensor([1.0, 1.0, 1.0, 9.0]) / 12)
+    assert int(prior.updates) == 2 and prior.table().shape == (2, 4)
+    assert prior.parameter_bits == 32 * 3 * 2
+    assert set(prior.state_dict()) == {"probs", "updates"}  # saved with the model
+
+
+def test_the_fitted_prior_minimises_the_rate_of_the_counts_it_was_fitted_to():
+    """The update's fixed point is the frequency table, the minimiser of expected -log2 p."""
+    counts = torch.tensor([[50.0, 30.0, 15.0, 5.0]])
+    prior = SymbolPrior((1,), levels=4, decay=0.0, smoothing=1e-9)
+    prior.fit_counts(counts)
+    best = float(-(counts * prior.log2p()).sum())
+    for _ in range(20):
+        other = torch.softmax(torch.log(prior.probs) + 0.1 * torch.randn(1, 4), -1)
+        assert float(-(counts * torch.log2(other)).sum()) >= best - 1e-6
+
+
+@pytest.mark.parametrize("kw", [{"decay": 1.0}, {"decay": -0.1}, {"smoothing": 0.0}])
+def test_prior_rejects_bad_settings(kw):
+    with pytest.raises(ValueError):
+        SymbolPrior((3,), 4, **kw)
+    with pytest.raises(ValueError):
+        DitherPrior((3,), 4, 1 / 3, **kw)
+
+
+def _fitted_dither_prior(z: torch.Tensor, levels: int = 16) -> tuple[DiscreteChannel, DitherPrior]:
+    ch = DiscreteChannel(levels)
+    prior = DitherPrior((z.shape[1],), levels, ch.step, decay=0.0)
+    prior.update(ch, z)
+    return ch, prior
+
+
+def test_dither_prior_codes_a_constant_element_nearly_free_anywhere_and_spread_ones_near_log2_m():
+    torch.manual_seed(0)
+    n = 20000
+    z = torch.stack([torch.full((n,), 0.37), torch.full((n,), 0.81), torch.rand(n)], 1)
+    ch, prior = _fitted_dither_prior(z)
+    t = ch(z)
+    rate = prior.rate(ch, z, t.value).mean(0)
+    assert float(rate[0]) < 0.1 and float(rate[1]) < 0.1  # between levels too: the dither is known
+    assert 3.8 < float(rate[2]) < 4.0  # uniform z: about log2(16) bits
+    factorized = SymbolPrior((3,), 16, decay=0.0)
+    factorized.update(ch, z)
+    assert float(factorized.rate(ch, z, t.value).mean(0)[0]) > 0.9  # 0.37 * 15 = 5.55: a coin flip
+
+
+def test_dither_prior_tables_are_distributions_whose_sent_symbol_has_the_rate():
+    torch.manual_seed(1)
+    z = (0.5 + 0.1 * torch.randn(4000, 2)).clamp(0, 1)
+    ch, prior = _fitted_dither_prior(z, levels=8)
+    t = ch(z)
+    tables = prior.tables(t.eps)
+    assert tables.shape == (4000, 2, 8)
+    assert torch.allclose(tables.sum(-1), torch.ones(4000, 2, dtype=tables.dtype))
+    picked = -torch.log2(tables.gather(-1, t.symbols.unsqueeze(-1)).squeeze(-1))
+    assert torch.allclose(picked.float(), prior.rate(ch, z, t.value), atol=1e-4)
+    bits = stream_bits(t.symbols, tables)
+    info = information_bits(t.symbols, tables)
+    assert info <= bits <= 1.01 * info + 23 * 8 + 64
+
+
+def test_dither_prior_rate_pulls_a_sender_towards_its_mode():
+    """The gradient through the straight-through reconstruction moves z where the cell holds more mass."""
+    torch.manual_seed(2)
+    z0 = (0.3 + 0.02 * torch.randn(5000, 1)).clamp(0, 1)
+    ch, prior = _fitted_dither_prior(z0)
+    z = torch.full((5000, 1), 0.4, requires_grad=True)  # off the mode
+    prior.rate(ch, z, ch(z).value).mean().backward()
+    assert float(z.grad.mean()) > 0  # descending the rate lowers z, towards 0.3
+
+
+def test_build_prior_by_kind_and_its_channel_rules():
+    assert isinstance(build_prior("factorized", GumbelChannel(8), (2, 3)), SymbolPrior)
+    assert isinstance(build_prior("dithered", DiscreteChannel(8), (2, 3)), DitherPrior)
+    assert build_prior("dithered", RealChannel(), (4,)) is None  # no symbols, no prior
+    with pytest.raises(ValueError, match="dithered quantizer"):
+        build_prior("dithered", GumbelChannel(8), (2,))
+    with pytest.raises(ValueError, match="dithered quantizer"):
+        build_prior("dithered", DiscreteChannel(8, dither="none"), (2,))
+    with pytest.raises(ValueError, match="model.prior"):
+        build_prior("histogram", DiscreteChannel(8), (2,))
