@@ -24,7 +24,7 @@ from dcomm.rl import GridNavEnv
 from dcomm.rl.agents import MSG_NOISE, FreshNoise, make_agents, message_length
 from dcomm.runner import run
 from dcomm.tasks.gridnav import (FIELDS, A2CTrainConfig, GridNavTask, GridNavTaskConfig, build, entropy_bits, evaluate, update,
-                                 wire_bits)
+                                 vocabulary_bits, wire_bits)
 
 from grid_configs import SIZE, env_cfg, model_cfg
 
@@ -228,3 +228,13 @@ def test_send_on_change_codes_an_episode_goal_once_and_silence_as_flags():
     changed = entropy_bits(DiscreteChannel(2), fit, test, fit_prev, test_prev)
     assert changed["messages_sent_per_episode"] == pytest.approx(1 + 2 / 500)  # changed, then changed back
     assert changed["wire_bits_per_episode"] > out["wire_bits_per_episode"]
+
+
+def test_vocabulary_bits_code_whole_messages_near_their_entropy_and_escape_unseen_ones():
+    g = torch.Generator().manual_seed(6)
+    vocab = torch.randint(0, 16, (20, 10), generator=g)
+    fit, test = vocab[torch.randint(0, 20, (4000,), generator=g)], vocab[torch.randint(0, 20, (1000,), generator=g)]
+    bits = vocabulary_bits(fit, test, 16)
+    assert 1000 * (math.log2(20) - 0.1) <= bits - ENTROPY_HEADER_BITS <= 1000 * (math.log2(20) + 0.1) + 64
+    test[0] = 15 - vocab[0]  # unseen: the escape, then its elements under the factorized prior
+    assert vocabulary_bits(fit, test, 16) > bits + ENTROPY_HEADER_BITS

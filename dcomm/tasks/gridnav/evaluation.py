@@ -146,8 +146,9 @@ def entropy_bits(channel: Channel, fit: torch.Tensor, test: torch.Tensor, fit_pr
     * send on change (the receiver holds the last message it got; a ``-1`` predecessor row marks
       an episode's first step, whose message is always sent): after the first step, each step
       carries a change flag (a binary stream under its fitted frequency; silence is one flag), and a
-      changed message follows under the prior fitted on the messages that were sent.
-      ``wire_bits_per_episode`` is that total per sender episode, beside ``messages_sent_per_episode``.
+      changed message follows as one symbol of the vocabulary of whole messages sent in the fit
+      episodes (:func:`vocabulary_bits`). ``wire_bits_per_episode`` is that total per sender
+      episode, beside ``messages_sent_per_episode``.
     """
     levels = channel.alphabet_size
     out: dict[str, float] = {"entropy_bits_per_message": stream_bits(test, fit_table(fit, levels)) / test.shape[0]}
@@ -155,11 +156,27 @@ def entropy_bits(channel: Channel, fit: torch.Tensor, test: torch.Tensor, fit_pr
     sent_fit, flags_fit = _changes(fit, fit_previous)
     sent, flags = _changes(test, test_previous)
     bits += stream_bits(flags.unsqueeze(-1), fit_table(flags_fit.unsqueeze(-1), 2))
-    bits += stream_bits(test[sent], fit_table(fit[sent_fit], levels))
+    bits += vocabulary_bits(fit[sent_fit], test[sent], levels)
     out["wire_bits_per_episode"] = bits / max(starts, 1)
     out["messages_sent_per_episode"] = float(sent.sum()) / max(starts, 1)
     out["steps_per_episode"] = test.shape[0] / max(starts, 1)
     return out
+
+
+def vocabulary_bits(fit: torch.Tensor, test: torch.Tensor, levels: int) -> int:
+    """Bits of ``test`` messages ``(count, n)`` coded as whole words: one ANS stream of indices into the
+    vocabulary of ``fit``'s distinct messages (frequencies plus half a count, and an escape), then one
+    stream of the escaped messages element by element under the factorized prior fitted on ``fit``."""
+    words, counts = torch.unique(fit, dim=0, return_counts=True)
+    index = {tuple(w): i for i, w in enumerate(words.tolist())}
+    escape = len(index)
+    ids = torch.tensor([index.get(tuple(m), escape) for m in test.tolist()], dtype=torch.long)
+    table = torch.cat([counts.double(), torch.ones(1, dtype=torch.double)]) + 0.5
+    bits = stream_bits(ids.unsqueeze(-1), (table / table.sum()).unsqueeze(0))
+    escaped = test[ids == escape]
+    if escaped.shape[0]:
+        bits += stream_bits(escaped, fit_table(fit, levels))
+    return bits
 
 
 def _changes(messages: torch.Tensor, previous: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
