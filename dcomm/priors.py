@@ -17,6 +17,7 @@ Both are registered in :data:`PRIORS` under the names of ``model.prior``.
 
 from __future__ import annotations
 
+import copy
 import math
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, Optional
@@ -63,6 +64,13 @@ class Prior(nn.Module, ABC):
     @abstractmethod
     def parameter_bits(self) -> int:
         """Bits to send the prior once (32-bit floats)."""
+
+    def fitted(self, channel: "Channel", u: Tensor) -> "Prior":
+        """A copy fitted at once to the sender outputs ``u`` (this prior is left as it is)."""
+        new = copy.deepcopy(self)
+        new.updates.zero_()
+        new.update(channel, u)
+        return new
 
     def _average(self, buf: Tensor, fit: Tensor) -> None:
         beta = self.decay if int(self.updates) else 0.0

@@ -69,10 +69,12 @@ def measure_bits(model: ChannelGAT, data, channel: Channel) -> dict[str, float]:
     * ``wire_bits_per_edge``: the channel's Elias-gamma stream (:meth:`Channel.wire_bits`);
     * ``huffman_bits_per_edge``: each layer's messages as whole words of a Huffman code fitted on
       another draw of the channel's noise (:class:`~dcomm.msgcode.MessageCodebook`);
-    * ``entropy_bits_per_edge``: each layer's messages as one stream of the channel's entropy coder
-      under the learned prior, header included, beside ``rate_bits_per_edge`` (the prior's
-      information content of the same symbols, the model's estimate) and ``prior_bits`` (what
-      sending the priors once would cost, counted apart from the edges).
+    * ``entropy_bits_per_edge``: each layer's messages as one stream of the channel's entropy coder,
+      header included, under the model's prior fitted to these messages' sender outputs (``z``, never
+      the symbols: the same for every draw of the dither), beside ``rate_bits_per_edge`` (that
+      prior's information content of the same symbols, the model's estimate),
+      ``training_prior_bits_per_edge`` (the information under the prior as training left it) and
+      ``prior_bits`` (what sending the priors once would cost, counted apart from the edges).
 
     Channels without symbols report the first three only.
     """
@@ -103,11 +105,12 @@ def measure_bits(model: ChannelGAT, data, channel: Channel) -> dict[str, float]:
             raise RuntimeError("message-code round trip failed")  # a bug, never a user error
         huffman += 8 * len(coded)
     out["huffman_bits_per_edge"] = huffman / edges
-    priors = [m.prior for m in msgs if m.prior is not None]
-    if len(priors) == len(msgs):
-        tables = [m.prior_table() for m in msgs]
+    if all(m.prior is not None for m in msgs):
+        priors = [m.prior.fitted(channel, m.sender) for m in msgs]
+        tables = [p.tables(m.eps) for p, m in zip(priors, msgs)]
         out["entropy_bits_per_edge"] = sum(channel.coded_bits(m.sent, t) for m, t in zip(msgs, tables)) / edges
         out["rate_bits_per_edge"] = sum(information_bits(m.sent, t) for m, t in zip(msgs, tables)) / edges
+        out["training_prior_bits_per_edge"] = sum(information_bits(m.sent, m.prior_table()) for m in msgs) / edges
         out["prior_bits"] = sum(p.parameter_bits for p in priors)
     return out
 
