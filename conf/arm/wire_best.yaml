@@ -1,8 +1,7 @@
 # @package _global_
-# The Cora configuration that a single-seed search found with the fewest entropy-coded wire bits per
-# edge at a test accuracy within 1 point of the real channel (5 seeds: docs/results/cora_wire):
-# discrete M=16, 4 features per head, the
-# dither-conditioned prior, and the rate term at 0.3 after 100 epochs, ramped in over 100.
+# Few entropy-coded wire bits per edge at a test accuracy near the real channel's, from a single-seed
+# search (5 seeds: docs/results/cora_wire): discrete M=16, 4 features per head, the dither-conditioned
+# prior, and the rate term at 0.3 after 100 epochs, ramped in over 100.
 # Run: dcomm task=cora arm=wire_best seed=S      (experiment=cora_wire sweeps it over 5 seeds)
 defaults:
   - override /channel: discrete
