@@ -105,13 +105,17 @@ def test_preset_arms_and_params_are_expanded_per_arm_line():
 
 def test_every_named_arm_composes_and_validates():
     names = sorted(p.stem for p in (CONF_DIR / "arm").glob("*.yaml"))
-    assert names == ["m2_wide"]
+    assert names == ["m2_wide", "wire_best"]
     for name in names:
         (cfg,) = _configs(f"arm={name}")
         assert to_objects(cfg)["task"].name == "cora", name
     wide = to_objects(_configs("arm=m2_wide")[0])
     assert (wide["model"].heads, wide["model"].hidden, wide["model"].out_heads) == (16, 8, 8)
     assert (wide["channel"].name, wide["channel"].levels, wide["loss"].lam) == ("discrete", 2, 0.0)
+    best = to_objects(_configs("arm=wire_best")[0])
+    assert (best["channel"].levels, best["model"].hidden, best["model"].prior) == (16, 4, "dithered")
+    assert (best["loss"].lam, best["loss"].rate, best["loss"].delay, best["loss"].ramp) == (0.0, 0.3, 100, 100)
+
 
 
 def test_command_line_fixes_a_preset_dimension():
@@ -352,6 +356,15 @@ def test_cora_penalty_jobs():
     expected += [("discrete", 16, h, 8, 1, 0.0, 0, 0) for h in (4, 2)]
     expected += [("discrete", 16, 4, 8, 1, lam, 100, 100) for lam in (0.1, 0.3, 1.0)]
     assert [_cora(o) for o in arms.values()] == expected
+
+
+def test_cora_wire_jobs():
+    jobs, arms = _preset_jobs("cora_wire")
+    assert len(jobs) == 3 * 5
+    assert all(s == list(range(5)) for s in _seeds(jobs).values())
+    assert [_cora(o) for o in arms.values()] == [("real", None, 8, 8, 1, 0.0, 0, 0),
+                                                 *[("discrete", m, 4, 8, 1, 0.0, 100, 100) for m in (16, 8)]]
+    assert {(o["model"].prior, o["loss"].rate) for o in list(arms.values())[1:]} == {("dithered", 0.3)}
 
 
 def test_grid_channels_jobs():
