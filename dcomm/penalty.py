@@ -74,8 +74,10 @@ class LengthLossConfig:
 
     @staticmethod
     def irrelevant_keys(values: Mapping[str, Any]) -> set[str]:
-        """At ``lam = rate = 0`` the schedule changes nothing (see :func:`dcomm.config.effective_config`)."""
-        return set() if values.get("lam") or values.get("rate") else {"delay", "ramp"}
+        """At ``lam = rate = 0`` the schedule changes nothing, and ``rate = 0`` is training without the
+        rate term, as before it existed (see :func:`dcomm.config.effective_config`)."""
+        rate = set() if values.get("rate") else {"rate"}
+        return rate if values.get("lam") or values.get("rate") else rate | {"delay", "ramp"}
 
     def weight(self, progress: int) -> float:
         """Penalty weight after ``progress`` epochs (Cora) or env steps (RL): 0 for ``delay``,

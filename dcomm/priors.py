@@ -215,19 +215,20 @@ PRIOR_KINDS = ("factorized", "dithered")
 
 def build_prior(kind: str, channel: "Channel", shape: tuple[int, ...], decay: float = 0.9) -> Optional[Prior]:
     """The prior ``kind`` (``model.prior``) for messages of ``shape`` on ``channel``; None for a
-    channel that sends no symbols. ``"dithered"`` needs a subtractively dithered quantizer."""
+    channel that sends no symbols or does not model them (:attr:`Channel.models_symbols`).
+    ``"dithered"`` needs a subtractively dithered quantizer."""
+    if kind not in PRIOR_KINDS:
+        raise ValueError(f"model.prior must be one of {', '.join(PRIOR_KINDS)}; got {kind!r}")
     levels = channel.alphabet_size
-    if levels is None:
+    if levels is None or not channel.models_symbols:
         return None
     if kind == "factorized":
         return SymbolPrior(shape, levels, decay=decay)
-    if kind == "dithered":
-        step = channel.quantizer_step
-        if step is None:
-            raise ValueError(f"model.prior=dithered needs a dithered quantizer; channel {channel.label()!r} is not one "
-                             f"(use model.prior=factorized)")
-        return DitherPrior(shape, levels, step, decay=decay)
-    raise ValueError(f"model.prior must be one of {', '.join(PRIOR_KINDS)}; got {kind!r}")
+    step = channel.quantizer_step
+    if step is None:
+        raise ValueError(f"model.prior=dithered needs a dithered quantizer; channel {channel.label()!r} is not one "
+                         f"(use model.prior=factorized)")
+    return DitherPrior(shape, levels, step, decay=decay)
 
 
 def fit_table(symbols: Tensor, levels: int, smoothing: float = 0.5) -> Tensor:

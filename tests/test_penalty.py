@@ -153,8 +153,13 @@ def test_loss_config_ranges(values, message):
 
 
 def test_schedule_is_irrelevant_only_without_a_penalty():
-    """At lam = 0 the schedule changes nothing (dcomm.config.effective_config drops it)."""
-    assert LengthLossConfig.irrelevant_keys({"lam": 0.0, "delay": 5, "ramp": 5}) == {"delay", "ramp"}
-    assert LengthLossConfig.irrelevant_keys({"lam": 0.1, "delay": 5, "ramp": 5}) == set()
+    """At lam = rate = 0 the schedule changes nothing, and rate = 0 is no rate term
+    (dcomm.config.effective_config drops them)."""
+    assert LengthLossConfig.irrelevant_keys({"lam": 0.0, "delay": 5, "ramp": 5}) == {"delay", "ramp", "rate"}
+    assert LengthLossConfig.irrelevant_keys({"lam": 0.1, "delay": 5, "ramp": 5, "rate": 0.0}) == {"rate"}
+    assert LengthLossConfig.irrelevant_keys({"lam": 0.0, "delay": 5, "ramp": 5, "rate": 0.3}) == set()
+    rate = LengthLossConfig("length", 0.0, 4, 4, rate=0.3)
+    assert [rate.rate_weight(p) for p in (0, 4, 6, 8)] == [0.0, 0.0, 0.15, 0.3] and rate.weight(8) == 0.0
+    assert [rate.full(p) for p in (7, 8)] == [False, True]
     zero = LengthLossConfig("length", 0.0, 5, 5)
     assert [zero.weight(p) for p in (0, 5, 7, 100)] == [0.0] * 4

@@ -101,3 +101,20 @@ def test_build_prior_by_kind_and_its_channel_rules():
         build_prior("dithered", DiscreteChannel(8, dither="none"), (2,))
     with pytest.raises(ValueError, match="model.prior"):
         build_prior("histogram", DiscreteChannel(8), (2,))
+
+
+def test_a_symbol_channel_that_does_not_model_its_symbols_gets_no_prior():
+    """A plugin channel with an alphabet but no symbol_probs still trains and codes (Elias-gamma,
+    Huffman); it has no prior to fit or train against."""
+    from dcomm.channels import SymbolChannel, Transmission
+
+    class Plain(SymbolChannel):
+        levels = 4
+
+        def forward(self, u, eps=None):
+            k = torch.round(u.detach() * 3)
+            return Transmission(value=k / 3, symbols=k.long())
+
+    assert Plain().alphabet_size == 4 and not Plain().models_symbols
+    assert build_prior("factorized", Plain(), (3,)) is None
+    assert DiscreteChannel(4).models_symbols and not RealChannel().models_symbols

@@ -167,6 +167,13 @@ class Channel(nn.Module, ABC):
         or None: what :class:`~dcomm.priors.DitherPrior` needs."""
         return None
 
+    @property
+    def models_symbols(self) -> bool:
+        """Whether the channel says how its symbols are distributed (overrides :meth:`symbol_probs`),
+        which a prior needs to be trained against and fitted; a channel that does not still codes
+        its symbols with Elias-gamma and Huffman."""
+        return self.alphabet_size is not None and type(self).symbol_probs is not Channel.symbol_probs
+
     def symbol_probs(self, u: Tensor) -> Tensor:
         """Probability of each symbol for sender output ``u``, ``(*message_shape(u), M)``, under the
         channel's randomness (differentiable where the channel is); channels with an alphabet only."""

@@ -214,3 +214,13 @@ def test_measure_bits_reports_every_accounting_and_the_rate_term_shortens_the_en
     assert result[1.0] < 0.8 * result[0.0]
     real = ChannelGAT(10, 3, build_channel(RealChannelConfig()), _gat_cfg())
     assert "entropy_bits_per_edge" not in measure_bits(real, data, real.conv1.channel)
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (("loss.rate=0.1", "channel=real"), "loss.rate needs a channel whose symbols a prior can model"),
+    (("model.prior=dithered", "channel=gumbel"), "model.prior=dithered needs a dithered quantizer"),
+    (("model.prior=dithered", "channel.dither=none"), "model.prior=dithered needs a dithered quantizer"),
+])
+def test_rate_and_prior_need_a_channel_that_can_carry_them(objs, overrides, message):
+    with pytest.raises(ConfigError, match=message):
+        objs(*overrides)

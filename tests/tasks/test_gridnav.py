@@ -17,6 +17,7 @@ from dcomm.channels import CHANNELS, DiscreteChannel, build_channel
 from dcomm.channels.discrete import DiscreteChannelConfig
 from dcomm.channels.real import NoneChannelConfig, RealChannelConfig
 from dcomm.coding import encode_stream
+from dcomm.config import ConfigError
 from dcomm.entropy import HEADER_BITS as ENTROPY_HEADER_BITS
 from dcomm.msgcode import HEADER_BITS, MessageCodebook
 from dcomm.penalty import LengthLossConfig
@@ -80,6 +81,8 @@ def test_config_composes_for_gridnav(compose, compose_cfg):
         objs = compose("task=gridnav", *keys)
         assert objs["task"].name == "gridnav" and objs["channel"].name == name
         assert message_length(build_channel(objs["channel"]), objs["model"]) == n
+    with pytest.raises(ConfigError, match="loss.rate is not used by task=gridnav"):
+        compose("task=gridnav", "loss.rate=0.1")
     # the default run is still Cora
     cfg = compose_cfg()
     assert cfg.task.name == "cora" and "env" not in cfg

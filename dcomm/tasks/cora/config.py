@@ -30,8 +30,19 @@ class CoraTaskConfig:
 
     @staticmethod
     def check(objs: Mapping[str, Any]) -> None:
-        """Cross-group rule: a delayed penalty must reach its full weight before the last epoch."""
-        train, loss = objs.get("train"), objs.get("loss")
+        """Cross-group rules: a delayed penalty must reach its full weight before the last epoch; the
+        rate term and the dithered prior need a channel that can carry them."""
+        from dcomm.channels import build_channel
+        from dcomm.priors import build_prior
+
+        model, loss, cfg = objs.get("model"), objs.get("loss"), objs.get("channel")
+        if cfg is not None and model is not None and hasattr(model, "prior"):
+            channel = build_channel(cfg)
+            prior = build_prior(model.prior, channel, (1,))  # raises for a prior the channel cannot have
+            if loss is not None and loss.rate and prior is None:
+                raise ValueError(f"loss.rate needs a channel whose symbols a prior can model; "
+                                 f"channel {channel.label()!r} has none")
+        train = objs.get("train")
         if isinstance(train, CoraTrainConfig) and loss is not None and (loss.lam or loss.rate) \
                 and loss.delay + loss.ramp >= train.epochs:
             raise ValueError(f"loss.delay + loss.ramp ({loss.delay + loss.ramp}) must be < train.epochs "

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any, Mapping
 
 from dcomm.registry import register_config
 
@@ -20,6 +21,14 @@ class GridNavTaskConfig:
     def __post_init__(self) -> None:
         if not self.target_ratio >= 1.0:
             raise ValueError(f"task.target_ratio must be a float >= 1, got {self.target_ratio}")
+
+    @staticmethod
+    def check(objs: Mapping[str, Any]) -> None:
+        """Cross-group rule: the grid trains no rate term (its priors are fitted on held-out episodes)."""
+        loss = objs.get("loss")
+        if loss is not None and getattr(loss, "rate", 0.0):
+            raise ValueError("loss.rate is not used by task=gridnav (its entropy-coded bits are measured "
+                             "under priors fitted on held-out episodes); set loss.rate=0")
 
 
 @register_config("train", "a2c")
