@@ -360,11 +360,12 @@ def test_cora_penalty_jobs():
 
 def test_cora_wire_jobs():
     jobs, arms = _preset_jobs("cora_wire")
-    assert len(jobs) == 3 * 5
+    assert len(jobs) == 4 * 5
     assert all(s == list(range(5)) for s in _seeds(jobs).values())
     assert [_cora(o) for o in arms.values()] == [("real", None, 8, 8, 1, 0.0, 0, 0),
-                                                 *[("discrete", m, 4, 8, 1, 0.0, 100, 100) for m in (16, 8)]]
-    assert {(o["model"].prior, o["loss"].rate) for o in list(arms.values())[1:]} == {("dithered", 0.3)}
+                                                 *[("discrete", m, 4, 8, 1, 0.0, 100, 100) for m in (16, 8, 8)]]
+    assert [(o["model"].prior, o["loss"].rate) for o in list(arms.values())[1:]] == [("dithered", 0.3)] * 2 + [
+        ("dithered", 0.2)]
 
 
 def test_grid_channels_jobs():
