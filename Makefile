@@ -7,7 +7,7 @@ REPORT := $(VENV)/bin/dcomm-report
 # wandb is offline unless logger.mode=online (dcomm sets WANDB_MODE=offline when it is unset)
 
 .DEFAULT_GOAL := help
-.PHONY: help install run test test-slow bench sweep-levels sweep-penalty sweep-optuna grid grid-channels \
+.PHONY: help install run test test-slow bench sweep-levels sweep-penalty sweep-wire sweep-optuna grid grid-channels \
 	grid-capacity report results resume tensorboard reproduce reproduce-quick clean
 
 help: ## list the targets
@@ -41,6 +41,9 @@ sweep-levels: $(STAMP) ## thesis Table 2 sweep (real and M in 16,8,4,2; 5 seeds)
 
 sweep-penalty: $(STAMP) ## thesis Table 3 sweep (M in 16,8 x lambda; real 8 and 1; 5 seeds)
 	$(DCOMM) experiment=cora_penalty $(ARGS)
+
+sweep-wire: $(STAMP) ## entropy-coded wire bits: arm=wire_best and variants vs real (5 seeds)
+	$(DCOMM) experiment=cora_wire launcher=joblib train.threads=1 $(ARGS)
 
 sweep-optuna: $(STAMP) ## multi-objective Optuna search over log-lambda and M (val acc vs bits per edge)
 	$(DCOMM) experiment=cora_optuna launcher=joblib train.threads=1 $(ARGS)
