@@ -113,8 +113,8 @@ def test_every_named_arm_composes_and_validates():
     assert (wide["model"].heads, wide["model"].hidden, wide["model"].out_heads) == (16, 8, 8)
     assert (wide["channel"].name, wide["channel"].levels, wide["loss"].lam) == ("discrete", 2, 0.0)
     best = to_objects(_configs("arm=wire_best")[0])
-    assert (best["channel"].levels, best["model"].hidden, best["model"].prior) == (16, 4, "dithered")
-    assert (best["loss"].lam, best["loss"].rate, best["loss"].delay, best["loss"].ramp) == (0.0, 0.3, 100, 100)
+    assert (best["channel"].levels, best["model"].hidden, best["model"].prior) == (8, 4, "dithered")
+    assert (best["loss"].lam, best["loss"].rate, best["loss"].delay, best["loss"].ramp) == (0.0, 0.2, 100, 100)
 
 
 

@@ -118,11 +118,13 @@ def _arm_row(arm: Arm, keys: list[str]) -> dict[str, Any]:
 
 
 def split_cora(arms: list[Arm]) -> tuple[list[Arm], list[Arm]]:
-    """(Table 2 arms, Table 3 arms). A series (effective config but λ) with any λ > 0 goes to Table 3,
-    the others to Table 2; the thesis's real-valued baselines go in both."""
+    """(Table 2 arms, Table 3 arms). A series (effective config but λ) with any λ > 0, or trained with
+    a rate term (``loss.rate`` > 0), goes to Table 3, the others to Table 2; the thesis's real-valued
+    baselines go in both."""
     cora = [a for a in arms if a.task == "cora"]
     real = [a for a in cora if a.channel in BASELINES]
-    penalized = {series_key(a) for a in cora if a.channel not in BASELINES and (a.lam or 0) > 0}
+    penalized = {series_key(a) for a in cora if a.channel not in BASELINES
+                 and ((a.lam or 0) > 0 or (a.get("loss.rate", 0.0) or 0) > 0)}
     t3 = [a for a in cora if a.channel not in BASELINES and series_key(a) in penalized]
     t2 = [a for a in cora if a.channel not in BASELINES and series_key(a) not in penalized]
     if t3:
