@@ -128,6 +128,13 @@ class MessageCodebook:
         crc = zlib.crc32(body, zlib.crc32(_PREFIX.pack(MAGIC, VERSION, count)))
         return _HEADER.pack(MAGIC, VERSION, count, crc) + body
 
+    def coded_bits(self, messages: Tensor, previous: Tensor | None = None) -> int:
+        """Bits of :meth:`encode` of ``messages``, after checking that the stream decodes back exactly."""
+        coded = self.encode(messages, previous=previous)
+        if not torch.equal(self.decode(coded, previous=previous), messages):
+            raise RuntimeError("message-code round trip failed")  # a bug, never a user error
+        return 8 * len(coded)
+
     def decode(self, data: bytes, previous: Tensor | None = None) -> Tensor:
         """Messages ``(count, length)`` int64; ``ValueError`` on a bad, truncated or corrupt stream,
         or on a :data:`REPEAT` whose predecessor the receiver does not hold (``previous``)."""

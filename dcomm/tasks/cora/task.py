@@ -96,15 +96,8 @@ def measure_bits(model: ChannelGAT, data, channel: Channel) -> dict[str, float]:
     levels = channel.alphabet_size
     if levels is None or not edges:
         return out
-    huffman = 0
-    for m, f in zip(msgs, fit):
-        book = MessageCodebook.fit(f.reshape(edges, -1), levels)
-        sent = m.sent.reshape(edges, -1)
-        coded = book.encode(sent)
-        if not torch.equal(book.decode(coded), sent):
-            raise RuntimeError("message-code round trip failed")  # a bug, never a user error
-        huffman += 8 * len(coded)
-    out["huffman_bits_per_edge"] = huffman / edges
+    out["huffman_bits_per_edge"] = sum(MessageCodebook.fit(f.reshape(edges, -1), levels).coded_bits(
+        m.sent.reshape(edges, -1)) for m, f in zip(msgs, fit)) / edges
     if all(m.prior is not None for m in msgs):
         priors = [m.prior.fitted(channel, m.sender) for m in msgs]
         tables = [p.tables(m.eps) for p, m in zip(priors, msgs)]

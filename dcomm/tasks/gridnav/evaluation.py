@@ -127,12 +127,12 @@ def wire_bits(channel: Channel, fit: torch.Tensor, test: torch.Tensor, fit_previ
     count, levels = test.shape[0], channel.alphabet_size
     book = MessageCodebook.fit(fit, levels)
     out = {"wire_bits_per_message_framed": channel.wire_bits(test) / count,
-           "wire_bits_per_message": _coded_bits(book, test, None) / count,
+           "wire_bits_per_message": book.coded_bits(test) / count,
            "codebook_messages": len(book.codes) - 1,
            "distinct_messages": int(torch.unique(test, dim=0).shape[0])}
     if fit_previous is not None and test_previous is not None:
         memory = MessageCodebook.fit(fit, levels, previous=fit_previous)
-        out["wire_bits_per_message_memory"] = _coded_bits(memory, test, test_previous) / count
+        out["wire_bits_per_message_memory"] = memory.coded_bits(test, test_previous) / count
         out["repeat_rate"] = float((test == test_previous).all(-1).float().mean())
     return out
 
@@ -185,11 +185,3 @@ def _changes(messages: torch.Tensor, previous: torch.Tensor) -> tuple[torch.Tens
     start = (previous < 0).all(-1)
     changed = (messages != previous).any(-1)
     return start | changed, changed[~start].long()
-
-
-def _coded_bits(book: MessageCodebook, test: torch.Tensor, previous: Optional[torch.Tensor]) -> int:
-    """Bits of ``test`` encoded with ``book``, after checking that the stream decodes back exactly."""
-    coded = book.encode(test, previous=previous)
-    if not torch.equal(book.decode(coded, previous=previous), test):
-        raise RuntimeError("message-code round trip failed")  # a bug, never a user error
-    return 8 * len(coded)
