@@ -85,6 +85,27 @@ def _gamma_bits(m: np.ndarray) -> np.ndarray:
     return bits
 
 
+def _gamma_starts(bits: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """Start and length ``L`` of each of the first ``count`` Elias-gamma codewords in ``bits``, and
+    where the last one ends. The run of zeros from every position (its would-be ``L``) is found at
+    once; only the walk from one start to the next is a loop."""
+    n = bits.size
+    at = np.arange(n + 1)
+    ones = np.where(np.append(bits, 1), at, n)  # a sentinel one past the end
+    zeros = np.minimum.accumulate(ones[::-1])[::-1] - at
+    step, starts, pos, i = (2 * zeros + 1).tolist(), [0] * count, 0, 0
+    try:
+        for i in range(count):
+            starts[i] = pos
+            pos += step[pos]
+    except IndexError:
+        raise ValueError(f"stream truncated inside element {i - 1} of {count}") from None  # it ran past the end
+    if pos > n:
+        raise ValueError(f"stream truncated inside element {count - 1} of {count}")
+    start = np.asarray(starts, dtype=np.int64)
+    return start, zeros[start], pos
+
+
 def encode_stream(k: Tensor, levels: int) -> bytes:
     """Encode symbols ``k`` (any shape, values ``0..levels-1``) into framed bytes.
 
@@ -127,23 +148,19 @@ def decode_stream(data: bytes) -> tuple[Tensor, int]:
         raise ValueError("stream corrupted or truncated: CRC32 mismatch")
     if count > 8 * len(body):  # every element takes at least one bit
         raise ValueError(f"stream truncated: {count} elements cannot fit in {len(body)} body bytes")
-    bits = np.unpackbits(np.frombuffer(body, dtype=np.uint8)).tolist()
-    out = np.empty(count, dtype=np.int64)
-    pos, n = 0, len(bits)
-    for i in range(count):
-        L = 0
-        while pos < n and bits[pos] == 0:
-            L += 1
-            pos += 1
-        if pos + L >= n:
-            raise ValueError(f"stream truncated inside element {i} of {count}")
-        m = 0
-        for b in bits[pos : pos + L + 1]:
-            m = (m << 1) | b
-        pos += L + 1
-        if m > levels:
-            raise ValueError(f"stream corrupted: element {i} decodes to {m - 1} >= levels {levels}")
-        out[i] = m - 1
-    if n - pos >= 8 or any(bits[pos:]):
+    bits = np.unpackbits(np.frombuffer(body, dtype=np.uint8))
+    starts, L, end = _gamma_starts(bits, count)
+    wide = np.flatnonzero(L >= 32)  # m >= 2**L > any u32 level count (and would overflow int64)
+    if wide.size:
+        raise ValueError(f"stream corrupted: element {wide[0]} decodes to a symbol >= levels {levels}")
+    out = np.ones(count, dtype=np.int64)  # m, from its leading one (at start + L) on
+    for j in range(int(L.max(initial=0))):
+        sel = L > j
+        out[sel] = (out[sel] << 1) | bits[starts[sel] + L[sel] + 1 + j]
+    bad = np.flatnonzero(out > levels)
+    if bad.size:
+        raise ValueError(f"stream corrupted: element {bad[0]} decodes to {out[bad[0]] - 1} >= levels {levels}")
+    out -= 1
+    if bits.size - end >= 8 or bits[end:].any():
         raise ValueError("stream corrupted: trailing data after the last element")
     return torch.from_numpy(out), levels

@@ -40,6 +40,7 @@ _HEADER = struct.Struct(">2sBQI")
 _PREFIX = struct.Struct(">2sBQ")
 HEADER_BITS = _HEADER.size * 8
 REPEAT = "repeat"  # codebook key of "same as the sender's previous message"
+_NONE = object()  # no codeword matched (None is the escape's key)
 
 
 def huffman_lengths(counts: dict) -> dict:
@@ -48,18 +49,19 @@ def huffman_lengths(counts: dict) -> dict:
         raise ValueError("need at least one symbol")
     if len(counts) == 1:
         return {next(iter(counts)): 1}
-    heap = [(c, i, (key,)) for i, (key, c) in enumerate(sorted(counts.items(), key=lambda kv: repr(kv[0])))]
+    keys = sorted(counts, key=repr)
+    heap = [(counts[key], i) for i, key in enumerate(keys)]  # (count, node); ties go to the older node
     heapq.heapify(heap)
-    depth = dict.fromkeys(counts, 0)
-    order = len(heap)
-    while len(heap) > 1:
-        c1, _, k1 = heapq.heappop(heap)
-        c2, _, k2 = heapq.heappop(heap)
-        for key in k1 + k2:
-            depth[key] += 1
-        heapq.heappush(heap, (c1 + c2, order, k1 + k2))
-        order += 1
-    return depth
+    parent = [0] * (2 * len(keys) - 1)
+    for node in range(len(keys), len(parent)):
+        c1, n1 = heapq.heappop(heap)
+        c2, n2 = heapq.heappop(heap)
+        parent[n1] = parent[n2] = node
+        heapq.heappush(heap, (c1 + c2, node))
+    depth = [0] * len(parent)
+    for node in range(len(parent) - 2, -1, -1):  # parents are newer than their children
+        depth[node] = depth[parent[node]] + 1
+    return dict(zip(keys, depth))
 
 
 def canonical_codes(lengths: dict) -> dict:
@@ -87,6 +89,8 @@ class MessageCodebook:
         self.levels, self.length, self.codes = levels, length, codes
         self.raw_bits = max(1, math.ceil(math.log2(levels)))
         self._decode = {word: key for key, word in codes.items()}
+        self._lengths = sorted({len(word) for word in codes.values()})
+        self._bits = {key: np.frombuffer(word.encode(), dtype=np.uint8) - ord("0") for key, word in codes.items()}
 
     @classmethod
     def fit(cls, messages: Tensor, levels: int, previous: Tensor | None = None) -> "MessageCodebook":
@@ -100,12 +104,6 @@ class MessageCodebook:
             counts[REPEAT] += 1  # always decodable, even if no repeat was seen at fit time
         return cls(levels, flat.shape[1], canonical_codes(huffman_lengths(counts)))
 
-    def _word(self, msg) -> str:
-        word = self.codes.get(msg)
-        if word is not None:
-            return word
-        return self.codes[None] + "".join(format(s, f"0{self.raw_bits}b") for s in msg)
-
     def _message_keys(self, messages: Tensor, previous: Tensor | None) -> list:
         flat = _rows(messages, self.length)
         if flat.size and (flat.min() < 0 or flat.max() >= self.levels):
@@ -116,14 +114,21 @@ class MessageCodebook:
 
     def body_bits(self, messages: Tensor, previous: Tensor | None = None) -> int:
         """Codeword bits of ``messages``, escapes included (no header, no padding)."""
-        return sum(len(self._word(k)) for k in self._message_keys(messages, previous))
+        keys = self._message_keys(messages, previous)
+        escape = len(self.codes[None]) + self.raw_bits * self.length
+        return sum(len(word) if (word := self.codes.get(k)) is not None else escape for k in keys)
 
     def encode(self, messages: Tensor, previous: Tensor | None = None) -> bytes:
         """The stream of ``messages``; with ``previous`` (each one's predecessor, ``-1`` rows for
         none), a message equal to its predecessor is sent as the :data:`REPEAT` codeword."""
         keys = self._message_keys(messages, previous)
-        bits = "".join(self._word(k) for k in keys)
-        body = np.packbits(np.frombuffer(bits.encode(), dtype=np.uint8) - ord("0")).tobytes() if bits else b""
+        escaped = [i for i, k in enumerate(keys) if k not in self.codes]
+        raw = _raw_bits(_rows(messages, self.length)[escaped], self.raw_bits)
+        pieces, escape, row = [], self._bits[None], iter(raw)
+        for k in keys:
+            word = self._bits.get(k)
+            pieces += [word] if word is not None else [escape, next(row)]
+        body = np.packbits(np.concatenate(pieces)).tobytes() if pieces else b""
         count = len(keys)
         crc = zlib.crc32(body, zlib.crc32(_PREFIX.pack(MAGIC, VERSION, count)))
         return _HEADER.pack(MAGIC, VERSION, count, crc) + body
@@ -147,31 +152,43 @@ class MessageCodebook:
         body = data[_HEADER.size:]
         if zlib.crc32(body, zlib.crc32(data[: _PREFIX.size])) != crc:
             raise ValueError("stream corrupted or truncated: CRC32 mismatch")
-        bits = "".join(map(str, np.unpackbits(np.frombuffer(body, dtype=np.uint8)).tolist()))
-        out, pos, longest = [], 0, max(map(len, self._decode))
-        while len(out) < count:
-            end = pos + 1
-            while bits[pos:end] not in self._decode:
-                if end - pos > longest or end > len(bits):
-                    raise ValueError(f"stream truncated or corrupted inside message {len(out)} of {count}")
-                end += 1
-            key, pos = self._decode[bits[pos:end]], end
+        bits = (np.unpackbits(np.frombuffer(body, dtype=np.uint8)) + ord("0")).tobytes().decode()
+        raw_len = self.raw_bits * self.length
+        out, escapes, pos, n = [], [], 0, len(bits)
+        for i in range(count):
+            key = next((k for L in self._lengths if (k := self._decode.get(bits[pos: pos + L], _NONE)) is not _NONE
+                        and pos + L <= n), _NONE)
+            if key is _NONE:
+                raise ValueError(f"stream truncated or corrupted inside message {i} of {count}")
+            pos += len(self.codes[key])
             if key == REPEAT:
-                if prev is None or len(out) >= len(prev) or min(prev[len(out)]) < 0:
-                    raise ValueError(f"message {len(out)} repeats a previous message the receiver does not hold")
-                key = tuple(prev[len(out)])
+                if prev is None or i >= len(prev) or min(prev[i]) < 0:
+                    raise ValueError(f"message {i} repeats a previous message the receiver does not hold")
+                key = tuple(prev[i])
             elif key is None:
-                raw = bits[pos: pos + self.raw_bits * self.length]
-                if len(raw) < self.raw_bits * self.length:
-                    raise ValueError(f"stream truncated inside escaped message {len(out)} of {count}")
-                key = tuple(int(raw[i: i + self.raw_bits], 2) for i in range(0, len(raw), self.raw_bits))
-                if max(key) >= self.levels:
-                    raise ValueError(f"stream corrupted: escaped message {len(out)} has a symbol >= {self.levels}")
-                pos += len(raw)
+                if pos + raw_len > n:
+                    raise ValueError(f"stream truncated inside escaped message {i} of {count}")
+                escapes.append((i, pos))
+                key, pos = (0,) * self.length, pos + raw_len
             out.append(key)
-        if len(bits) - pos >= 8 or "1" in bits[pos:]:
+        if n - pos >= 8 or "1" in bits[pos:]:
             raise ValueError("stream corrupted: trailing data after the last message")
-        return torch.tensor(out, dtype=torch.int64).reshape(count, self.length)
+        out = np.array(out, dtype=np.int64).reshape(count, self.length)
+        if escapes:
+            rows, starts = map(np.array, zip(*escapes))
+            flat = np.frombuffer(bits.encode(), dtype=np.uint8) - ord("0")
+            raw = flat[starts[:, None] + np.arange(raw_len)].reshape(len(rows), self.length, self.raw_bits)
+            symbols = (raw.astype(np.int64) << np.arange(self.raw_bits - 1, -1, -1)).sum(-1)
+            bad = np.flatnonzero(symbols.max(1) >= self.levels)
+            if bad.size:
+                raise ValueError(f"stream corrupted: escaped message {rows[bad[0]]} has a symbol >= {self.levels}")
+            out[rows] = symbols
+        return torch.from_numpy(out)
+
+
+def _raw_bits(rows: np.ndarray, width: int) -> np.ndarray:
+    """Each row's symbols in ``width`` bits each, most significant first: ``(rows, length * width)`` 0/1."""
+    return ((rows[:, :, None] >> np.arange(width - 1, -1, -1)) & 1).astype(np.uint8).reshape(len(rows), rows.shape[1] * width)
 
 
 def _keys(flat: np.ndarray, previous: np.ndarray | None) -> list:
