@@ -6,6 +6,7 @@ from __future__ import annotations
 import itertools
 
 import pytest
+from omegaconf import OmegaConf
 from hydra import compose, initialize_config_dir
 from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
 
@@ -105,16 +106,21 @@ def test_preset_arms_and_params_are_expanded_per_arm_line():
 
 def test_every_named_arm_composes_and_validates():
     names = sorted(p.stem for p in (CONF_DIR / "arm").glob("*.yaml"))
-    assert names == ["m2_wide", "wire_best"]
+    assert names == ["grid_wire", "m2_wide", "wire_best"]
     for name in names:
         (cfg,) = _configs(f"arm={name}")
-        assert to_objects(cfg)["task"].name == "cora", name
+        assert to_objects(cfg)["task"].name == ("gridnav" if name.startswith("grid") else "cora"), name
     wide = to_objects(_configs("arm=m2_wide")[0])
     assert (wide["model"].heads, wide["model"].hidden, wide["model"].out_heads) == (16, 8, 8)
     assert (wide["channel"].name, wide["channel"].levels, wide["loss"].lam) == ("discrete", 2, 0.0)
     best = to_objects(_configs("arm=wire_best")[0])
     assert (best["channel"].levels, best["model"].hidden, best["model"].prior) == (8, 4, "dithered")
     assert (best["loss"].lam, best["loss"].rate, best["loss"].delay, best["loss"].ramp) == (0.0, 0.2, 100, 100)
+    # the grid arm is the explicit command it names, nothing more
+    explicit = "task=gridnav channel=discrete channel.levels=16 channel.dither=none model.message_from=goal"
+    grid, plain = _configs("arm=grid_wire")[0], _configs(*explicit.split())[0]
+    grid, plain = ({k: v for k, v in OmegaConf.to_container(c).items() if k != "hydra"} for c in (grid, plain))
+    assert grid == plain
 
 
 

@@ -4,7 +4,8 @@ Both robots run the same :class:`CommPolicy` (shared parameters). For robot ``i`
 its ``(2, G, G)`` observation and emits features ``h_i`` and sender pre-activations ``a_i``; the
 :class:`~dcomm.codec.Codec` turns them into the channel's input (``sigmoid(sender_gain * a_i)`` for
 ``input_kind == "unit"``, the raw head for logit and real-valued channels). The channel turns it
-into the message value ``m_i`` that robot ``1 - i`` receives (a swap along the agent dim), and the
+into the message value ``m_i`` that robot ``1 - i`` receives (the :class:`~dcomm.rl.comm.Communication`
+component, topology ``pairs``: encode, channel, decode, route), and the
 action head maps ``[h_i, r(m_{1-i})]`` to 5 action logits, where
 ``r(m) = receiver_gain * (m - receiver_offset)`` for bounded channels and ``r(m) = m`` for
 real-valued ones. Without that centring and gain (4 undoes ``sigmoid'(0) = 1/4``) the discrete
@@ -43,13 +44,18 @@ from dcomm.channels import Channel
 from dcomm.codec import Codec
 from dcomm.registry import register_config
 from dcomm.rl.dynamics import NUM_ACTIONS
+from dcomm.rl.comm import Communication, Topology, group_keys
 from dcomm.rl.env import GROUP
 
 OBS: Final = (GROUP, "observation")
 LOGITS: Final = (GROUP, "logits")
-MSG_LOG_PROB: Final = (GROUP, "msg_log_prob")
-MSG_NOISE: Final = (GROUP, "msg_noise")
-MSG_BITS: Final = (GROUP, "msg_bits")
+_COMM = group_keys(GROUP)
+MESSAGE: Final = _COMM["message"]
+RECEIVED: Final = _COMM["received"]
+MSG_LOG_PROB: Final = _COMM["msg_log_prob"]
+MSG_NOISE: Final = _COMM["msg_noise"]
+MSG_BITS: Final = _COMM["msg_bits"]
+MSG_SYMBOLS: Final = _COMM["msg_symbols"]
 ACTION: Final = (GROUP, "action")
 VALUE: Final = (GROUP, "state_value")
 
@@ -131,36 +137,50 @@ class MessageCategorical(Categorical):
 
 
 class CommPolicy(TensorDictModuleBase):
-    """Encoder, sender head, channel and action head, shared by both robots.
+    """Encoder and sender head, the :class:`~dcomm.rl.comm.Communication` component, and the action
+    head, shared by both robots.
 
     Reads ``("agents", "observation")`` ``(..., 2, 2, G, G)`` and, if present,
-    ``("agents", "msg_noise")``; writes ``("agents", "logits")`` ``(..., 2, 5)``,
-    ``("agents", "msg_log_prob")`` ``(..., 2)``, ``("agents", "msg_bits")`` ``(..., 2)`` (payload
-    bits of each robot's message) and ``("agents", "msg_noise")`` for channels that draw noise.
-    After a forward, :attr:`last_sender_input` holds the sender output ``u`` ``(..., 2, input_size)``
-    (with its graph), for the length penalty ``channel.penalty(u)``, and :attr:`last_symbols` the
-    channel's integer symbols ``(..., 2, n)`` (``None`` for real-valued channels).
+    ``("agents", "msg_noise")``; writes ``("agents", "message")`` (the sender head), then what :attr:`comm` writes (the received
+    message, ``msg_log_prob``, ``msg_bits``, ``msg_noise``, ``msg_symbols``), and
+    ``("agents", "logits")`` ``(..., 2, 5)``. :attr:`last_sender_input` and :attr:`last_symbols`
+    are the component's (``u`` with its graph, for the length penalty; the symbols or ``None``).
     """
 
     def __init__(self, size: int, channel: Channel, cfg: CommModelConfig) -> None:
         super().__init__()
-        self.channel = channel
         self.size = size
-        self.n = message_length(channel, cfg)
-        self.replays_noise = channel.input_kind != "real"  # bounded channels draw noise (dither, samples)
-        self.codec = Codec(channel, sender_gain=cfg.sender_gain, receiver_gain=cfg.receiver_gain,
-                           receiver_offset=cfg.receiver_offset, logits="raw")
+        codec = Codec(channel, sender_gain=cfg.sender_gain, receiver_gain=cfg.receiver_gain,
+                      receiver_offset=cfg.receiver_offset, logits="raw")
+        self.comm = Communication(channel, message_length(channel, cfg), Topology.pairs(2), codec=codec, group=GROUP)
+        self.n = self.comm.n
+        self.replays_noise = self.comm.replays_noise
         feat = cfg.hidden
         self.encoder = _encoder(2, size, cfg)
         # "goal": the sender reads only the other robot's goal plane through its own encoder, so a
         # message is a function of that goal (and the channel's noise), never of the sender's cell.
         self.goal_encoder = _encoder(1, size, cfg) if cfg.message_from == "goal" else None
-        self.sender = nn.Linear(feat, self.codec.sender_width(self.n))
-        self.action_head = nn.Sequential(nn.Linear(feat + self.n, feat), nn.ReLU(), nn.Linear(feat, NUM_ACTIONS))
-        self.in_keys = [OBS, MSG_NOISE] if self.replays_noise else [OBS]
-        self.out_keys = [LOGITS, MSG_LOG_PROB, MSG_BITS] + ([MSG_NOISE] if self.replays_noise else [])
-        self.last_sender_input: Tensor | None = None
-        self.last_symbols: Tensor | None = None
+        self.sender = nn.Linear(feat, self.comm.sender_width)
+        self.action_head = nn.Sequential(nn.Linear(feat + self.comm.received_width, feat), nn.ReLU(),
+                                         nn.Linear(feat, NUM_ACTIONS))
+        self.in_keys = [OBS, *self.comm.in_keys[1:]]
+        self.out_keys = [MESSAGE, *self.comm.out_keys, LOGITS]
+
+    @property
+    def channel(self) -> Channel:
+        return self.comm.channel
+
+    @property
+    def codec(self) -> Codec:
+        return self.comm.codec
+
+    @property
+    def last_sender_input(self) -> Tensor | None:
+        return self.comm.last_sender_input
+
+    @property
+    def last_symbols(self) -> Tensor | None:
+        return self.comm.last_symbols
 
     def sender_input(self, features: Tensor) -> Tensor:
         """``u``: the channel's input for the sender head's output (see :class:`~dcomm.codec.Codec`)."""
@@ -171,26 +191,11 @@ class CommPolicy(TensorDictModuleBase):
         lead = obs.shape[:-3]  # (..., 2)
         g = self.size
         h = self.encoder(obs.reshape(-1, 2, g, g)).view(*lead, -1)
-        if self.goal_encoder is None:
-            u = self.sender_input(h)
-        else:  # plane 1 of a robot's observation is the other robot's goal
-            u = self.sender_input(self.goal_encoder(obs[..., 1:2, :, :].reshape(-1, 1, g, g)).view(*lead, -1))
-        noise = tensordict.get(MSG_NOISE, None) if self.replays_noise else None
-        t = self.channel(u, eps=noise)
-        received = self.codec.decode(t.value).flip(-2)  # robot i hears robot 1 - i
-        logits = self.action_head(torch.cat((h, received), -1))
-        log_prob = t.log_prob if t.log_prob is not None else logits.new_zeros(lead)
-        with torch.no_grad():
-            bits = self.channel.payload_bits(t).sum(-1)
-        tensordict.set(LOGITS, logits)
-        tensordict.set(MSG_LOG_PROB, log_prob)
-        tensordict.set(MSG_BITS, bits)
-        if self.replays_noise:
-            if t.eps is None:
-                raise RuntimeError(f"channel {self.channel.label()!r} returned no eps to replay")
-            tensordict.set(MSG_NOISE, t.eps.detach())
-        self.last_sender_input = u
-        self.last_symbols = None if t.symbols is None else t.symbols.detach()
+        speaker = h if self.goal_encoder is None else (  # plane 1 of a robot's observation is the other's goal
+            self.goal_encoder(obs[..., 1:2, :, :].reshape(-1, 1, g, g)).view(*lead, -1))
+        tensordict.set(MESSAGE, self.sender(speaker))
+        self.comm(tensordict)
+        tensordict.set(LOGITS, self.action_head(torch.cat((h, tensordict.get(RECEIVED)), -1)))
         return tensordict
 
 

@@ -1,0 +1,204 @@
+r"""A TorchRL communication component: each agent's message crosses a dcomm channel to its receivers.
+
+A policy writes a message head ``a`` per agent to ``(group, "message")`` ``(..., A, width)``;
+:class:`Communication` turns it into the channel's input with its :class:`~dcomm.codec.Codec`
+(``u = encode(a)``), sends it through any registered channel, decodes what arrives and routes it by
+a :class:`Topology`, so that receiver ``i`` reads
+
+.. math::
+    r_i = \big[\, \mathrm{decode}(\hat m_{s_{i,1}}),\ \dots,\ \mathrm{decode}(\hat m_{s_{i,k}}) \,\big]
+    \in \mathbb{R}^{k n}
+
+at ``(group, "received")``, where ``s_i`` are the ``k`` agents it hears (a missing sender, ``-1``,
+reads as zeros). Everything the loss needs to replay the same reconstruction is written to the
+rollout: the channel's randomness (dither, sampled bits, Gumbel noise) at ``(group, "msg_noise")``,
+the symbols at ``(group, "msg_symbols")``, the message log-probability (channels trained by policy
+gradient) at ``(group, "msg_log_prob")`` and the payload bits of each message at
+``(group, "msg_bits")``. When ``msg_noise`` is present the channel replays it, so an actor run
+again inside a TorchRL loss (A2C, PPO) rebuilds the received values bit for bit.
+
+Example::
+
+    >>> comm = Communication(channel, n=10, topology=Topology.pairs(2))
+    >>> td = TensorDict({("agents", "message"): torch.randn(8, 2, comm.sender_width)}, [8])
+    >>> comm(td)["agents", "received"].shape
+    torch.Size([8, 2, 10])
+"""
+
+from __future__ import annotations
+
+from typing import Final, Optional, Sequence
+
+import torch
+from tensordict import NestedKey, TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torch import Tensor
+
+from dcomm.channels import Channel
+from dcomm.codec import Codec
+
+TOPOLOGIES: Final[tuple[str, ...]] = ("pairs", "all", "graph")
+
+
+def group_keys(group: str) -> dict[str, tuple[str, str]]:
+    """The component's keys in ``group``: message, received, msg_noise, msg_symbols, msg_log_prob, msg_bits."""
+    names = ("message", "received", "msg_noise", "msg_symbols", "msg_log_prob", "msg_bits")
+    return {name: (group, name) for name in names}
+
+
+class Topology:
+    """Who hears whom: ``senders[i]`` are the ``k`` agents receiver ``i`` hears, in order (``-1``: none).
+
+    Build one with :meth:`pairs` (agents ``2j`` and ``2j + 1`` hear each other), :meth:`all` (every
+    agent hears every other one, in index order) or :meth:`graph` (directed ``(sender, receiver)``
+    edges; receivers with fewer than the largest in-degree get ``-1`` slots, read as zeros).
+    """
+
+    def __init__(self, senders: Tensor) -> None:
+        senders = torch.as_tensor(senders, dtype=torch.long)
+        if senders.dim() != 2:
+            raise ValueError(f"senders must be (agents, k), got shape {tuple(senders.shape)}")
+        agents = senders.shape[0]
+        if senders.numel() and (senders.min() < -1 or senders.max() >= agents):
+            raise ValueError(f"senders must lie in -1..{agents - 1}")
+        if (senders == torch.arange(agents).unsqueeze(1)).any():
+            raise ValueError("an agent cannot hear itself through the channel")
+        self.senders = senders
+        self._padded = bool((senders < 0).any())
+
+    @property
+    def agents(self) -> int:
+        return self.senders.shape[0]
+
+    @property
+    def fan_in(self) -> int:
+        """``k``: messages each receiver reads."""
+        return self.senders.shape[1]
+
+    @classmethod
+    def pairs(cls, agents: int) -> "Topology":
+        if agents < 2 or agents % 2:
+            raise ValueError(f"topology pairs needs an even number of agents >= 2, got {agents}")
+        return cls(torch.arange(agents).view(-1, 2).flip(-1).reshape(-1, 1))
+
+    @classmethod
+    def all(cls, agents: int) -> "Topology":
+        if agents < 2:
+            raise ValueError(f"topology all needs >= 2 agents, got {agents}")
+        return cls(torch.tensor([[j for j in range(agents) if j != i] for i in range(agents)]))
+
+    @classmethod
+    def graph(cls, agents: int, edges: Sequence[Sequence[int]]) -> "Topology":
+        heard: list[list[int]] = [[] for _ in range(agents)]
+        for edge in edges:
+            if len(edge) != 2 or not all(0 <= int(a) < agents for a in edge):
+                raise ValueError(f"graph edges must be [sender, receiver] pairs of agents 0..{agents - 1}, got {edge}")
+            sender, receiver = int(edge[0]), int(edge[1])
+            if sender in heard[receiver]:
+                raise ValueError(f"graph edge {[sender, receiver]} is listed twice")
+            heard[receiver].append(sender)
+        k = max(map(len, heard), default=0)
+        if not k:
+            raise ValueError("graph topology has no edges")
+        return cls(torch.tensor([h + [-1] * (k - len(h)) for h in heard]))
+
+    @classmethod
+    def build(cls, kind: str, agents: int, edges: Optional[Sequence[Sequence[int]]] = None) -> "Topology":
+        """The topology named ``kind`` (one of :data:`TOPOLOGIES`; ``graph`` reads ``edges``)."""
+        if kind not in TOPOLOGIES:
+            raise ValueError(f"topology must be one of {', '.join(TOPOLOGIES)}; got {kind!r}")
+        if kind == "graph":
+            return cls.graph(agents, edges or [])
+        return cls.pairs(agents) if kind == "pairs" else cls.all(agents)
+
+    def route(self, value: Tensor) -> Tensor:
+        """``(..., A, n)`` received values -> ``(..., A, k * n)``: each receiver's senders, concatenated."""
+        if value.shape[-2] != self.agents:
+            raise ValueError(f"expected {self.agents} agents along dim -2, got shape {tuple(value.shape)}")
+        index = self.senders.to(value.device)
+        out = value[..., index.clamp_min(0).reshape(-1), :]
+        if self._padded:
+            out = out * (index >= 0).reshape(-1, 1).to(value.dtype)
+        return out.reshape(*value.shape[:-2], self.agents, self.fan_in * value.shape[-1])
+
+    def __repr__(self) -> str:
+        return f"Topology(senders={self.senders.tolist()})"
+
+
+class Communication(TensorDictModuleBase):
+    """Carries every agent's message through ``channel`` to the receivers of ``topology``.
+
+    Args:
+        channel: any registered dcomm channel.
+        n: message elements per agent (a channel that imposes its own length overrides it).
+        topology: who hears whom.
+        codec: the sender and receiver ends (default: ``Codec(channel)``).
+        group: the TensorDict group the keys live in.
+
+    Reads ``(group, "message")`` ``(..., A, sender_width)`` and, when present,
+    ``(group, "msg_noise")``; writes ``(group, "received")`` ``(..., A, received_width)``,
+    ``msg_log_prob`` and ``msg_bits`` ``(..., A)``, ``msg_noise`` (channels that draw noise) and
+    ``msg_symbols`` ``(..., A, n)`` (channels that send symbols). After a forward,
+    :attr:`last_sender_input` holds ``u`` with its graph (for the length penalty
+    ``channel.penalty(u)``) and :attr:`last_symbols` the symbols (``None`` for real values).
+    """
+
+    def __init__(self, channel: Channel, n: int, topology: Topology, *, codec: Optional[Codec] = None,
+                 group: str = "agents") -> None:
+        super().__init__()
+        self.codec = codec if codec is not None else Codec(channel)
+        self.topology = topology
+        self.n = int(channel.fixed_length or n)
+        self.keys = group_keys(group)
+        self.replays_noise = channel.input_kind != "real"  # bounded channels draw noise (dither, samples)
+        self.sends_symbols = channel.alphabet_size is not None
+        k = self.keys
+        self.in_keys = [k["message"]] + ([k["msg_noise"]] if self.replays_noise else [])
+        self.out_keys = ([k["received"], k["msg_log_prob"], k["msg_bits"]]
+                         + ([k["msg_noise"]] if self.replays_noise else [])
+                         + ([k["msg_symbols"]] if self.sends_symbols else []))
+        self.last_sender_input: Optional[Tensor] = None
+        self.last_symbols: Optional[Tensor] = None
+
+    @property
+    def channel(self) -> Channel:
+        return self.codec.channel
+
+    @property
+    def sender_width(self) -> int:
+        """Width of the message head a policy must write."""
+        return self.codec.sender_width(self.n)
+
+    @property
+    def received_width(self) -> int:
+        """Width of what each receiver reads."""
+        return self.topology.fan_in * self.n
+
+    def key(self, name: str) -> NestedKey:
+        """The nested key of ``name`` (see :func:`group_keys`)."""
+        return self.keys[name]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        k, channel = self.keys, self.channel
+        a = tensordict.get(k["message"])
+        u = self.codec.encode(a)[0]
+        noise = tensordict.get(k["msg_noise"], None) if self.replays_noise else None
+        t = channel(u, eps=noise)
+        tensordict.set(k["received"], self.topology.route(self.codec.decode(t.value)))
+        log_prob = t.log_prob if t.log_prob is not None else a.new_zeros(a.shape[:-1])
+        with torch.no_grad():
+            bits = channel.payload_bits(t).sum(-1)
+        tensordict.set(k["msg_log_prob"], log_prob)
+        tensordict.set(k["msg_bits"], bits)
+        if self.replays_noise:
+            if t.eps is None:
+                raise RuntimeError(f"channel {channel.label()!r} returned no eps to replay")
+            tensordict.set(k["msg_noise"], t.eps.detach())
+        self.last_sender_input = u
+        self.last_symbols = None if t.symbols is None else t.symbols.detach()
+        if self.last_symbols is not None:
+            tensordict.set(k["msg_symbols"], self.last_symbols)
+        return tensordict
+
+
+__all__ = ["TOPOLOGIES", "Communication", "Topology", "group_keys"]
