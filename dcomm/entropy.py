@@ -17,7 +17,6 @@ length refuses the stream. The CRC32 covers the header fields and the words.
 
 from __future__ import annotations
 
-import math
 import struct
 import zlib
 from abc import ABC, abstractmethod

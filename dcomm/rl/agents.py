@@ -46,6 +46,7 @@ from dcomm.registry import register_config
 from dcomm.rl.dynamics import NUM_ACTIONS
 from dcomm.rl.comm import Communication, Topology, group_keys
 from dcomm.rl.env import GROUP
+from dcomm.rl.train import ACTION, VALUE
 
 OBS: Final = (GROUP, "observation")
 LOGITS: Final = (GROUP, "logits")
@@ -56,8 +57,6 @@ MSG_LOG_PROB: Final = _COMM["msg_log_prob"]
 MSG_NOISE: Final = _COMM["msg_noise"]
 MSG_BITS: Final = _COMM["msg_bits"]
 MSG_SYMBOLS: Final = _COMM["msg_symbols"]
-ACTION: Final = (GROUP, "action")
-VALUE: Final = (GROUP, "state_value")
 
 MESSAGE_FROM: Final[tuple[str, ...]] = ("observation", "goal")  # the values of model.message_from
 

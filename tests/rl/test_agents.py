@@ -4,11 +4,9 @@ the heads and the channel, exact replay of the channel noise, RCL's message log-
 
 from __future__ import annotations
 
-import math
 
 import pytest
 import torch
-from omegaconf import OmegaConf
 
 from dcomm.channels import BernoulliChannel, DiscreteChannel, GumbelChannel, NoneChannel, RealChannel
 from dcomm.channels.noise import SharedNoise

@@ -20,13 +20,12 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.collectors import Collector
 from torchrl.envs.utils import ExplorationType
-from torchrl.objectives import A2CLoss, ClipPPOLoss
-from torchrl.objectives.value import GAE
 
 from dcomm.channels import Channel, build_channel
 from dcomm.registry import TASKS
-from dcomm.rl.agents import ACTION, VALUE, CommPolicy, FreshNoise, make_agents
-from dcomm.rl.env import GROUP, GridNavEnv
+from dcomm.rl.agents import FreshNoise, make_agents
+from dcomm.rl.env import GridNavEnv
+from dcomm.rl.train import make_loss, update
 from dcomm.tasks.base import Objects, Task
 from dcomm.tasks.gridnav.config import A2CTrainConfig, GridNavTaskConfig
 from dcomm.tasks.gridnav.evaluation import EpisodeStats, entropy_bits, evaluate, wire_bits
@@ -36,20 +35,6 @@ FIT_SEED_OFFSET = 20_000  # held-out episodes that the message code is fitted on
 FIT_ROUNDS = 4  # ... FIT_ROUNDS x num_envs of them (seeds FIT_SEED_OFFSET + 0, 1, ...)
 FIELDS = ["env_steps", "updates", "episodes", "mean_return", "mean_length", "success_rate", "len_over_oracle",
           "payload_bits_per_message", "entropy", "loss_objective", "loss_critic", "penalty", "seconds"]
-_KEYS = dict(reward=(GROUP, "reward"), done=(GROUP, "done"), terminated=(GROUP, "terminated"), value=VALUE,
-             advantage=(GROUP, "advantage"), value_target=(GROUP, "value_target"))
-
-
-def _make_loss(train: A2CTrainConfig, actor, critic):
-    if train.algo == "a2c":
-        loss = A2CLoss(actor, critic, entropy_coeff=train.entropy_coeff, critic_coeff=train.critic_coeff,
-                       loss_critic_type="l2", functional=False)
-    else:
-        loss = ClipPPOLoss(actor, critic, clip_epsilon=train.clip_epsilon, entropy_coeff=train.entropy_coeff,
-                           critic_coeff=train.critic_coeff, loss_critic_type="l2", normalize_advantage=False,
-                           functional=False)
-    loss.set_keys(action=ACTION, **_KEYS)
-    return loss
 
 
 def build(objs: Objects, seed: int):
@@ -58,40 +43,8 @@ def build(objs: Objects, seed: int):
     channel = build_channel(objs["channel"])
     env = GridNavEnv.from_config(env_cfg, seed=seed)
     actor, comm, critic = make_agents(env_cfg.size, channel, model_cfg, return_log_prob=train.algo == "ppo")
-    loss = _make_loss(train, actor, critic)
-    gae = GAE(gamma=train.gamma, lmbda=train.lmbda, value_network=critic, average_gae=False)
-    gae.set_keys(**_KEYS)
-    opt = torch.optim.Adam(loss.parameters(), lr=train.lr)
+    loss, gae, opt = make_loss(train, actor, critic)
     return env, channel, actor, comm, critic, loss, gae, opt
-
-
-def update(batch: TensorDictBase, comm: CommPolicy, loss_module, gae: GAE, opt, train: A2CTrainConfig, lam: float
-           ) -> dict[str, float]:
-    """GAE, then ``ppo_epochs`` (1 for A2C) gradient steps on the whole batch; returns the last losses."""
-    with torch.no_grad():
-        gae(batch)
-    if train.normalize_advantage:
-        adv = batch[_KEYS["advantage"]]
-        batch[_KEYS["advantage"]] = (adv - adv.mean()) / adv.std().clamp_min(1e-6)
-    epochs = train.ppo_epochs if train.algo == "ppo" else 1
-    for _ in range(epochs):
-        out = loss_module(batch)
-        u = comm.last_sender_input  # sender output of the loss's own actor forward, with its graph
-        total = out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0)
-        if lam:
-            penalty = comm.channel.penalty(u).mean()
-            total = total + lam * penalty
-        else:  # logged only: no backward through the penalty at lam = 0
-            with torch.no_grad():
-                penalty = comm.channel.penalty(u.detach()).mean()
-        opt.zero_grad()
-        total.backward()
-        if train.max_grad_norm:
-            torch.nn.utils.clip_grad_norm_(loss_module.parameters(), train.max_grad_norm)
-        opt.step()
-    out = out.detach()
-    return {"loss_objective": float(out["loss_objective"]), "loss_critic": float(out["loss_critic"]),
-            "entropy": float(out.get("entropy", math.nan)), "penalty": float(penalty.detach())}
 
 
 @TASKS.register("gridnav", GridNavTaskConfig)

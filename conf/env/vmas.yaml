@@ -1,0 +1,11 @@
+# A VMAS scenario in dcomm's version (dcomm/tasks/vmas/scenarios.py): every environment draws its own
+# goals at each reset, and the agents are silent (the env's own communication is off), so a private
+# observation reaches another agent only through the dcomm channel. Discrete actions (9 moves).
+defaults:
+  - vmas_schema
+  - _self_
+name: vmas
+scenario: simple_reference  # simple_reference: two agents, each knows only the OTHER's goal landmark |
+                            # simple_speaker_listener: an immovable speaker sees the goal, a listener moves
+num_envs: 256           # parallel environments batched inside one VMAS env
+max_steps: 100          # every episode lasts this many steps (the scenarios never end early; BenchMARL uses 100)

@@ -1,0 +1,75 @@
+"""The actor-critic update every RL task shares: TorchRL's A2C or PPO loss, GAE, Adam, and the
+length penalty on the messages of the loss's own actor forward (:class:`~dcomm.rl.comm.Communication`).
+
+The keys are those of the group ``"agents"``: per-agent reward, done and terminated (a task whose env
+keeps done at the root expands it into the group first), the critic's ``state_value``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Final
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.objectives import A2CLoss, ClipPPOLoss
+from torchrl.objectives.value import GAE
+
+from dcomm.rl.env import GROUP
+
+ACTION: Final = (GROUP, "action")
+VALUE: Final = (GROUP, "state_value")
+KEYS: Final = dict(reward=(GROUP, "reward"), done=(GROUP, "done"), terminated=(GROUP, "terminated"), value=VALUE,
+                   advantage=(GROUP, "advantage"), value_target=(GROUP, "value_target"))
+
+
+def make_loss(train: Any, actor, critic) -> tuple[Any, GAE, torch.optim.Optimizer]:
+    """The loss module (``train.algo``: A2C or clipped PPO), its GAE and an Adam over both networks.
+
+    ``train``: an :class:`~dcomm.tasks.gridnav.A2CTrainConfig`."""
+    if train.algo == "a2c":
+        loss = A2CLoss(actor, critic, entropy_coeff=train.entropy_coeff, critic_coeff=train.critic_coeff,
+                       loss_critic_type="l2", functional=False)
+    else:
+        loss = ClipPPOLoss(actor, critic, clip_epsilon=train.clip_epsilon, entropy_coeff=train.entropy_coeff,
+                           critic_coeff=train.critic_coeff, loss_critic_type="l2", normalize_advantage=False,
+                           functional=False)
+    loss.set_keys(action=ACTION, **KEYS)
+    gae = GAE(gamma=train.gamma, lmbda=train.lmbda, value_network=critic, average_gae=False)
+    gae.set_keys(**KEYS)
+    opt = torch.optim.Adam(loss.parameters(), lr=train.lr)
+    return loss, gae, opt
+
+
+def update(batch: TensorDictBase, comm, loss_module, gae: GAE, opt, train: Any, lam: float) -> dict[str, float]:
+    """GAE, then ``ppo_epochs`` (1 for A2C) gradient steps on the whole batch; returns the last losses.
+
+    ``comm``: whatever holds the :class:`~dcomm.rl.comm.Communication` state after the loss's actor
+    forward (``last_sender_input``, with its graph, and ``channel``), for ``lam * mean(penalty(u))``."""
+    with torch.no_grad():
+        gae(batch)
+    if train.normalize_advantage:
+        adv = batch[KEYS["advantage"]]
+        batch[KEYS["advantage"]] = (adv - adv.mean()) / adv.std().clamp_min(1e-6)
+    epochs = train.ppo_epochs if train.algo == "ppo" else 1
+    for _ in range(epochs):
+        out = loss_module(batch)
+        u = comm.last_sender_input  # sender output of the loss's own actor forward, with its graph
+        total = out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0)
+        if lam:
+            penalty = comm.channel.penalty(u).mean()
+            total = total + lam * penalty
+        else:  # logged only: no backward through the penalty at lam = 0
+            with torch.no_grad():
+                penalty = comm.channel.penalty(u.detach()).mean()
+        opt.zero_grad()
+        total.backward()
+        if train.max_grad_norm:
+            torch.nn.utils.clip_grad_norm_(loss_module.parameters(), train.max_grad_norm)
+        opt.step()
+    out = out.detach()
+    return {"loss_objective": float(out["loss_objective"]), "loss_critic": float(out["loss_critic"]),
+            "entropy": float(out.get("entropy", math.nan)), "penalty": float(penalty.detach())}
+
+
+__all__ = ["ACTION", "KEYS", "VALUE", "make_loss", "update"]

@@ -1,0 +1,84 @@
+"""Communicating MLP agents for vector-observation multi-agent envs (VMAS), around the
+:class:`~dcomm.rl.comm.Communication` component.
+
+For agent ``i``: ``h_i = encoder_i(o_i)`` (one hidden layer, tanh), the message head
+``a_i = sender_i(h_i)``; the component sends every ``a_i`` through the channel and hands agent ``i``
+the decoded messages of the agents it hears, ``r_i``; the action head maps ``[h_i, r_i]`` to action
+logits. With ``share_params`` every agent runs the same weights (TorchRL's
+:class:`~torchrl.modules.MultiAgentMLP`, else one set per agent). The critic is centralised: one
+MLP over all agents' observations gives each agent's value.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictModuleBase
+from torch import nn
+from torchrl.modules import MultiAgentMLP, ProbabilisticActor
+
+from dcomm.channels import Channel
+from dcomm.codec import Codec
+from dcomm.rl.agents import LOGITS, MESSAGE, MSG_LOG_PROB, OBS, RECEIVED, MessageCategorical
+from dcomm.rl.comm import Communication, Topology
+from dcomm.rl.env import GROUP
+from dcomm.rl.train import ACTION, VALUE
+from dcomm.tasks.vmas.config import MlpCommModelConfig
+
+
+def _mlp(n_in: int, n_out: int, agents: int, share: bool, hidden: int, depth: int, centralised: bool = False):
+    return MultiAgentMLP(n_in, n_out, agents, centralized=centralised, share_params=share, depth=depth,
+                         num_cells=hidden, activation_class=nn.Tanh)
+
+
+class MlpCommPolicy(TensorDictModuleBase):
+    """Encoder, sender head, :attr:`comm`, action head. Reads ``("agents", "observation")``
+    ``(..., A, obs)``; writes the message, what :attr:`comm` writes, and ``("agents", "logits")``."""
+
+    def __init__(self, obs_size: int, actions: int, agents: int, comm: Communication, hidden: int,
+                 share: bool) -> None:
+        super().__init__()
+        self.comm = comm
+        self.encoder = _mlp(obs_size, hidden, agents, share, hidden, depth=0)
+        self.sender = _mlp(hidden, comm.sender_width, agents, share, hidden, depth=0)
+        self.action_head = _mlp(hidden + comm.received_width, actions, agents, share, hidden, depth=1)
+        self.in_keys = [OBS, *comm.in_keys[1:]]
+        self.out_keys = [MESSAGE, *comm.out_keys, LOGITS]
+
+    @property
+    def channel(self) -> Channel:
+        return self.comm.channel
+
+    @property
+    def last_sender_input(self):
+        return self.comm.last_sender_input
+
+    @property
+    def last_symbols(self):
+        return self.comm.last_symbols
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        h = torch.tanh(self.encoder(tensordict.get(OBS)))
+        tensordict.set(MESSAGE, self.sender(h))
+        self.comm(tensordict)
+        tensordict.set(LOGITS, self.action_head(torch.cat((h, tensordict.get(RECEIVED)), -1)))
+        return tensordict
+
+
+def make_agents(obs_size: int, actions: int, agents: int, channel: Channel, cfg: MlpCommModelConfig,
+                topology: Topology, share: bool, *, return_log_prob: bool = False
+                ) -> tuple[ProbabilisticActor, MlpCommPolicy, TensorDictModule]:
+    """The actor (a :class:`~torchrl.modules.ProbabilisticActor` whose log-probability includes the
+    message's, for channels trained by policy gradient), its policy, and the centralised critic."""
+    codec = Codec(channel, sender_gain=cfg.sender_gain, receiver_gain=cfg.receiver_gain,
+                  receiver_offset=cfg.receiver_offset, logits="raw")
+    comm = Communication(channel, cfg.message_size, topology, codec=codec, group=GROUP)
+    policy = MlpCommPolicy(obs_size, actions, agents, comm, cfg.hidden, share)
+    actor = ProbabilisticActor(policy, in_keys={"logits": LOGITS, "msg_log_prob": MSG_LOG_PROB}, out_keys=[ACTION],
+                               distribution_class=MessageCategorical, return_log_prob=return_log_prob)
+    critic = TensorDictModule(_mlp(obs_size, 1, agents, True, cfg.critic_hidden, depth=2, centralised=True),
+                              in_keys=[OBS], out_keys=[VALUE])
+    return actor, policy, critic
+
+
+__all__ = ["MlpCommPolicy", "make_agents"]

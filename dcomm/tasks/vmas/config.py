@@ -1,0 +1,81 @@
+"""Schemas of the VMAS task's groups: ``conf/env/vmas.yaml``, ``conf/model/mlpcomm.yaml`` and
+``conf/task/vmas.yaml`` (training is ``conf/train/a2c.yaml``, shared with the grid)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Final, Optional
+
+from dcomm.registry import register_config
+from dcomm.rl.comm import TOPOLOGIES
+
+SCENARIO_NAMES: Final[tuple[str, ...]] = ("simple_reference", "simple_speaker_listener")
+
+
+@register_config("env", "vmas")
+@dataclass
+class VmasConfig:
+    """Schema of ``conf/env/vmas.yaml``."""
+
+    name: str
+    scenario: str = "simple_reference"
+    num_envs: int = 256
+    max_steps: int = 25
+
+    def __post_init__(self) -> None:
+        if self.scenario not in SCENARIO_NAMES:
+            raise ValueError(f"env.scenario must be one of {', '.join(SCENARIO_NAMES)}; got {self.scenario!r}")
+        for key in ("num_envs", "max_steps"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"env.{key} must be an integer >= 1, got {value}")
+
+
+@register_config("model", "mlpcomm")
+@dataclass
+class MlpCommModelConfig:
+    """Schema of ``conf/model/mlpcomm.yaml``."""
+
+    name: str
+    message_size: int = 10
+    hidden: int = 128
+    critic_hidden: int = 128
+    share_params: Optional[bool] = None
+    topology: Optional[str] = None
+    edges: Optional[list[Any]] = None
+    sender_gain: float = 1.0
+    receiver_gain: float = 4.0
+    receiver_offset: float = 0.5
+
+    def __post_init__(self) -> None:
+        for key in ("message_size", "hidden", "critic_hidden"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"model.{key} must be an integer >= 1, got {value}")
+        if self.topology is not None and self.topology not in TOPOLOGIES:
+            raise ValueError(f"model.topology must be one of {', '.join(TOPOLOGIES)} (or null); got {self.topology!r}")
+        if (self.topology == "graph") != (self.edges is not None):
+            raise ValueError("model.edges ([[sender, receiver], ...]) goes with model.topology=graph, and only with it")
+        for key in ("sender_gain", "receiver_gain", "receiver_offset"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"model.{key} must be a finite float, got {value}")
+        if not (self.sender_gain > 0 and self.receiver_gain > 0):
+            raise ValueError("model.sender_gain and model.receiver_gain must be > 0")
+
+
+@dataclass
+class VmasTaskConfig:
+    """Schema of ``conf/task/vmas.yaml``."""
+
+    name: str
+
+    @staticmethod
+    def check(objs: Any) -> None:
+        loss = objs.get("loss")
+        if loss is not None and getattr(loss, "rate", 0.0):
+            raise ValueError("loss.rate is not used by task=vmas; set loss.rate=0")
+
+
+__all__ = ["MlpCommModelConfig", "SCENARIO_NAMES", "VmasConfig", "VmasTaskConfig"]

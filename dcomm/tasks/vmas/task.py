@@ -1,0 +1,252 @@
+"""VMAS multi-agent tasks whose agents talk only through a dcomm channel, trained with A2C or PPO.
+
+TorchRL end to end: :class:`~torchrl.envs.libs.vmas.VmasEnv` over a dcomm scenario
+(:mod:`dcomm.tasks.vmas.scenarios`: a goal per environment, the env's own communication off), a
+:class:`~torchrl.collectors.Collector`, and the update every RL task shares (:mod:`dcomm.rl.train`).
+VMAS keeps ``done`` at the root; each batch gets it expanded into the agents' group for GAE.
+
+One iteration is one update on ``num_envs x steps_per_update`` env steps. Episodes all last
+``env.max_steps`` steps (the scenarios never terminate early). The final evaluation runs one episode
+in each of ``num_envs`` environments seeded apart from training, samples actions, and counts every
+message's payload bits and the channel's wire bits (its framed stream, decoded and checked).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from typing import Any, Iterator, Mapping, Optional
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.collectors import Collector
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from dcomm.channels import Channel, build_channel
+from dcomm.registry import TASKS
+from dcomm.rl.agents import MESSAGE, MSG_BITS, FreshNoise
+from dcomm.rl.comm import Topology
+from dcomm.rl.env import GROUP
+from dcomm.rl.train import make_loss, update
+from dcomm.tasks.base import Objects, Task
+from dcomm.tasks.vmas.agents import make_agents
+from dcomm.tasks.vmas.config import VmasConfig, VmasTaskConfig
+
+EVAL_SEED_OFFSET = 10_000  # final evaluation episodes come from env seed (seed + offset)
+FIELDS = ["env_steps", "updates", "episodes", "mean_return", "payload_bits_per_message", "entropy",
+          "loss_objective", "loss_critic", "penalty", "seconds"]
+SYMBOLS = (GROUP, "msg_symbols")
+
+
+def make_env(cfg: VmasConfig, seed: int):
+    """The TorchRL env of ``cfg.scenario`` (discrete actions, CPU), seeded with ``seed``."""
+    from torchrl.envs.libs.vmas import VmasEnv  # imports VMAS: only when a VMAS task runs
+
+    from dcomm.tasks.vmas.scenarios import SCENARIOS
+
+    return VmasEnv(SCENARIOS[cfg.scenario](), num_envs=cfg.num_envs, continuous_actions=False,
+                   max_steps=cfg.max_steps, seed=seed, device="cpu")
+
+
+def _vmas_rng() -> list:
+    """VMAS's generator states ``[torch, numpy, random]``: one list for all VMAS envs of the process."""
+    from vmas.simulator.environment.environment import Environment
+
+    return Environment.vmas_random_state
+
+
+def scenario_defaults(cfg: VmasConfig) -> Any:
+    from dcomm.tasks.vmas.scenarios import SCENARIOS
+
+    return SCENARIOS[cfg.scenario]
+
+
+def expand_done(batch: TensorDictBase) -> TensorDictBase:
+    """Copy the root ``done``/``terminated`` of ``next`` into the agents' group (GAE reads them there)."""
+    nxt = batch.get("next")
+    shape = nxt.get((GROUP, "reward")).shape
+    for key in ("done", "terminated"):
+        nxt.set((GROUP, key), nxt.get(key).unsqueeze(-2).expand(shape))
+    return batch
+
+
+class Returns:
+    """Team return of every episode that ended, per window (the reward is shared: agent 0's)."""
+
+    def __init__(self, num_envs: int) -> None:
+        self.ret = torch.zeros(num_envs)
+        self.returns: list[torch.Tensor] = []
+        self.bits: list[torch.Tensor] = []
+
+    def update(self, batch: TensorDictBase) -> None:
+        reward = batch.get(("next", GROUP, "reward"))[..., 0, 0]  # (N, T)
+        done = batch.get(("next", "done"))[..., 0]
+        for t in range(reward.shape[1]):
+            self.ret += reward[:, t]
+            if done[:, t].any():
+                self.returns.append(self.ret[done[:, t]].clone())
+                self.ret[done[:, t]] = 0.0
+        self.bits.append(batch.get(MSG_BITS).reshape(-1).float())
+
+    def summary(self) -> dict[str, float]:
+        returns = torch.cat(self.returns) if self.returns else torch.zeros(0)
+        out = {"episodes": int(returns.numel()),
+               "mean_return": float(returns.mean()) if returns.numel() else math.nan,
+               "payload_bits_per_message": float(torch.cat(self.bits).mean()) if self.bits else math.nan}
+        self.returns, self.bits = [], []
+        return out
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"ret": self.ret.clone(), "returns": list(self.returns), "bits": list(self.bits)}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self.ret, self.returns, self.bits = state["ret"].clone(), list(state["returns"]), list(state["bits"])
+
+
+@torch.no_grad()
+def evaluate(env, actor, policy, exploration: ExplorationType = ExplorationType.RANDOM) -> dict[str, float]:
+    """One episode in each of ``env``'s environments: mean team return, payload bits per message, and
+    the wire bits per message of the channel's own stream of every message sent (decoded and checked)."""
+    with set_exploration_type(exploration):
+        td = env.rollout(env.max_steps, policy=FreshNoise(actor), break_when_any_done=False)
+    channel: Channel = policy.channel
+    if SYMBOLS in td.keys(True, True):
+        sent = td.get(SYMBOLS)
+    else:  # a real-valued channel sends its input as is (the none channel sends nothing)
+        sent = channel(policy.comm.codec.encode(td.get(MESSAGE))[0]).value
+    messages = sent.shape[:-1].numel()
+    return {"episodes": env.batch_size[0],
+            "return": float(td.get(("next", GROUP, "reward"))[..., 0, 0].sum(1).mean()),
+            "payload_bits_per_message": float(td.get(MSG_BITS).float().mean()),
+            "wire_bits_per_message": channel.wire_bits(sent) / messages if messages else math.nan}
+
+
+@TASKS.register("vmas", VmasTaskConfig)
+class VmasTask(Task):
+    """A VMAS scenario (``env.scenario``) with every message between agents on a dcomm channel."""
+
+    fields = FIELDS
+    step_key = "env_steps"
+    unit = "step"
+    unit_scale = True
+    summary_keys = ("env_steps", "eval_return", "eval_payload_bits_per_message", "eval_wire_bits_per_message")
+
+    def __init__(self, objs: Objects, seed: int) -> None:
+        self.env_cfg: VmasConfig = objs["env"]
+        self.model_cfg, self.loss_cfg, self.train = objs["model"], objs["loss"], objs["train"]
+        self.seed = seed
+        self.channel = build_channel(objs["channel"])
+        self.env = make_env(self.env_cfg, seed)
+        scenario = scenario_defaults(self.env_cfg)
+        m = self.model_cfg
+        kind = m.topology or scenario.topology
+        edges = m.edges if m.topology else scenario.edges
+        agents = self.env.n_agents
+        topology = Topology.build(kind, agents, edges)
+        share = scenario.share_params if m.share_params is None else m.share_params
+        obs = self.env.full_observation_spec[GROUP, "observation"].shape[-1]
+        actions = self.env.full_action_spec[GROUP, "action"].space.n
+        self.actor, self.policy, self.critic = make_agents(obs, actions, agents, self.channel, m, topology, share,
+                                                           return_log_prob=self.train.algo == "ppo")
+        self.loss_module, self.gae, self.opt = make_loss(self.train, self.actor, self.critic)
+        self.frames = self.env_cfg.num_envs * self.train.steps_per_update
+        self.collector = Collector(self.env, FreshNoise(self.actor), frames_per_batch=self.frames, total_frames=-1,
+                                   auto_register_policy_transforms=False)
+        self.stats = Returns(self.env_cfg.num_envs)
+        self.loop: dict[str, Any] = {"steps": 0, "updates": 0, "next_eval": self.train.eval_every, "last": {}}
+        self._batches: Optional[Iterator[TensorDictBase]] = None
+
+    @classmethod
+    def from_config(cls, objs: Objects, seed: int) -> "VmasTask":
+        return cls(objs, seed)
+
+    @property
+    def iteration(self) -> int:
+        return self.loop["updates"]
+
+    @property
+    def position(self) -> int:
+        return self.loop["steps"]
+
+    @property
+    def total(self) -> int:
+        return self.train.env_steps
+
+    @property
+    def finished(self) -> bool:
+        return self.loop["steps"] >= self.train.env_steps
+
+    def describe(self) -> str:
+        return f"vmas {self.env_cfg.scenario} {self.channel.label()}"
+
+    def train_iteration(self) -> Optional[dict[str, Any]]:
+        if self._batches is None:
+            self._batches = iter(self.collector)
+        batch = expand_done(next(self._batches))
+        self.stats.update(batch)
+        loop = self.loop
+        losses = update(batch, self.policy, self.loss_module, self.gae, self.opt, self.train,
+                        self.loss_cfg.weight(loop["steps"]))
+        loop["steps"] += self.frames
+        loop["updates"] += 1
+        if not (loop["steps"] >= loop["next_eval"] or loop["steps"] >= self.train.env_steps):
+            return None
+        loop["next_eval"] += self.train.eval_every
+        row = {"env_steps": loop["steps"], "updates": loop["updates"], **self.stats.summary(), **losses,
+               "seconds": self.clock()}
+        loop["last"] = row
+        return row
+
+    def postfix(self) -> dict[str, float]:
+        return {"ret": self.loop["last"].get("mean_return", math.nan)}
+
+    def log_line(self, row: Mapping[str, Any]) -> str:
+        return (f"steps {row['env_steps']}: return {row['mean_return']:.3f} bits/msg "
+                f"{row['payload_bits_per_message']:.2f} entropy {row['entropy']:.3f} "
+                f"({row['env_steps'] / row['seconds']:.0f} steps/s)")
+
+    def final_metrics(self) -> dict[str, Any]:
+        self.collector.shutdown()
+        seconds = self.clock()
+        loop = self.loop
+        sample = evaluate(make_env(self.env_cfg, self.seed + EVAL_SEED_OFFSET), self.actor, self.policy)
+        return {"scenario": self.env_cfg.scenario, "message_size": self.policy.comm.n, "lam": self.loss_cfg.lam,
+                "algo": self.train.algo, "env_steps": loop["steps"], "updates": loop["updates"],
+                **{f"final_{k}": v for k, v in loop["last"].items() if k not in ("env_steps", "updates", "seconds")},
+                **{f"eval_{k}": v for k, v in sample.items()},
+                "env_steps_per_s": loop["steps"] / seconds if seconds > 0 else math.nan}
+
+    def state_dict(self) -> dict[str, Any]:
+        """Model, optimizer, counters and window, the channel's noise state, and the episodes in flight
+        (every entity's position and velocity, the goals, the step counters, the collector's carrier), and
+        VMAS's own generators (VMAS swaps in one torch/numpy/random state of its own, shared by all its
+        envs, around every call)."""
+        world, scenario = self.env._env.world, self.env._env.scenario
+        entities = [(e.state.pos.clone(), e.state.vel.clone()) for e in (*world.agents, *world.landmarks)]
+        return {"loop": dict(self.loop), "model": self.loss_module.state_dict(), "optimizer": self.opt.state_dict(),
+                "stats": self.stats.state_dict(), "channel": self.channel.get_state(), "entities": entities,
+                "vmas_rng": copy.deepcopy(_vmas_rng()),
+                "goal": scenario.goal.clone(), "env_steps": self.env._env.steps.clone(),
+                "collector": self.collector.state_dict(), "carrier": self.collector._carrier.clone()}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self.loss_module.load_state_dict(state["model"])
+        self.opt.load_state_dict(state["optimizer"])
+        self.stats.load_state_dict(state["stats"])
+        self.channel.set_state(state["channel"])
+        world, scenario = self.env._env.world, self.env._env.scenario
+        for entity, (pos, vel) in zip((*world.agents, *world.landmarks), state["entities"]):
+            entity.set_pos(pos, batch_index=None)
+            entity.set_vel(vel, batch_index=None)
+        scenario.goal.copy_(state["goal"])
+        _vmas_rng()[:] = copy.deepcopy(state["vmas_rng"])  # in place: VMAS's methods hold this very list
+        self.env._env.steps.copy_(state["env_steps"])
+        self.collector.load_state_dict(state["collector"], strict=False)
+        self.collector._carrier = state["carrier"]
+        self.loop = dict(state["loop"])
+
+    def model_state(self) -> dict[str, Any]:
+        return {"model": self.loss_module.state_dict(), "channel": self.channel.get_state()}
+
+
+__all__ = ["EVAL_SEED_OFFSET", "FIELDS", "VmasTask", "evaluate", "expand_done", "make_env"]
