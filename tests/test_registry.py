@@ -32,9 +32,9 @@ def test_the_builtin_groups_and_options():
     builtin = {g: sorted(n for n in reg.names() if (CONF_DIR / g / f"{n}.yaml").is_file())
                for g, reg in REGISTRIES.items()}
     builtin = {g: names for g, names in builtin.items() if names}  # a plugin's own group has no YAML here
-    assert builtin == {"channel": ["bernoulli", "discrete", "gumbel", "none", "real"], "task": ["cora", "gridnav"],
+    assert builtin == {"channel": ["bernoulli", "discrete", "gumbel", "none", "real"], "task": ["cora", "gridnav", "vmas"],
                        "logger": ["csv", "tensorboard", "wandb"], "loss": ["length"], "train": ["a2c", "cora"],
-                       "model": ["ffcomm", "gat"], "env": ["gridnav"]}
+                       "model": ["ffcomm", "gat", "mlpcomm"], "env": ["gridnav", "vmas"]}
     assert (CHANNELS, TASKS, LOGGERS) == (registry("channel"), registry("task"), registry("logger"))
     assert all(CHANNELS[n].cls is not None for n in CHANNELS) and all(TASKS[n].cls is not None for n in TASKS)
 

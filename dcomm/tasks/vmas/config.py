@@ -21,7 +21,7 @@ class VmasConfig:
     name: str
     scenario: str = "simple_reference"
     num_envs: int = 256
-    max_steps: int = 25
+    max_steps: int = 100
 
     def __post_init__(self) -> None:
         if self.scenario not in SCENARIO_NAMES:
