@@ -106,10 +106,10 @@ def test_preset_arms_and_params_are_expanded_per_arm_line():
 
 def test_every_named_arm_composes_and_validates():
     names = sorted(p.stem for p in (CONF_DIR / "arm").glob("*.yaml"))
-    assert names == ["grid_wire", "m2_wide", "wire_best"]
+    assert names == ["grid_wire", "m2_wide", "rcl_fair", "wire_best"]
     for name in names:
-        (cfg,) = _configs(f"arm={name}")
-        assert to_objects(cfg)["task"].name == ("gridnav" if name.startswith("grid") else "cora"), name
+        (cfg,) = _configs(*(["task=gridnav"] if name == "rcl_fair" else []), f"arm={name}")
+        assert to_objects(cfg)["task"].name == ("gridnav" if name in ("grid_wire", "rcl_fair") else "cora"), name
     wide = to_objects(_configs("arm=m2_wide")[0])
     assert (wide["model"].heads, wide["model"].hidden, wide["model"].out_heads) == (16, 8, 8)
     assert (wide["channel"].name, wide["channel"].levels, wide["loss"].lam) == ("discrete", 2, 0.0)

@@ -11,6 +11,7 @@ gamma: 0.95             # discount
 lmbda: 0.95             # GAE lambda
 lr: 2.0e-3              # Adam learning rate (actor and critic)
 entropy_coeff: 0.01     # weight of the action-entropy bonus
+msg_entropy_coeff: 0.0  # weight of the message-entropy bonus (the sent symbols' entropy, e.g. RCL's bits)
 critic_coeff: 1.0       # weight of the value loss (l2)
 max_grad_norm: 0.0      # gradient clipping on the global norm (0: off)
 normalize_advantage: false  # standardize advantages over the batch

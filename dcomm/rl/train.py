@@ -41,11 +41,20 @@ def make_loss(train: Any, actor, critic) -> tuple[Any, GAE, torch.optim.Optimize
     return loss, gae, opt
 
 
+def message_entropy(channel, u) -> torch.Tensor:
+    """Entropy (nats) of the symbols a channel sends for sender output ``u``, summed over the message:
+    ``-sum_i sum_k p_ik log p_ik`` with ``p = channel.symbol_probs(u)``, shape ``u``'s leading dims.
+    For a channel trained by policy gradient (RCL) it is the message's own exploration bonus."""
+    p = channel.symbol_probs(u)
+    return -(p * torch.log(p.clamp_min(1e-12))).sum((-1, -2))
+
+
 def update(batch: TensorDictBase, comm, loss_module, gae: GAE, opt, train: Any, lam: float) -> dict[str, float]:
     """GAE, then ``ppo_epochs`` (1 for A2C) gradient steps on the whole batch; returns the last losses.
 
     ``comm``: whatever holds the :class:`~dcomm.rl.comm.Communication` state after the loss's actor
-    forward (``last_sender_input``, with its graph, and ``channel``), for ``lam * mean(penalty(u))``."""
+    forward (``last_sender_input``, with its graph, and ``channel``), for ``lam * mean(penalty(u))`` and,
+    with ``train.msg_entropy_coeff``, the bonus ``- coeff * mean(message_entropy(u))``."""
     with torch.no_grad():
         gae(batch)
     if train.normalize_advantage:
@@ -56,6 +65,8 @@ def update(batch: TensorDictBase, comm, loss_module, gae: GAE, opt, train: Any, 
         out = loss_module(batch)
         u = comm.last_sender_input  # sender output of the loss's own actor forward, with its graph
         total = out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0)
+        if getattr(train, "msg_entropy_coeff", 0.0):
+            total = total - train.msg_entropy_coeff * message_entropy(comm.channel, u).mean()
         if lam:
             penalty = comm.channel.penalty(u).mean()
             total = total + lam * penalty
@@ -72,4 +83,4 @@ def update(batch: TensorDictBase, comm, loss_module, gae: GAE, opt, train: Any, 
             "entropy": float(out.get("entropy", math.nan)), "penalty": float(penalty.detach())}
 
 
-__all__ = ["ACTION", "KEYS", "VALUE", "make_loss", "update"]
+__all__ = ["ACTION", "KEYS", "VALUE", "make_loss", "message_entropy", "update"]

@@ -24,11 +24,24 @@ class GridNavTaskConfig:
 
     @staticmethod
     def check(objs: Mapping[str, Any]) -> None:
-        """Cross-group rule: the grid trains no rate term (its priors are fitted on held-out episodes)."""
+        """Cross-group rules: the grid trains no rate term (its priors are fitted on held-out episodes),
+        and a message-entropy bonus needs a channel that sends symbols."""
         loss = objs.get("loss")
         if loss is not None and getattr(loss, "rate", 0.0):
             raise ValueError("loss.rate is not used by task=gridnav (its entropy-coded bits are measured "
                              "under priors fitted on held-out episodes); set loss.rate=0")
+        check_message_entropy(objs)
+
+
+def check_message_entropy(objs: Mapping[str, Any]) -> None:
+    """``train.msg_entropy_coeff`` needs a channel with symbols (it is their entropy)."""
+    from dcomm.channels import build_channel
+
+    train, channel = objs.get("train"), objs.get("channel")
+    if train is not None and channel is not None and getattr(train, "msg_entropy_coeff", 0.0) \
+            and build_channel(channel).alphabet_size is None:
+        raise ValueError(f"train.msg_entropy_coeff needs a channel that sends symbols; channel={channel.name} "
+                         "sends none (set train.msg_entropy_coeff=0)")
 
 
 @register_config("train", "a2c")
@@ -52,6 +65,12 @@ class A2CTrainConfig:
     eval_every: int
     threads: int
     checkpoint_every: int
+    msg_entropy_coeff: float = 0.0
+
+    @staticmethod
+    def irrelevant_keys(values: Mapping[str, Any]) -> set[str]:
+        """At ``msg_entropy_coeff = 0`` there is no message bonus, as before the key existed."""
+        return set() if values.get("msg_entropy_coeff") else {"msg_entropy_coeff"}
 
     def __post_init__(self) -> None:
         if self.algo not in ("a2c", "ppo"):
@@ -66,7 +85,7 @@ class A2CTrainConfig:
                 raise ValueError(f"train.{key} must lie in [0, 1], got {getattr(self, key)}")
         if not self.lr > 0:
             raise ValueError(f"train.lr must be > 0, got {self.lr}")
-        for key in ("entropy_coeff", "critic_coeff", "max_grad_norm", "clip_epsilon"):
+        for key in ("entropy_coeff", "critic_coeff", "max_grad_norm", "clip_epsilon", "msg_entropy_coeff"):
             value = getattr(self, key)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"train.{key} must be a finite float >= 0, got {value}")

@@ -9,6 +9,7 @@ from typing import Any, Final, Optional
 
 from dcomm.registry import register_config
 from dcomm.rl.comm import TOPOLOGIES
+from dcomm.tasks.gridnav.config import check_message_entropy
 
 SCENARIO_NAMES: Final[tuple[str, ...]] = ("simple_reference", "simple_speaker_listener")
 
@@ -76,6 +77,7 @@ class VmasTaskConfig:
         loss = objs.get("loss")
         if loss is not None and getattr(loss, "rate", 0.0):
             raise ValueError("loss.rate is not used by task=vmas; set loss.rate=0")
+        check_message_entropy(objs)
 
 
 __all__ = ["MlpCommModelConfig", "SCENARIO_NAMES", "VmasConfig", "VmasTaskConfig"]

@@ -1,0 +1,80 @@
+"""The shared RL update (``dcomm.rl.train``): the message-entropy bonus that makes RCL a fair baseline,
+its config rules, and that at 0 it leaves the effective config as it was."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from dcomm.channels import CHANNELS, BernoulliChannel, DiscreteChannel
+from dcomm.config import ConfigError, effective_config
+from dcomm.rl.agents import make_agents
+from dcomm.rl.train import make_loss, message_entropy, update
+from dcomm.runner import config_dicts
+from dcomm.tasks.gridnav import GridNavTask
+
+from grid_configs import SIZE, model_cfg
+
+
+def test_message_entropy_is_the_sum_of_the_bits_binary_entropies():
+    u = torch.tensor([[0.0, 2.0, -1.0]])
+    p = torch.sigmoid(u)
+    want = -(p * p.log() + (1 - p) * (1 - p).log()).sum(-1)
+    torch.testing.assert_close(message_entropy(BernoulliChannel(3), u), want)
+    assert message_entropy(BernoulliChannel(1), torch.zeros(1, 1)).item() == pytest.approx(math.log(2))
+
+
+def test_message_entropy_of_the_dithered_channel_is_that_of_its_two_neighbouring_levels():
+    ch = DiscreteChannel(5)
+    z = torch.tensor([[0.375]])  # half way from level 1 to level 2: k is 1 or 2, each with p 1/2
+    assert message_entropy(ch, ch.unit_to_input(z)).item() == pytest.approx(math.log(2), abs=1e-5)
+    assert message_entropy(ch, ch.unit_to_input(torch.tensor([[0.25]]))).item() == pytest.approx(0.0, abs=1e-5)
+
+
+def test_the_bonus_pushes_rcl_bits_toward_coin_flips(compose):
+    """A few updates with a strong bonus: the bits' probabilities move toward 1/2; without it they don't."""
+    objs = compose("task=gridnav", "channel=bernoulli", "channel.bits=6", "env.size=4", "env.num_envs=16",
+                   "env.max_steps=8", "train.steps_per_update=4", "train.lr=0.01", "arm=rcl_fair")
+    spread = {}
+    for coeff in (0.0, 5.0):
+        torch.manual_seed(0)
+        objs["train"].msg_entropy_coeff = coeff
+        task = GridNavTask(objs, seed=0)
+        with torch.no_grad():  # start far from 1/2
+            task.comm.sender.bias.fill_(3.0)
+        for _ in range(5):
+            task.train_iteration()
+        td = task.env.reset()
+        task.comm(td)
+        spread[coeff] = float((torch.sigmoid(task.comm.last_sender_input.detach()) - 0.5).abs().mean())
+    assert spread[5.0] < spread[0.0] - 0.05, spread
+
+
+def test_a_bonus_without_symbols_is_one_line(compose):
+    for task in ("gridnav", "vmas"):
+        with pytest.raises(ConfigError, match="train.msg_entropy_coeff needs a channel that sends symbols") as info:
+            compose(f"task={task}", "channel=real", "train.msg_entropy_coeff=0.1")
+        assert "\n" not in str(info.value)
+
+
+def test_at_zero_the_bonus_is_not_part_of_the_effective_config(compose):
+    plain = effective_config(config_dicts(compose("task=gridnav")))
+    assert "msg_entropy_coeff" not in plain["train"]
+    fair = effective_config(config_dicts(compose("task=gridnav", "arm=rcl_fair")))
+    assert fair["train"]["msg_entropy_coeff"] == 0.01
+    assert (fair["model"]["receiver_gain"], fair["model"]["receiver_offset"]) == (1.0, 0.0)
+
+
+def test_make_loss_builds_a2c_or_ppo_with_the_agents_keys():
+    actor, comm, critic = make_agents(SIZE, CHANNELS.build(CHANNELS["discrete"].config()), model_cfg())
+
+    class Train:
+        algo, entropy_coeff, critic_coeff, clip_epsilon, gamma, lmbda, lr = "ppo", 0.01, 1.0, 0.2, 0.9, 0.9, 1e-3
+
+    loss, gae, opt = make_loss(Train, actor, critic)
+    assert type(loss).__name__ == "ClipPPOLoss" and loss.tensor_keys.reward == ("agents", "reward")
+    assert gae.tensor_keys.value == ("agents", "state_value")
+    assert sum(p.numel() for g in opt.param_groups for p in g["params"]) == sum(p.numel() for p in loss.parameters())
+    assert callable(update)
