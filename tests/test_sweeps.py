@@ -384,6 +384,19 @@ def test_grid_channels_jobs():
         ("gridnav", "none", None, None, 10, 0.0)]
 
 
+def test_vmas_channels_jobs():
+    jobs, arms = _preset_jobs("vmas_channels")
+    assert len(jobs) == 5 * 2 * 3
+    assert all(s == list(range(3)) for s in _seeds(jobs).values())
+    got = [(o["task"].name, o["env"].scenario, o["channel"].name, getattr(o["channel"], "levels", None),
+            getattr(o["channel"], "bits", None), o["model"].receiver_gain, o["train"].msg_entropy_coeff)
+           for o in arms.values()]
+    assert got == [("vmas", s, *arm) for arm in [
+        ("real", None, None, 4.0, 0.0), ("discrete", 16, None, 4.0, 0.0), ("bernoulli", None, 40, 1.0, 0.01),
+        ("gumbel", 16, None, 4.0, 0.0), ("none", None, None, 4.0, 0.0)] for s in ("simple_reference",
+                                                                                 "simple_speaker_listener")]
+
+
 def test_grid_capacity_jobs():
     jobs, arms = _preset_jobs("grid_capacity")
     assert len(jobs) == 7 * 3

@@ -21,7 +21,8 @@ template: |
   == Config groups: group=option ==
   ${dcomm_groups:}
   Any key of a group can be overridden too (channel.levels=4, train.epochs=300, env.size=5).
-  task=gridnav selects env gridnav, model ffcomm, train a2c; bernoulli is for RL only.
+  task=gridnav selects env gridnav, model ffcomm, train a2c; task=vmas env vmas, model mlpcomm, train a2c;
+  bernoulli is for RL only.
 
   == Presets: experiment=<preset>, into outputs/sweeps/<preset>/ ==
     cora_levels     real (8 features per head), M in 16, 8, 4, 2, M=2 on a wider GAT; 5 seeds
@@ -31,6 +32,8 @@ template: |
     cora_optuna     Optuna search over lambda (log scale) and M: val accuracy vs bits per edge
     grid_channels   grid: real, discrete M=16, RCL 40 bits, Gumbel M=16, no messages; 3 seeds
     grid_capacity   grid: real and M in 16, 8, 4, 2 at 10 elements, M=2 at 5 and 2 elements; 3 seeds
+    vmas_channels   VMAS simple_reference and simple_speaker_listener: real, M=16, fair RCL 40 bits,
+                    Gumbel M=16, no messages; 3 seeds
   A preset's arms and params are keys: dcomm experiment=cora_levels --cfg hydra -p hydra.sweeper
   Fewer seeds: dcomm experiment=cora_levels 'hydra.sweeper.params.seed="range(2)"'
 

@@ -1,0 +1,24 @@
+# @package _global_
+# Channel types on the VMAS tasks: real-valued messages as the upper bound, discrete M=16, RCL read as
+# bits with its own entropy bonus (arm=rcl_fair), Gumbel, and no messages as the lower bound, on both
+# scenarios; 3 seeds. Run: dcomm experiment=vmas_channels
+defaults:
+  - override /task: vmas
+  - override /hydra/sweeper: dcomm
+  - _self_
+model:
+  message_size: 10            # message elements (the bernoulli channel sends channel.bits instead)
+hydra:
+  mode: MULTIRUN
+  sweep:
+    dir: outputs/sweeps/vmas_channels
+  sweeper:
+    arms:                     # each line is one arm here
+      - channel=real                          # 10 32-bit floats
+      - channel=discrete channel.levels=16    # 10 elements x 16 levels
+      - arm=rcl_fair channel.bits=40          # RCL: 40 Bernoulli bits, read as bits, own entropy bonus
+      - channel=gumbel channel.levels=16      # straight-through Gumbel-softmax, 10 x 16 categories
+      - channel=none                          # no communication (receivers get zeros)
+    params:                   # crossed with every arm
+      env.scenario: simple_reference,simple_speaker_listener
+      seed: range(3)
