@@ -175,9 +175,9 @@ def _ray_listeners(root: int, telemetry: dict[str, set[str | None]]) -> dict[int
 def ray_temp_dir(tmp_path_factory):
     """Ray's session folder: under pytest's base temp if short enough (its socket paths must stay < 108 bytes)."""
     base = tmp_path_factory.getbasetemp()
-    path = Path(tempfile.mkdtemp(prefix="ray", dir=base if len(str(base)) <= 40 else None))
+    path = Path(tempfile.mkdtemp(prefix="ray", dir=base if len(str(base)) <= 28 else None))
     yield path
-    if len(str(base)) > 40:
+    if len(str(base)) > 28:
         import shutil
 
         shutil.rmtree(path, ignore_errors=True)

@@ -179,7 +179,7 @@ def typo_preset(tmp_path):
 @pytest.mark.parametrize(
     "params, message",
     [
-        ("      arm: m2_wide,m2x\n", "arm=m2x: no such option -- allowed arm: m2_wide"),
+        ("      arm: m2_wide,m2x\n", "arm=m2x: no such option -- allowed arm: grid_wire, m2_wide, rcl_fair, wire_best"),
         ("      channel.levels: 4,1\n", "channel.levels must be an integer >= 2, got 1"),
         ("      seed: range(1,3\n", "bad override in hydra.sweeper.params.seed: "),
         ("      loss.lam: interval(0,1)\n", "loss.lam=interval(0,1): the basic sweeper takes lists"),
@@ -432,7 +432,7 @@ def test_the_quick_penalty_sweep_of_the_makefile():
     "arms, message",
     [
         ('["channel=real","channel=discrete channel.levels=16,1"]', "channel.levels must be an integer >= 2, got 1"),
-        ('["arm=m2_wide,m2_wid"]', "arm=m2_wid: no such option -- allowed arm: m2_wide"),
+        ('["arm=m2_wide,m2_wid"]', "arm=m2_wid: no such option -- allowed arm: grid_wire, m2_wide, rcl_fair, wire_best"),
         ('["channel=discrte"]', "channel=discrte: no such option -- allowed channel: "),
         ('["channel=real","channel.levels=16,"]', "bad override in hydra.sweeper.arms[1]: "),
         ('["channel=discrete loss.lam=interval(0,1)"]', "loss.lam=interval(0,1): the dcomm sweeper takes lists"),

@@ -19,7 +19,8 @@ CORA_METRICS = ("val_acc", "test_acc", "expected_bits_per_edge", "payload_bits_p
                 "best_epoch", "epochs_run")  # the coded accountings and prior_bits: channels that send symbols
 RL_METRICS = ("eval_success_rate", "eval_len_over_oracle", "eval_mean_length", "eval_mean_return",
               "eval_return_over_oracle", "eval_payload_bits_per_message", "eval_wire_bits_per_message",
-              "eval_wire_bits_per_message_memory")
+              "eval_wire_bits_per_message_memory", "eval_entropy_bits_per_message", "eval_wire_bits_per_episode",
+              "eval_messages_sent_per_episode")
 NOT_REACHED = "not reached"
 # the thesis's tables: real-valued baselines, Table 2 on the discrete channel at 8 features per head
 BASELINES = ("real",)
@@ -270,6 +271,9 @@ def rl_table(arms: list[Arm]) -> Optional[Table]:
         ("eval payload bits/msg", lambda r: fmt_summary(r["_eval_payload_bits_per_message"], 1)),
         ("eval wire bits/msg", lambda r: fmt_summary(r["_eval_wire_bits_per_message"], 1)),
         ("with memory", lambda r: fmt_summary(r["_eval_wire_bits_per_message_memory"], 1)),
+        ("entropy-coded bits/msg", lambda r: fmt_summary(r["_eval_entropy_bits_per_message"], 1)),
+        ("send on change: bits/episode", lambda r: fmt_summary(r["_eval_wire_bits_per_episode"], 2)),
+        ("messages sent/episode", lambda r: fmt_summary(r["_eval_messages_sent_per_episode"], 2)),
     ]
     caption = ("Steps to target: metrics.json `steps_to_target`, the first evaluation point at which mean "
                "episode length <= target_ratio x the oracle length held at two evaluations in a row; "
@@ -277,7 +281,9 @@ def rl_table(arms: list[Arm]) -> Optional[Table]:
                "median). Final evaluation (eval_*): one sampled episode per env, mean ± 95% t-CI over seeds; "
                "return / oracle is the team return over the shortest-path return; wire bits: the "
                "whole-message Huffman code fitted on held-out episodes (channels that send symbols); with memory: "
-               "the same code plus a codeword for 'same as the sender's previous message'.")
+               "the same code plus a codeword for 'same as the sender's previous message'; entropy-coded: every "
+               "step's message in one ANS stream; send on change: per sender episode, a change flag per step "
+               "and each changed message as one word (docs/design.md).")
     return Table("rl_steps_to_target", "RL: env steps to target per channel arm", caption, rows, md)
 
 

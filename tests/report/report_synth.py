@@ -152,6 +152,7 @@ def grid_values(cfg: dict[str, Any]) -> dict[str, Any]:
             "final_mean_length": 6 + rng.random(), "eval_success_rate": 0.5 + 0.3 * rng.random(),
             "eval_len_over_oracle": 1.5 + rng.random(), "eval_mean_length": 6.0, "eval_mean_return": -1.0,
             "eval_return_over_oracle": 0.6 + 0.1 * rng.random(), "eval_payload_bits_per_message": 40.0,
+            "eval_wire_bits_per_episode": 7 + rng.random(), "eval_messages_sent_per_episode": 1 + rng.random(),
             "train_seconds": 5.0, "env_steps_per_s": 800.0}
 
 
