@@ -114,8 +114,8 @@ def test_every_named_arm_composes_and_validates():
     assert (wide["model"].heads, wide["model"].hidden, wide["model"].out_heads) == (16, 8, 8)
     assert (wide["channel"].name, wide["channel"].levels, wide["loss"].lam) == ("discrete", 2, 0.0)
     best = to_objects(_configs("arm=wire_best")[0])
-    assert (best["channel"].levels, best["model"].hidden, best["model"].prior) == (8, 4, "dithered")
-    assert (best["loss"].lam, best["loss"].rate, best["loss"].delay, best["loss"].ramp) == (0.0, 0.2, 100, 100)
+    assert (best["channel"].levels, best["model"].hidden, best["model"].prior) == (4, 4, "dithered")
+    assert (best["loss"].lam, best["loss"].rate, best["loss"].delay, best["loss"].ramp) == (0.0, 0.15, 100, 100)
     # the grid arm is the explicit command it names, nothing more
     explicit = "task=gridnav channel=discrete channel.levels=16 channel.dither=none model.message_from=goal"
     grid, plain = _configs("arm=grid_wire")[0], _configs(*explicit.split())[0]
@@ -366,12 +366,13 @@ def test_cora_penalty_jobs():
 
 def test_cora_wire_jobs():
     jobs, arms = _preset_jobs("cora_wire")
-    assert len(jobs) == 4 * 5
+    assert len(jobs) == 3 * 5
     assert all(s == list(range(5)) for s in _seeds(jobs).values())
     assert [_cora(o) for o in arms.values()] == [("real", None, 8, 8, 1, 0.0, 0, 0),
-                                                 *[("discrete", m, 4, 8, 1, 0.0, 100, 100) for m in (16, 8, 8)]]
-    assert [(o["model"].prior, o["loss"].rate) for o in list(arms.values())[1:]] == [("dithered", 0.3)] * 2 + [
-        ("dithered", 0.2)]
+                                                 ("discrete", 4, 4, 8, 1, 0.0, 100, 100),
+                                                 ("discrete", 4, 4, 8, 1, 0.05, 100, 100)]
+    assert [(o["model"].prior, o["loss"].rate) for o in list(arms.values())[1:]] == [("dithered", 0.15),
+                                                                                   ("dithered", 0.2)]
 
 
 def test_grid_channels_jobs():
@@ -382,6 +383,14 @@ def test_grid_channels_jobs():
         ("gridnav", "real", None, None, 10, 0.0), ("gridnav", "discrete", 16, None, 10, 0.0),
         ("gridnav", "bernoulli", None, 40, 10, 0.0), ("gridnav", "gumbel", 16, None, 10, 0.0),
         ("gridnav", "none", None, None, 10, 0.0)]
+
+
+def test_grid_wire_jobs():
+    jobs, arms = _preset_jobs("grid_wire")
+    assert len(jobs) == 5 and all(s == list(range(5)) for s in _seeds(jobs).values())
+    (o,) = arms.values()
+    assert (o["task"].name, o["channel"].levels, o["channel"].dither, o["model"].message_from) == (
+        "gridnav", 16, "none", "goal")
 
 
 def test_vmas_channels_jobs():

@@ -1,17 +1,17 @@
 # @package _global_
 # The best configuration found for entropy-coded wire bits per edge near the real channel's test
-# accuracy (5 seeds of each candidate: docs/results/cora_wire): discrete M=8, 4 features per head,
-# the dither-conditioned prior, and the rate term at 0.2 after 100 epochs, ramped in over 100.
+# accuracy (5 seeds of each candidate: docs/results/cora_wire): discrete M=4, 4 features per head,
+# the dither-conditioned prior, and the rate term at 0.15 after 100 epochs, ramped in over 100.
 # Run: dcomm task=cora arm=wire_best seed=S      (experiment=cora_wire sweeps it over 5 seeds)
 defaults:
   - override /channel: discrete
   - _self_
 channel:
-  levels: 8
+  levels: 4
 model:
   hidden: 4
   prior: dithered
 loss:
-  rate: 0.2
+  rate: 0.15
   delay: 100
   ramp: 100

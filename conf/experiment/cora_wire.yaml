@@ -1,6 +1,6 @@
 # @package _global_
-# Entropy-coded wire bits on Cora: arm=wire_best (M=8, rate 0.2) and the candidates beside it (M=16
-# and M=8 at rate 0.3), against the real channel; 5 seeds each.
+# Entropy-coded wire bits on Cora: arm=wire_best (M=4, rate 0.15), a cheaper variant beside it (rate
+# 0.2 plus the length penalty at 0.05), against the real channel; 5 seeds each.
 # Run: dcomm experiment=cora_wire
 defaults:
   - override /hydra/sweeper: dcomm
@@ -12,7 +12,7 @@ hydra:
   sweeper:
     arms:
       - channel=real
-      - arm=wire_best channel.levels=16,8 loss.rate=0.3
       - arm=wire_best
+      - arm=wire_best loss.rate=0.2 loss.lam=0.05
     params:
       seed: range(5)
