@@ -88,3 +88,34 @@ def test_env_bench_loops_carry_their_envs_over_between_rounds():
     assert split(actions[:4]) > 0 and split(actions[4:]) > 0 and whole(actions) > 0
     assert torch.equal(split.env.loc, whole.env.loc) and torch.equal(split.env.goal, whole.env.goal)
     assert torch.equal(split.env.step_count, whole.env.step_count) and int(whole.env.step_count.max()) == 8
+
+
+def test_the_plain_a2c_loop_makes_the_torchrl_update():
+    """The baseline of ``python -m dcomm.bench.a2c`` trains the same model the same way: from the same
+    initial weights and one collected batch, its hand-written GAE and A2C loss move every parameter
+    exactly as :func:`dcomm.rl.train.update` does."""
+    from dcomm.bench import compose_objects
+    from dcomm.bench.a2c import PlainA2C, TorchRLA2C
+    from dcomm.rl.train import update
+
+    objs = compose_objects(["task=gridnav", "env.size=4", "env.num_envs=8", "env.max_steps=3",
+                            "train.steps_per_update=4", "model.message_size=3", "model.hidden=16",
+                            "model.critic_hidden=16", "model.conv1=4", "model.conv2=4"])
+    trl, plain = TorchRLA2C(objs), PlainA2C(objs)
+    task = trl.task
+    batch = next(iter(task.collector))
+    task.collector.shutdown()
+    assert batch["next", "done"].any()  # episodes end inside the batch
+    b = {"obs": batch["agents", "observation"], "state": batch["state"], "next_state": batch["next", "state"],
+         "action": batch["agents", "action"], "noise": batch["agents", "msg_noise"],
+         "reward": batch["next", "agents", "reward"][..., 0, 0], "terminated": batch["next", "terminated"][..., 0],
+         "done": batch["next", "done"][..., 0]}
+    theirs = dict(task.comm.named_parameters()) | {f"critic.{k}": v for k, v in task.critic.module.named_parameters()}
+    mine = dict(plain.comm.named_parameters()) | {f"critic.{k}": v for k, v in plain.critic.named_parameters()}
+    assert theirs.keys() == mine.keys() and all(torch.equal(mine[k], theirs[k]) for k in theirs)  # same init
+    before = {k: v.detach().clone() for k, v in theirs.items()}
+    update(batch, task.comm, task.loss_module, task.gae, task.opt, task.train, 0.0)
+    plain.update(b)
+    for k in theirs:
+        torch.testing.assert_close(mine[k], theirs[k], rtol=1e-5, atol=1e-6, msg=k)
+    assert all(not torch.equal(theirs[k], before[k]) for k in theirs)  # and the update moved every parameter
