@@ -16,6 +16,7 @@ from torchrl.objectives import A2CLoss, ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from dcomm.rl.env import GROUP
+from dcomm.tasks.base import Objects, Task
 
 ACTION: Final = (GROUP, "action")
 VALUE: Final = (GROUP, "state_value")
@@ -83,4 +84,53 @@ def update(batch: TensorDictBase, comm, loss_module, gae: GAE, opt, train: Any, 
             "entropy": float(out.get("entropy", math.nan)), "penalty": float(penalty.detach())}
 
 
-__all__ = ["ACTION", "KEYS", "VALUE", "make_loss", "message_entropy", "update"]
+class OnPolicyTask(Task):
+    """What the on-policy RL tasks share: counters in ``self.loop`` (``steps``, ``updates``), a budget
+    of ``self.train.env_steps`` env steps, and a :class:`~torchrl.collectors.Collector` of
+    ``self.frames`` env steps a batch over the env with :class:`~dcomm.rl.agents.FreshNoise` around
+    the actor (:meth:`start_collector`, :meth:`next_batch`). A subclass builds its env, agents and
+    loss in ``__init__(objs, seed)``."""
+
+    step_key = "env_steps"
+    unit = "step"
+    unit_scale = True
+    loop: dict[str, Any]
+    train: Any
+
+    @classmethod
+    def from_config(cls, objs: Objects, seed: int) -> "OnPolicyTask":
+        return cls(objs, seed)  # type: ignore[call-arg]
+
+    def start_collector(self, env, actor, frames: int) -> None:
+        from torchrl.collectors import Collector
+
+        from dcomm.rl.agents import FreshNoise
+
+        self.frames = frames
+        self.collector = Collector(env, FreshNoise(actor), frames_per_batch=frames, total_frames=-1,
+                                   auto_register_policy_transforms=False)
+        self._batches = None
+
+    def next_batch(self) -> TensorDictBase:
+        if self._batches is None:
+            self._batches = iter(self.collector)
+        return next(self._batches)
+
+    @property
+    def iteration(self) -> int:
+        return self.loop["updates"]
+
+    @property
+    def position(self) -> int:
+        return self.loop["steps"]
+
+    @property
+    def total(self) -> int:
+        return self.train.env_steps
+
+    @property
+    def finished(self) -> bool:
+        return self.loop["steps"] >= self.train.env_steps
+
+
+__all__ = ["ACTION", "KEYS", "OnPolicyTask", "VALUE", "make_loss", "message_entropy", "update"]

@@ -14,19 +14,17 @@ batches). One env step is one step of one of the ``num_envs`` episodes.
 from __future__ import annotations
 
 import math
-from typing import Any, Iterator, Mapping, Optional
+from typing import Any, Mapping, Optional
 
 import torch
-from tensordict import TensorDictBase
-from torchrl.collectors import Collector
 from torchrl.envs.utils import ExplorationType
 
 from dcomm.channels import Channel, build_channel
 from dcomm.registry import TASKS
-from dcomm.rl.agents import FreshNoise, make_agents
+from dcomm.rl.agents import make_agents
 from dcomm.rl.env import GridNavEnv
-from dcomm.rl.train import make_loss, update
-from dcomm.tasks.base import Objects, Task
+from dcomm.rl.train import OnPolicyTask, make_loss, update
+from dcomm.tasks.base import Objects
 from dcomm.tasks.gridnav.config import A2CTrainConfig, GridNavTaskConfig
 from dcomm.tasks.gridnav.evaluation import EpisodeStats, entropy_bits, evaluate, wire_bits
 
@@ -48,7 +46,7 @@ def build(objs: Objects, seed: int):
 
 
 @TASKS.register("gridnav", GridNavTaskConfig)
-class GridNavTask(Task):
+class GridNavTask(OnPolicyTask):
     """Two communicating robots on a grid (:class:`~dcomm.rl.GridNavEnv`), A2C or PPO.
 
     ``steps_to_target``: the first evaluation point at which the mean episode length is at most
@@ -57,9 +55,6 @@ class GridNavTask(Task):
     """
 
     fields = FIELDS
-    step_key = "env_steps"
-    unit = "step"
-    unit_scale = True
     summary_keys = ("env_steps", "steps_to_target", "eval_success_rate", "eval_len_over_oracle",
                     "eval_return_over_oracle", "eval_payload_bits_per_message", "eval_wire_bits_per_message",
                     "eval_wire_bits_per_message_memory")
@@ -72,42 +67,20 @@ class GridNavTask(Task):
         (self.env, self.channel, self.actor, self.comm, self.critic, self.loss_module, self.gae,
          self.opt) = build(objs, seed)
         self.channel: Channel
-        self.frames = self.env_cfg.num_envs * self.train.steps_per_update
-        self.collector = Collector(self.env, FreshNoise(self.actor), frames_per_batch=self.frames, total_frames=-1,
-                                   auto_register_policy_transforms=False)
+        self.start_collector(self.env, self.actor, self.env_cfg.num_envs * self.train.steps_per_update)
         self.stats = EpisodeStats(self.env_cfg.num_envs)
         self.loop: dict[str, Any] = {"steps": 0, "updates": 0, "next_eval": self.train.eval_every,
                                      "steps_to_target": None, "first_hit": None, "last": {}}
-        self._batches: Optional[Iterator[TensorDictBase]] = None
-
-    @classmethod
-    def from_config(cls, objs: Objects, seed: int) -> "GridNavTask":
-        return cls(objs, seed)
-
-    @property
-    def iteration(self) -> int:
-        return self.loop["updates"]
-
-    @property
-    def position(self) -> int:
-        return self.loop["steps"]
-
-    @property
-    def total(self) -> int:
-        return self.train.env_steps
 
     @property
     def finished(self) -> bool:
-        return self.loop["steps"] >= self.train.env_steps or (
-            self.cfg.stop_at_target and self.loop["steps_to_target"] is not None)
+        return super().finished or (self.cfg.stop_at_target and self.loop["steps_to_target"] is not None)
 
     def describe(self) -> str:
         return f"gridnav {self.channel.label()}"
 
     def train_iteration(self) -> Optional[dict[str, Any]]:
-        if self._batches is None:
-            self._batches = iter(self.collector)
-        batch = next(self._batches)
+        batch = self.next_batch()
         loop = self.loop
         self.stats.update(batch)
         losses = update(batch, self.comm, self.loss_module, self.gae, self.opt, self.train,

@@ -15,11 +15,10 @@ from __future__ import annotations
 
 import copy
 import math
-from typing import Any, Iterator, Mapping, Optional
+from typing import Any, Mapping, Optional
 
 import torch
 from tensordict import TensorDictBase
-from torchrl.collectors import Collector
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from dcomm.channels import Channel, build_channel
@@ -27,8 +26,8 @@ from dcomm.registry import TASKS
 from dcomm.rl.agents import MESSAGE, MSG_BITS, FreshNoise
 from dcomm.rl.comm import Topology
 from dcomm.rl.env import GROUP
-from dcomm.rl.train import make_loss, update
-from dcomm.tasks.base import Objects, Task
+from dcomm.rl.train import OnPolicyTask, make_loss, update
+from dcomm.tasks.base import Objects
 from dcomm.tasks.vmas.agents import make_agents
 from dcomm.tasks.vmas.config import VmasConfig, VmasTaskConfig
 
@@ -122,13 +121,10 @@ def evaluate(env, actor, policy, exploration: ExplorationType = ExplorationType.
 
 
 @TASKS.register("vmas", VmasTaskConfig)
-class VmasTask(Task):
+class VmasTask(OnPolicyTask):
     """A VMAS scenario (``env.scenario``) with every message between agents on a dcomm channel."""
 
     fields = FIELDS
-    step_key = "env_steps"
-    unit = "step"
-    unit_scale = True
     summary_keys = ("env_steps", "eval_return", "eval_payload_bits_per_message", "eval_wire_bits_per_message")
 
     def __init__(self, objs: Objects, seed: int) -> None:
@@ -149,40 +145,15 @@ class VmasTask(Task):
         self.actor, self.policy, self.critic = make_agents(obs, actions, agents, self.channel, m, topology, share,
                                                            return_log_prob=self.train.algo == "ppo")
         self.loss_module, self.gae, self.opt = make_loss(self.train, self.actor, self.critic)
-        self.frames = self.env_cfg.num_envs * self.train.steps_per_update
-        self.collector = Collector(self.env, FreshNoise(self.actor), frames_per_batch=self.frames, total_frames=-1,
-                                   auto_register_policy_transforms=False)
+        self.start_collector(self.env, self.actor, self.env_cfg.num_envs * self.train.steps_per_update)
         self.stats = Returns(self.env_cfg.num_envs)
         self.loop: dict[str, Any] = {"steps": 0, "updates": 0, "next_eval": self.train.eval_every, "last": {}}
-        self._batches: Optional[Iterator[TensorDictBase]] = None
-
-    @classmethod
-    def from_config(cls, objs: Objects, seed: int) -> "VmasTask":
-        return cls(objs, seed)
-
-    @property
-    def iteration(self) -> int:
-        return self.loop["updates"]
-
-    @property
-    def position(self) -> int:
-        return self.loop["steps"]
-
-    @property
-    def total(self) -> int:
-        return self.train.env_steps
-
-    @property
-    def finished(self) -> bool:
-        return self.loop["steps"] >= self.train.env_steps
 
     def describe(self) -> str:
         return f"vmas {self.env_cfg.scenario} {self.channel.label()}"
 
     def train_iteration(self) -> Optional[dict[str, Any]]:
-        if self._batches is None:
-            self._batches = iter(self.collector)
-        batch = expand_done(next(self._batches))
+        batch = expand_done(self.next_batch())
         self.stats.update(batch)
         loop = self.loop
         losses = update(batch, self.policy, self.loss_module, self.gae, self.opt, self.train,
