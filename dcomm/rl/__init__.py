@@ -1,4 +1,5 @@
-"""Reinforcement-learning experiment: the two-robot grid-navigation environment."""
+"""Reinforcement learning: the two-robot grid-navigation environment, the communication component
+(:mod:`dcomm.rl.comm`) and the shared actor-critic update (:mod:`dcomm.rl.train`)."""
 
 from dcomm.rl.dynamics import (
     ACTIONS,
