@@ -10,6 +10,14 @@ defaults:
   - _self_
 task:
   name: vmas
-train:
-  env_steps: 1000000
-  eval_every: 51200
+train:                  # PPO as the VMAS tasks need it (A2C on 8-step rollouts stays at the no-message level)
+  algo: ppo
+  ppo_epochs: 16          # full-batch passes over each batch of num_envs x steps_per_update env steps
+  steps_per_update: 32
+  lr: 5.0e-4
+  gamma: 0.9
+  lmbda: 0.9
+  entropy_coeff: 0.0
+  normalize_advantage: true
+  env_steps: 6000000
+  eval_every: 204800
