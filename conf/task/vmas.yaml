@@ -10,7 +10,7 @@ defaults:
   - _self_
 task:
   name: vmas
-train:                  # PPO as the VMAS tasks need it (A2C on 8-step rollouts stays at the no-message level)
+train:                  # PPO for the VMAS tasks (why: docs/design.md, "VMAS without its own communication")
   algo: ppo
   ppo_epochs: 16          # full-batch passes over each batch of num_envs x steps_per_update env steps
   steps_per_update: 32
