@@ -11,7 +11,7 @@ import torch
 from dcomm.channels import CHANNELS, BernoulliChannel, DiscreteChannel
 from dcomm.config import ConfigError, effective_config
 from dcomm.rl.agents import make_agents
-from dcomm.rl.train import make_loss, message_entropy, update
+from dcomm.rl.train import make_loss, message_entropy
 from dcomm.runner import config_dicts
 from dcomm.tasks.gridnav import GridNavTask
 
@@ -77,4 +77,3 @@ def test_make_loss_builds_a2c_or_ppo_with_the_agents_keys():
     assert type(loss).__name__ == "ClipPPOLoss" and loss.tensor_keys.reward == ("agents", "reward")
     assert gae.tensor_keys.value == ("agents", "state_value")
     assert sum(p.numel() for g in opt.param_groups for p in g["params"]) == sum(p.numel() for p in loss.parameters())
-    assert callable(update)
