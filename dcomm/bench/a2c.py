@@ -65,7 +65,7 @@ class PlainA2C:
             obs, state = observe_plain(self.loc, self.goal, size=g)
             logits, _, noise, _ = self.policy(obs)
             action = Categorical(logits=logits).sample()
-            self.loc, reward, at_goal = step_plain(self.loc, self.goal, action, env_weights(env), size=g)
+            self.loc, reward, at_goal = step_plain(self.loc, self.goal, action, env.weights, size=g)
             self.count += 1
             terminated = at_goal.all(-1)
             done = terminated | (self.count >= env.max_steps)
@@ -104,10 +104,6 @@ class PlainA2C:
 
     def step(self) -> None:
         self.update(self.collect())
-
-
-def env_weights(env) -> tuple[float, float, float]:
-    return (env.w_progress, env.w_step, env.w_stay)
 
 
 class TorchRLA2C:
