@@ -124,9 +124,7 @@ def encode_stream(k: Tensor, levels: int) -> bytes:
     if k.dtype.is_floating_point:
         raise TypeError("symbols must be integers")
     flat = k.detach().reshape(-1).cpu().numpy().astype(np.int64)
-    if flat.size and (flat.min() < 0 or flat.max() >= levels):
-        raise ValueError(f"symbols must lie in 0..{levels - 1}")
-    body = np.packbits(_gamma_bits(flat + 1)).tobytes() if flat.size else b""
+    body = encode_body(flat, levels)
     crc = zlib.crc32(body, zlib.crc32(_PREFIX.pack(MAGIC, VERSION, levels, flat.size)))
     return _HEADER.pack(MAGIC, VERSION, levels, flat.size, crc) + body
 
@@ -146,6 +144,23 @@ def decode_stream(data: bytes) -> tuple[Tensor, int]:
     body = data[_HEADER.size :]
     if zlib.crc32(body, zlib.crc32(data[: _PREFIX.size])) != crc:
         raise ValueError("stream corrupted or truncated: CRC32 mismatch")
+    return decode_body(body, count, levels), levels
+
+
+def encode_body(symbols: np.ndarray, levels: int) -> bytes:
+    """The Elias-gamma codes of ``symbols`` (flat int64, values ``0..levels-1``), zero padded to
+    bytes, with no header: what :func:`encode_stream` frames, and what a per-message frame carries."""
+    if symbols.size and (symbols.min() < 0 or symbols.max() >= levels):
+        raise ValueError(f"symbols must lie in 0..{levels - 1}")
+    return np.packbits(_gamma_bits(symbols + 1)).tobytes() if symbols.size else b""
+
+
+def decode_body(body: bytes, count: int, levels: int) -> Tensor:
+    """Inverse of :func:`encode_body`: ``count`` int64 symbols.
+
+    Raises:
+        ValueError: on a truncated body, a symbol out of range, or non-zero padding.
+    """
     if count > 8 * len(body):  # every element takes at least one bit
         raise ValueError(f"stream truncated: {count} elements cannot fit in {len(body)} body bytes")
     bits = np.unpackbits(np.frombuffer(body, dtype=np.uint8))
@@ -163,4 +178,4 @@ def decode_stream(data: bytes) -> tuple[Tensor, int]:
     out -= 1
     if bits.size - end >= 8 or bits[end:].any():
         raise ValueError("stream corrupted: trailing data after the last element")
-    return torch.from_numpy(out), levels
+    return torch.from_numpy(out)

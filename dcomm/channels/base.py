@@ -18,7 +18,8 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from dcomm.coding import code_length, decode_stream, encode_stream
+from dcomm.channels.noise import SharedNoise
+from dcomm.coding import code_length, decode_body, decode_stream, encode_body, encode_stream
 from dcomm.entropy import AnsCoder, EntropyCoder, stream_bits
 
 InputKind = Literal["real", "unit", "logit"]
@@ -118,6 +119,18 @@ class Channel(nn.Module, ABC):
         """Shape ``(..., n)`` of the message carried for sender output ``u``."""
         return u.shape
 
+    # -- the two ends apart (execution: dcomm.deploy) -----------------------------------------
+    def link_noise(self, shape: torch.Size | tuple[int, ...], noise: SharedNoise, index: int) -> Optional[Tensor]:
+        """The randomness both ends of a link draw for its message number ``index`` from the link's
+        ``noise`` (the dither), to pass to :meth:`forward` and :meth:`receive`; None for channels
+        whose randomness stays with the sender (sampled bits, Gumbel noise) or that have none."""
+        return None
+
+    def receive(self, sent: Tensor, noise: Optional[Tensor]) -> Tensor:
+        """Receiver: the value rebuilt from what crossed the wire (:attr:`Transmission.sent`) and the
+        shared ``noise`` of :meth:`link_noise`; bit for bit the :attr:`Transmission.value` of the sender's use."""
+        return sent.float()
+
     # -- wire -------------------------------------------------------------------------------
     @property
     def alphabet_size(self) -> Optional[int]:
@@ -134,6 +147,15 @@ class Channel(nn.Module, ABC):
         if out.numel() != count:
             raise ValueError(f"expected {count} floats, got {out.numel()}")
         return out
+
+    def compress_message(self, sent: Tensor) -> bytes:
+        """One message's bytes without any stream header, for a frame that carries its own framing
+        (:mod:`dcomm.frames`); :meth:`compress` by default."""
+        return self.compress(sent)
+
+    def decompress_message(self, data: bytes, count: int) -> Tensor:
+        """Inverse of :meth:`compress_message` (``count`` elements); ``ValueError`` on bytes that are not one."""
+        return self.decompress(data, count)
 
     def wire_bits(self, sent: Tensor) -> int:
         """Bits of :meth:`compress` of ``sent``, after decoding them back and checking they match."""
@@ -256,6 +278,17 @@ class SymbolChannel(Channel):
         if levels != self.levels or k.numel() != count:
             raise ValueError(f"stream of {k.numel()} symbols at {levels} levels, expected {count} at {self.levels}")
         return k
+
+    def compress_message(self, sent: Tensor) -> bytes:
+        """The message's Elias-gamma codes, zero padded to bytes (:func:`dcomm.coding.encode_body`)."""
+        return encode_body(sent.detach().reshape(-1).cpu().numpy().astype(np.int64), self.levels)
+
+    def decompress_message(self, data: bytes, count: int) -> Tensor:
+        return decode_body(data, count, self.levels)
+
+    def receive(self, sent: Tensor, noise: Optional[Tensor]) -> Tensor:
+        """The symbols as values (the Bernoulli channel's bits); channels that map them override it."""
+        return sent.float()
 
     def payload_bits(self, t: Transmission) -> Tensor:
         assert t.symbols is not None

@@ -128,6 +128,14 @@ class DiscreteChannel(SymbolChannel):
             raise ValueError(f"symbols must be integers in 0..{self.levels - 1}")
         return self._reconstruct(k, eps)
 
+    def link_noise(self, shape: torch.Size | tuple[int, ...], noise: SharedNoise, index: int) -> Tensor:
+        """The link's dither for message ``index`` (zeros without dither)."""
+        return torch.zeros(tuple(shape)) if self.dither == "none" else noise.draw(shape, index)
+
+    def receive(self, sent: Tensor, noise: Optional[Tensor]) -> Tensor:
+        """:meth:`decode` (``noise``: the dither; None reads as no dither)."""
+        return self.decode(sent, torch.zeros(sent.shape) if noise is None else noise)
+
     def forward(self, u: Tensor, eps: Tensor | None = None) -> Transmission:
         z = self._check(u)
         if eps is None:

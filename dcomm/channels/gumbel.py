@@ -81,6 +81,10 @@ class GumbelChannel(SymbolChannel):
         value = straight_through((soft * self.grid).sum(-1), self.grid[k])
         return Transmission(value=value, symbols=k, eps=eps)
 
+    def receive(self, sent: Tensor, noise: Tensor | None) -> Tensor:
+        """The level of each symbol, ``k / (M - 1)``."""
+        return self.grid[sent]
+
     def label(self) -> str:
         return f"Gumbel M={self.levels}"
 

@@ -185,16 +185,25 @@ class CommPolicy(TensorDictModuleBase):
         """``u``: the channel's input for the sender head's output (see :class:`~dcomm.codec.Codec`)."""
         return self.codec.encode(self.sender(features))[0]
 
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        obs = tensordict.get(OBS)
-        lead = obs.shape[:-3]  # (..., 2)
+    def speak(self, obs: Tensor) -> tuple[Tensor, Tensor]:
+        """``(h, a)``: features ``(..., hidden)`` and message head ``(..., sender_width)`` of robots'
+        observations ``(..., 2, G, G)`` (one robot's alone at execution, :mod:`dcomm.deploy`)."""
+        lead = obs.shape[:-3]
         g = self.size
         h = self.encoder(obs.reshape(-1, 2, g, g)).view(*lead, -1)
         speaker = h if self.goal_encoder is None else (  # plane 1 of a robot's observation is the other's goal
             self.goal_encoder(obs[..., 1:2, :, :].reshape(-1, 1, g, g)).view(*lead, -1))
-        tensordict.set(MESSAGE, self.sender(speaker))
+        return h, self.sender(speaker)
+
+    def act(self, h: Tensor, received: Tensor) -> Tensor:
+        """Action logits ``(..., 5)`` of features ``h`` and what the robot received ``(..., received_width)``."""
+        return self.action_head(torch.cat((h, received), -1))
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        h, a = self.speak(tensordict.get(OBS))
+        tensordict.set(MESSAGE, a)
         self.comm(tensordict)
-        tensordict.set(LOGITS, self.action_head(torch.cat((h, tensordict.get(RECEIVED)), -1)))
+        tensordict.set(LOGITS, self.act(h, tensordict.get(RECEIVED)))
         return tensordict
 
 

@@ -1,0 +1,70 @@
+"""``dcomm-eval`` and ``dcomm-deploy``: evaluate a trained run in one process, or one process per agent.
+
+Both write ``{"episodes": [{"return", "length"}, ...], "wire_bits", "processes", ...}`` to ``--out``;
+the same ``--seed`` gives the same episodes, actions and wire bits in both.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Callable, Optional, Sequence
+
+from dcomm.checkpoint import CheckpointError
+from dcomm.faults import FaultConfig
+from dcomm.io import write_json
+
+
+def _parser(prog: str, what: str) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=prog, description=what)
+    p.add_argument("run_dir", type=Path, help="a finished run's directory (run_info.json, model.pt)")
+    p.add_argument("--episodes", type=int, default=100, help="episodes, run side by side (default 100)")
+    p.add_argument("--seed", type=int, default=0, help="env seed and the agents' shared seed (default 0)")
+    p.add_argument("--out", type=Path, required=True, help="the JSON file to write")
+    p.add_argument("--greedy", action="store_true", help="most likely actions instead of sampled ones")
+    faults = p.add_argument_group("channel faults on every link (default: none)")
+    faults.add_argument("--flip", type=float, default=0.0, help="bit flip rate, both directions")
+    faults.add_argument("--flip-01", type=float, default=0.0, help="0 -> 1 flip rate (asymmetric)")
+    faults.add_argument("--flip-10", type=float, default=0.0, help="1 -> 0 flip rate (asymmetric)")
+    faults.add_argument("--erase", type=float, default=0.0, help="rate of lost frames")
+    faults.add_argument("--delay", type=int, default=0, help="slots every frame arrives late")
+    return p
+
+
+def _main(prog: str, what: str, runner: Callable, argv: Optional[Sequence[str]]) -> int:
+    args = _parser(prog, what).parse_args(argv)
+    from dcomm.deploy.world import DeployError, load_run
+
+    try:
+        if args.episodes < 1:
+            raise DeployError(f"--episodes must be >= 1, got {args.episodes}")
+        if args.seed < 0:
+            raise DeployError(f"--seed must be >= 0, got {args.seed}")
+        faults = FaultConfig(flip=args.flip, flip_01=args.flip_01, flip_10=args.flip_10, erase=args.erase,
+                             delay=args.delay)
+        run = load_run(args.run_dir)
+        out = runner(run, episodes=args.episodes, seed=args.seed, faults=faults, greedy=args.greedy)
+    except (DeployError, CheckpointError, ValueError) as exc:
+        print(f"{prog}: error: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return 2
+    write_json(args.out, out)
+    print(f"{prog}: {len(out['episodes'])} episodes, mean return {out['mean_return']:.3f}, "
+          f"{out['wire_bits_per_message']:.1f} wire bits/message, {len(out['processes'])} process(es) -> {args.out}")
+    return 0
+
+
+def eval_main(argv: Optional[Sequence[str]] = None) -> int:
+    from dcomm.deploy.eval import evaluate
+
+    return _main("dcomm-eval", "Evaluate a trained run with every agent in this process.", evaluate, argv)
+
+
+def deploy_main(argv: Optional[Sequence[str]] = None) -> int:
+    from dcomm.deploy.transport import deploy
+
+    return _main("dcomm-deploy", "Run a trained run's agents as separate processes over ZeroMQ on 127.0.0.1.",
+                 deploy, argv)
+
+
+__all__ = ["deploy_main", "eval_main"]

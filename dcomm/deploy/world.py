@@ -1,0 +1,125 @@
+"""The environment side of an evaluation, and the trained run it evaluates.
+
+:func:`load_run` rebuilds a finished run's config, env and policy from its directory;
+:func:`play` runs ``N`` episodes side by side (one per env slot, from the env's seed) and asks a
+``step`` function for the agents' actions, given each agent's own observation. Whether the agents
+live in this process or in others is the ``step`` function's business (:mod:`dcomm.deploy.eval`,
+:mod:`dcomm.deploy.transport`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import torch
+from torch import Tensor
+
+from dcomm.checkpoint import MODEL_FILE, load_checkpoint
+from dcomm.channels import build_channel
+from dcomm.registry import REGISTRIES, load_plugins
+from dcomm.runs import RUN_INFO
+
+Step = Callable[[int, list[Tensor], Tensor], Tensor]  # (step, obs per agent, active) -> actions (N, A)
+SUPPORTED = ("gridnav",)
+
+
+class DeployError(ValueError):
+    """A run or an option that execution cannot use (one line, exit code 2)."""
+
+
+@dataclass
+class Run:
+    """A finished run: its config objects, its directory, and its policy (parameters loaded)."""
+
+    path: Path
+    objs: dict[str, Any]
+    policy: Any
+    agents: int
+
+    @property
+    def task(self) -> str:
+        return self.objs["task"].name
+
+    def env(self, episodes: int, seed: int):
+        """The run's env with ``episodes`` slots, seeded with ``seed``."""
+        from dcomm.rl.env import GridNavEnv
+
+        cfg = dataclasses.replace(self.objs["env"], num_envs=episodes)
+        return GridNavEnv.from_config(cfg, seed=seed)
+
+
+def _objects(config: dict[str, Any]) -> dict[str, Any]:
+    load_plugins()
+    out: dict[str, Any] = {}
+    for group, values in config.items():
+        if not isinstance(values, dict) or group not in REGISTRIES or "name" not in values:
+            continue
+        entry = REGISTRIES[group][values["name"]]
+        known = {f.name for f in dataclasses.fields(entry.config)}
+        out[group] = entry.config(**{k: v for k, v in values.items() if k in known})
+    return out
+
+
+def load_run(path: str | Path) -> Run:
+    """The run in ``path`` (its ``run_info.json`` and ``model.pt``); :class:`DeployError` if it is
+    not a finished run of a task execution supports."""
+    path = Path(path)
+    info_file, model_file = path / RUN_INFO, path / MODEL_FILE
+    if not info_file.is_file() or not model_file.is_file():
+        raise DeployError(f"{path}: not a finished run (needs {RUN_INFO} and {MODEL_FILE})")
+    try:
+        objs = _objects(json.loads(info_file.read_text())["config"])
+    except (ValueError, KeyError, TypeError) as exc:
+        raise DeployError(f"{info_file}: unreadable config ({exc})") from exc
+    task = objs["task"].name
+    if task not in SUPPORTED:
+        raise DeployError(f"{path}: execution supports task {', '.join(SUPPORTED)}; this run is {task!r}")
+    from dcomm.tasks.gridnav.task import build
+
+    state = load_checkpoint(model_file, task)
+    torch.manual_seed(0)  # the modules' initial values are overwritten by the state below
+    env, channel, actor, comm, critic, loss, gae, opt = build(objs, seed=0)
+    loss.load_state_dict(state["model"])
+    channel.set_state(state["channel"])
+    comm.eval()
+    return Run(path=path, objs=objs, policy=comm, agents=comm.comm.topology.agents)
+
+
+def play(env, step: Step, agents: int) -> dict[str, Any]:
+    """One episode in each of ``env``'s slots until all are done; ``step`` gives the actions.
+
+    Returns ``episodes`` (``return``, ``length`` per slot), ``actions_sha256`` (a digest of every
+    action taken in an active slot, in order) and ``step_ms`` (the time of each ``step`` call).
+    """
+    from dcomm.rl.env import GROUP
+
+    td = env.reset()
+    n = env.batch_size[0]
+    ret, length = torch.zeros(n, dtype=torch.float64), torch.zeros(n, dtype=torch.long)
+    active = torch.ones(n, dtype=torch.bool)
+    digest, step_ms = hashlib.sha256(), []
+    for t in range(env.max_steps):
+        obs = td[GROUP, "observation"]
+        start = time.perf_counter()
+        actions = step(t, [obs[:, i] for i in range(agents)], active.clone())
+        step_ms.append(1000 * (time.perf_counter() - start))
+        digest.update(actions[active].to(torch.int8).numpy().tobytes())
+        td.set((GROUP, "action"), actions)
+        nxt = env.step(td)["next"]
+        ret += torch.where(active, nxt[GROUP, "reward"][:, 0, 0].double(), 0.0)
+        length += active.long()
+        active &= ~nxt["done"][:, 0]
+        if not active.any():
+            break
+        td = nxt
+    episodes = [{"return": float(r), "length": int(s)} for r, s in zip(ret.tolist(), length.tolist())]
+    return {"episodes": episodes, "actions_sha256": digest.hexdigest(), "step_ms": step_ms}
+
+
+__all__ = ["DeployError", "Run", "SUPPORTED", "Step", "load_run", "play"]
