@@ -155,6 +155,29 @@ def encode_body(symbols: np.ndarray, levels: int) -> bytes:
     return np.packbits(_gamma_bits(symbols + 1)).tobytes() if symbols.size else b""
 
 
+def encode_bodies(symbols: np.ndarray, levels: int) -> list[bytes]:
+    """:func:`encode_body` of each row of ``symbols`` ``(R, n)`` (int64), computed for all rows at once."""
+    if symbols.size and (symbols.min() < 0 or symbols.max() >= levels):
+        raise ValueError(f"symbols must lie in 0..{levels - 1}")
+    rows, n = symbols.shape
+    if not n:
+        return [b""] * rows
+    m = symbols + 1
+    L = np.floor(np.log2(m.astype(np.float64))).astype(np.int64)
+    width = 2 * L + 1
+    start = np.cumsum(width, axis=1) - width
+    total = width.sum(1)
+    bits = np.zeros((rows, int(total.max(initial=0) + 7) // 8 * 8), dtype=np.uint8)
+    r = np.broadcast_to(np.arange(rows)[:, None], L.shape)
+    bits[r, start + L] = 1  # the marker, i.e. the leading one of m
+    for j in range(int(L.max(initial=0))):
+        sel = L > j
+        bits[r[sel], start[sel] + L[sel] + 1 + j] = (m[sel] >> (L[sel] - 1 - j)) & 1
+    packed = np.packbits(bits, axis=1)
+    width_bytes, data = packed.shape[1], packed.tobytes()
+    return [data[i * width_bytes:i * width_bytes + b] for i, b in enumerate(((total + 7) // 8).tolist())]
+
+
 def decode_body(body: bytes, count: int, levels: int) -> Tensor:
     """Inverse of :func:`encode_body`: ``count`` int64 symbols.
 

@@ -51,7 +51,7 @@ def register_schemas() -> None:
 
 # What each config group is, for ``dcomm --help`` (conf/hydra/help/dcomm.yaml: ${dcomm_groups:}).
 GROUP_HELP = {"task": "what is learned", "channel": "how messages travel", "loss": "task loss + lam x length",
-              "model": "sender/receiver network", "train": "optimizer and schedule", "env": "RL environment",
+              "model": "sender/receiver network", "train": "optimizer and schedule", "env": "RL environment", "faults": "link faults in training",
               "arm": "named key combination", "logger": "run tracking", "launcher": "how sweep jobs run",
               "experiment": "sweep preset"}
 
@@ -138,7 +138,7 @@ def effective_config(config: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     """What a run's results depend on: each group's values (a plain dict of the composed config, or of
     :func:`to_objects`' dataclasses) without :data:`RUN_KEYS` and without the keys its config
     dataclass names in ``irrelevant_keys(values)`` (e.g. the penalty schedule at ``lam = 0``).
-    Top-level scalars (``seed``) and :data:`NOT_RESULTS` groups are left out."""
+    Top-level scalars (``seed``), :data:`NOT_RESULTS` groups and groups left with no key are left out."""
     load_plugins()  # the config dataclasses name their irrelevant keys
     out: dict[str, dict[str, Any]] = {}
     for group, values in config.items():
@@ -149,7 +149,9 @@ def effective_config(config: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
         entry = reg.entries.get(values.get("name")) if reg is not None else None
         hook = getattr(entry.config, "irrelevant_keys", None) if entry is not None else None
         drop = set(RUN_KEYS) | (set(hook(values)) if hook is not None else set())
-        out[group] = {k: v for k, v in values.items() if k not in drop}
+        kept = {k: v for k, v in values.items() if k not in drop}
+        if kept or not drop:  # a group all of whose keys change nothing (a perfect link) is left out
+            out[group] = kept
     return out
 
 

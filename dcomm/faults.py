@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, fields
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -33,7 +33,6 @@ def _rate(name: str, value: Any) -> float:
     return float(value)
 
 
-@register_config("faults", "faults")
 @dataclass
 class FaultConfig:
     """Schema of ``conf/faults/*.yaml``: the faults of every link (all zero: a perfect link)."""
@@ -77,6 +76,28 @@ class FaultConfig:
         return ", ".join(parts) or "no faults"
 
 
+register_config("faults", "none")(FaultConfig)
+
+
+@register_config("faults", "bsc")
+@dataclass
+class BscFaultConfig(FaultConfig):
+    """``faults=bsc``: every bit of a frame flips with probability ``flip``."""
+
+    name: str = "bsc"
+    flip: float = 0.05
+
+
+@register_config("faults", "freed")
+@dataclass
+class FreedFaultConfig(FaultConfig):
+    """``faults=freed``: Freed et al.'s asymmetric flips, ``0 -> 1`` at 0.10 and ``1 -> 0`` at 0.05."""
+
+    name: str = "freed"
+    flip_01: float = 0.10
+    flip_10: float = 0.05
+
+
 def link_seed(seed: int, *path: int) -> int:
     """A 63-bit seed for the stream at ``path`` (e.g. ``(kind, sender, receiver)``) under ``seed``."""
     return int(np.random.SeedSequence([int(seed), *map(int, path)]).generate_state(2, np.uint64)[0] >> np.uint64(1))
@@ -89,11 +110,14 @@ class LinkFaults:
     Args:
         cfg: the fault rates.
         seed: the link's seed (:func:`link_seed`); the same seed gives the same faults.
+        uniform: the source of ``U(0, 1)`` draws (``size -> array``) instead of a generator of ``seed``.
     """
 
-    def __init__(self, cfg: FaultConfig, seed: int) -> None:
+    def __init__(self, cfg: FaultConfig, seed: int = 0, *, uniform: Optional[Callable[[int], np.ndarray]] = None) -> None:
         self.cfg = cfg
-        self.rng = np.random.Generator(np.random.PCG64(seed))
+        if uniform is None:
+            uniform = np.random.Generator(np.random.PCG64(seed)).random
+        self.uniform = uniform
         self.queue: deque[list[bytes]] = deque()
 
     def corrupt(self, frames: Sequence[bytes]) -> list[bytes]:
@@ -103,13 +127,13 @@ class LinkFaults:
         sizes = np.fromiter((len(f) for f in out), dtype=np.int64, count=len(out))
         if (cfg.p01 or cfg.p10) and sizes.sum():
             bits = np.unpackbits(np.frombuffer(b"".join(out), dtype=np.uint8))
-            draw = self.rng.random(bits.size)
+            draw = self.uniform(bits.size)
             flip = np.where(bits == 1, draw < cfg.p10, draw < cfg.p01)
             data = np.packbits(bits ^ flip.astype(np.uint8)).tobytes()
             ends = np.cumsum(sizes)
             out = [data[e - s:e] for s, e in zip(sizes.tolist(), ends.tolist())]
         if cfg.erase:
-            lost = self.rng.random(len(out)) < cfg.erase
+            lost = self.uniform(len(out)) < cfg.erase
             out = [b"" if gone else f for f, gone in zip(out, lost.tolist())]
         return out
 
@@ -125,4 +149,4 @@ class LinkFaults:
         return [b""] * (len(frames) if count is None else count)
 
 
-__all__ = ["FaultConfig", "LinkFaults", "link_seed"]
+__all__ = ["BscFaultConfig", "FaultConfig", "FreedFaultConfig", "LinkFaults", "link_seed"]

@@ -41,6 +41,13 @@ def pack(channel: Channel, step: int, sent: Tensor) -> bytes:
     return head + crc16(head).to_bytes(CHECK_BYTES, "big")
 
 
+def pack_many(channel: Channel, step: int, sent: Tensor) -> list[bytes]:
+    """:func:`pack` of each row of ``sent`` ``(R, n)``, the bodies computed at once."""
+    slot = bytes((step % SLOTS,))
+    heads = [slot + body for body in channel.compress_messages(sent)]
+    return [head + crc16(head).to_bytes(CHECK_BYTES, "big") for head in heads]
+
+
 def body_bytes(frame: bytes) -> int:
     """Bytes of the message code in ``frame`` (what :func:`pack` adds: :data:`OVERHEAD_BYTES`)."""
     return len(frame) - OVERHEAD_BYTES
@@ -65,4 +72,4 @@ def unpack(channel: Channel, frame: bytes, n: int, step: int) -> Optional[tuple[
     return None if sent_step < 0 else (sent_step, message)
 
 
-__all__ = ["CHECK_BYTES", "HEADER_BYTES", "OVERHEAD_BYTES", "body_bytes", "crc16", "pack", "unpack"]
+__all__ = ["CHECK_BYTES", "HEADER_BYTES", "OVERHEAD_BYTES", "body_bytes", "crc16", "pack", "pack_many", "unpack"]

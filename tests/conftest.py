@@ -14,6 +14,8 @@ from pathlib import Path
 import pytest
 from hypothesis import settings
 
+from composing import compose_config
+
 os.environ.setdefault("WANDB_MODE", "disabled")
 if os.environ.get("PYTEST_XDIST_WORKER"):  # `make test` runs two workers on two cores: one torch thread each
     import torch
@@ -46,17 +48,6 @@ def seed_dir() -> Path:
     if not (seed / "Cora" / "raw").is_dir() or not (seed / "Cora.sha256").is_file():
         pytest.skip(f"raw Cora seed files not found at {seed} (expected Cora/raw/ and Cora.sha256)")
     return seed
-
-
-def compose_config(*overrides: str, hydra: bool = False):
-    """The config ``dcomm`` composes for ``overrides`` (Hydra's own node too with ``hydra=True``)."""
-    from hydra import compose, initialize_config_dir
-
-    from dcomm.config import CONF_DIR, register_schemas
-
-    register_schemas()
-    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
-        return compose("config", overrides=list(overrides), return_hydra_config=hydra)
 
 
 @pytest.fixture

@@ -55,7 +55,7 @@ def test_every_group_becomes_its_registered_dataclass(compose_cfg):
     objs = to_objects(compose_cfg("task=gridnav", "channel=bernoulli", "channel.bits=12"))
     assert {g: o.name for g, o in objs.items() if g != "data"} == {
         "channel": "bernoulli", "loss": "length", "model": "ffcomm", "train": "a2c", "env": "gridnav",
-        "task": "gridnav", "logger": "wandb"}
+        "task": "gridnav", "logger": "wandb", "faults": "none"}
     assert objs["channel"].bits == 12
 
 

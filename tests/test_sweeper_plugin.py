@@ -225,7 +225,7 @@ def test_help_names_dcomm_lists_groups_options_and_presets(tmp_path):
             assert shown.split(", ") == options, group
     # "selected": what this command line composes (task=gridnav picks env, model and train)
     selected = {g: rows[g].group(4) for g in groups}
-    assert selected == {"arm": "None", "channel": "discrete", "env": "gridnav", "experiment": "None",
+    assert selected == {"arm": "None", "channel": "discrete", "env": "gridnav", "experiment": "None", "faults": "none",
                         "launcher": "local", "logger": "wandb", "loss": "length", "model": "ffcomm", "task": "gridnav",
                         "train": "a2c"}
     presets = text[text.index("== Presets"):]

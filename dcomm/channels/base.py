@@ -19,7 +19,7 @@ import torch
 from torch import Tensor, nn
 
 from dcomm.channels.noise import SharedNoise
-from dcomm.coding import code_length, decode_body, decode_stream, encode_body, encode_stream
+from dcomm.coding import code_length, decode_body, decode_stream, encode_bodies, encode_stream
 from dcomm.entropy import AnsCoder, EntropyCoder, stream_bits
 
 InputKind = Literal["real", "unit", "logit"]
@@ -153,6 +153,10 @@ class Channel(nn.Module, ABC):
         (:mod:`dcomm.frames`); :meth:`compress` by default."""
         return self.compress(sent)
 
+    def compress_messages(self, sent: Tensor) -> list[bytes]:
+        """:meth:`compress_message` of each row of ``sent`` ``(R, n)``."""
+        return [self.compress_message(row) for row in sent]
+
     def decompress_message(self, data: bytes, count: int) -> Tensor:
         """Inverse of :meth:`compress_message` (``count`` elements); ``ValueError`` on bytes that are not one."""
         return self.decompress(data, count)
@@ -281,7 +285,10 @@ class SymbolChannel(Channel):
 
     def compress_message(self, sent: Tensor) -> bytes:
         """The message's Elias-gamma codes, zero padded to bytes (:func:`dcomm.coding.encode_body`)."""
-        return encode_body(sent.detach().reshape(-1).cpu().numpy().astype(np.int64), self.levels)
+        return self.compress_messages(sent.reshape(1, -1))[0]
+
+    def compress_messages(self, sent: Tensor) -> list[bytes]:
+        return encode_bodies(sent.detach().cpu().numpy().astype(np.int64), self.levels)
 
     def decompress_message(self, data: bytes, count: int) -> Tensor:
         return decode_body(data, count, self.levels)

@@ -28,7 +28,7 @@ from torch.distributions import Categorical
 
 from dcomm.channels.noise import SharedNoise
 from dcomm.faults import FaultConfig, LinkFaults, link_seed
-from dcomm.frames import body_bytes, pack, unpack
+from dcomm.frames import body_bytes, pack_many, unpack
 from dcomm.rl.comm import Communication
 
 DITHER, FAULTS, AGENT = 1, 2, 3  # stream kinds of link_seed
@@ -100,7 +100,7 @@ class AgentEnd:
             eps = self._noise(self.index, step)
             sent = (self.channel(u) if eps is None else self.channel(u, eps=eps)).sent
         on = active.tolist()
-        frames = [pack(self.channel, step, sent[e]) if on[e] else b"" for e in range(self.envs)]
+        frames = [f if a else b"" for f, a in zip(pack_many(self.channel, step, sent), on)]
         sizes = [len(f) for f in frames if f]
         self.stats.messages += len(sizes)
         self.stats.wire_bits += 8 * sum(body_bytes(f) for f in frames if f)

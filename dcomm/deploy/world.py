@@ -95,12 +95,16 @@ def play(env, step: Step, agents: int) -> dict[str, Any]:
     """One episode in each of ``env``'s slots until all are done; ``step`` gives the actions.
 
     Returns ``episodes`` (``return``, ``length`` per slot), ``actions_sha256`` (a digest of every
-    action taken in an active slot, in order) and ``step_ms`` (the time of each ``step`` call).
+    action taken in an active slot, in order), ``step_ms`` (the time of each ``step`` call) and
+    ``oracle_return`` (the mean return of shortest paths from the same starts).
     """
     from dcomm.rl.env import GROUP
 
+    from dcomm.rl.dynamics import oracle_return
+
     td = env.reset()
     n = env.batch_size[0]
+    best = oracle_return(env.loc, env.goal, env.weights).double()
     ret, length = torch.zeros(n, dtype=torch.float64), torch.zeros(n, dtype=torch.long)
     active = torch.ones(n, dtype=torch.bool)
     digest, step_ms = hashlib.sha256(), []
@@ -119,7 +123,8 @@ def play(env, step: Step, agents: int) -> dict[str, Any]:
             break
         td = nxt
     episodes = [{"return": float(r), "length": int(s)} for r, s in zip(ret.tolist(), length.tolist())]
-    return {"episodes": episodes, "actions_sha256": digest.hexdigest(), "step_ms": step_ms}
+    return {"episodes": episodes, "actions_sha256": digest.hexdigest(), "step_ms": step_ms,
+            "oracle_return": float(best.mean())}
 
 
 __all__ = ["DeployError", "Run", "SUPPORTED", "Step", "load_run", "play"]

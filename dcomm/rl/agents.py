@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Final
+from typing import Final, Optional
 
 import torch
 from tensordict import TensorDictBase
@@ -42,9 +42,10 @@ from torchrl.modules import ProbabilisticActor
 
 from dcomm.channels import Channel
 from dcomm.codec import Codec
+from dcomm.faults import FaultConfig
 from dcomm.registry import register_config
 from dcomm.rl.dynamics import NUM_ACTIONS
-from dcomm.rl.comm import Communication, Topology, group_keys
+from dcomm.rl.comm import REPLAYED, Communication, Topology, group_keys
 from dcomm.rl.env import GROUP
 from dcomm.rl.train import ACTION, VALUE
 
@@ -57,6 +58,7 @@ MSG_LOG_PROB: Final = _COMM["msg_log_prob"]
 MSG_NOISE: Final = _COMM["msg_noise"]
 MSG_BITS: Final = _COMM["msg_bits"]
 MSG_SYMBOLS: Final = _COMM["msg_symbols"]
+REPLAYED_KEYS: Final = tuple(_COMM[name] for name in REPLAYED)
 
 MESSAGE_FROM: Final[tuple[str, ...]] = ("observation", "goal")  # the values of model.message_from
 
@@ -146,12 +148,13 @@ class CommPolicy(TensorDictModuleBase):
     are the component's (``u`` with its graph, for the length penalty; the symbols or ``None``).
     """
 
-    def __init__(self, size: int, channel: Channel, cfg: CommModelConfig) -> None:
+    def __init__(self, size: int, channel: Channel, cfg: CommModelConfig, faults: Optional[FaultConfig] = None) -> None:
         super().__init__()
         self.size = size
         codec = Codec(channel, sender_gain=cfg.sender_gain, receiver_gain=cfg.receiver_gain,
                       receiver_offset=cfg.receiver_offset, logits="raw")
-        self.comm = Communication(channel, message_length(channel, cfg), Topology.pairs(2), codec=codec, group=GROUP)
+        self.comm = Communication(channel, message_length(channel, cfg), Topology.pairs(2), codec=codec, group=GROUP,
+                                  faults=faults)
         self.n = self.comm.n
         self.replays_noise = self.comm.replays_noise
         feat = cfg.hidden
@@ -208,16 +211,17 @@ class CommPolicy(TensorDictModuleBase):
 
 
 class FreshNoise(TensorDictModuleBase):
-    """The collector's view of the actor: drops any stored ``msg_noise`` so each step draws anew."""
+    """The collector's view of the actor: drops any stored ``msg_noise`` and ``msg_intact`` (the
+    channel's and the faults' draws) so each step draws anew."""
 
     def __init__(self, actor: TensorDictModuleBase) -> None:
         super().__init__()
         self.actor = actor
-        self.in_keys = [k for k in actor.in_keys if k != MSG_NOISE]
+        self.in_keys = [k for k in actor.in_keys if k not in REPLAYED_KEYS]
         self.out_keys = list(actor.out_keys)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        tensordict = tensordict.exclude(MSG_NOISE)
+        tensordict = tensordict.exclude(*REPLAYED_KEYS)
         return self.actor(tensordict)
 
 
@@ -241,11 +245,12 @@ class Critic(nn.Module):
         return v.expand(*lead, 2, 1)
 
 
-def make_agents(size: int, channel: Channel, cfg: CommModelConfig, *, return_log_prob: bool = False
-                ) -> tuple[ProbabilisticActor, CommPolicy, TensorDictModule]:
+def make_agents(size: int, channel: Channel, cfg: CommModelConfig, *, return_log_prob: bool = False,
+                faults: Optional[FaultConfig] = None) -> tuple[ProbabilisticActor, CommPolicy, TensorDictModule]:
     """The actor (a :class:`~torchrl.modules.ProbabilisticActor` over :class:`CommPolicy`), its
-    communication module, and the critic (``"state"`` -> ``("agents", "state_value")``)."""
-    comm = CommPolicy(size, channel, cfg)
+    communication module (its messages under ``faults`` in training), and the critic
+    (``"state"`` -> ``("agents", "state_value")``)."""
+    comm = CommPolicy(size, channel, cfg, faults)
     actor = ProbabilisticActor(
         comm,
         in_keys={"logits": LOGITS, "msg_log_prob": MSG_LOG_PROB},

@@ -36,13 +36,19 @@ from torch import Tensor
 
 from dcomm.channels import Channel
 from dcomm.codec import Codec
+from dcomm.faults import FaultConfig, LinkFaults
+from dcomm.frames import pack_many
 
 TOPOLOGIES: Final[tuple[str, ...]] = ("pairs", "all", "graph")
 
 
+REPLAYED: Final[tuple[str, ...]] = ("msg_noise", "msg_intact")  # drawn at collection, replayed by the loss
+
+
 def group_keys(group: str) -> dict[str, tuple[str, str]]:
-    """The component's keys in ``group``: message, received, msg_noise, msg_symbols, msg_log_prob, msg_bits."""
-    names = ("message", "received", "msg_noise", "msg_symbols", "msg_log_prob", "msg_bits")
+    """The component's keys in ``group``: message, received, msg_noise, msg_intact, msg_symbols,
+    msg_log_prob, msg_bits."""
+    names = ("message", "received", "msg_noise", "msg_intact", "msg_symbols", "msg_log_prob", "msg_bits")
     return {name: (group, name) for name in names}
 
 
@@ -144,7 +150,7 @@ class Communication(TensorDictModuleBase):
     """
 
     def __init__(self, channel: Channel, n: int, topology: Topology, *, codec: Optional[Codec] = None,
-                 group: str = "agents") -> None:
+                 group: str = "agents", faults: Optional[FaultConfig] = None) -> None:
         super().__init__()
         self.codec = codec if codec is not None else Codec(channel)
         self.topology = topology
@@ -152,10 +158,13 @@ class Communication(TensorDictModuleBase):
         self.keys = group_keys(group)
         self.replays_noise = channel.input_kind != "real"  # bounded channels draw noise (dither, samples)
         self.sends_symbols = channel.alphabet_size is not None
+        if faults is not None and faults.delay:
+            raise ValueError("faults.delay applies at execution only (dcomm-eval, dcomm-deploy), not in training")
+        self.faults = faults if faults is not None and faults.active else None
         k = self.keys
-        self.in_keys = [k["message"]] + ([k["msg_noise"]] if self.replays_noise else [])
-        self.out_keys = ([k["received"], k["msg_log_prob"], k["msg_bits"]]
-                         + ([k["msg_noise"]] if self.replays_noise else [])
+        replayed = ([k["msg_noise"]] if self.replays_noise else []) + ([k["msg_intact"]] if self.faults else [])
+        self.in_keys = [k["message"]] + replayed
+        self.out_keys = ([k["received"], k["msg_log_prob"], k["msg_bits"]] + replayed
                          + ([k["msg_symbols"]] if self.sends_symbols else []))
         self.last_sender_input: Optional[Tensor] = None
         self.last_symbols: Optional[Tensor] = None
@@ -174,6 +183,28 @@ class Communication(TensorDictModuleBase):
         """Width of what each receiver reads."""
         return self.topology.fan_in * self.n
 
+    def intact(self, sent: Tensor) -> Tensor:
+        """Which messages reach their receivers: ``(..., A, k)`` bool, for ``sent`` ``(..., A, n)``.
+
+        Each message is packed into its frame (:func:`dcomm.frames.pack_many`) and every link's copy
+        goes through :attr:`faults` with torch's generator as the source of randomness (so a
+        checkpoint keeps it). A frame that arrives unchanged is intact; any other is erased, and its
+        receiver reads zeros. (At execution a frame whose corruption the CRC-16 misses is read as
+        it arrives; training reads it as erased.) Missing senders count as intact.
+        """
+        assert self.faults is not None
+        lead, agents = sent.shape[:-2], self.topology.agents
+        frames = pack_many(self.channel, 0, sent.detach().reshape(-1, sent.shape[-1]))
+        faults = LinkFaults(self.faults, uniform=lambda size: torch.rand(size, dtype=torch.float64).numpy())
+        count = len(frames) // agents
+        out = torch.ones(count, agents, self.topology.fan_in, dtype=torch.bool)
+        for i, heard in enumerate(self.topology.senders.tolist()):
+            for j, s in enumerate(heard):
+                if s >= 0:
+                    mine = frames[s::agents]
+                    out[:, i, j] = torch.tensor([a == b for a, b in zip(faults.corrupt(mine), mine)])
+        return out.reshape(*lead, agents, self.topology.fan_in).to(sent.device)
+
     def key(self, name: str) -> NestedKey:
         """The nested key of ``name`` (see :func:`group_keys`)."""
         return self.keys[name]
@@ -184,7 +215,14 @@ class Communication(TensorDictModuleBase):
         u = self.codec.encode(a)[0]
         noise = tensordict.get(k["msg_noise"], None) if self.replays_noise else None
         t = channel(u, eps=noise)
-        tensordict.set(k["received"], self.topology.route(self.codec.decode(t.value)))
+        received = self.topology.route(self.codec.decode(t.value))
+        if self.faults is not None:
+            intact = tensordict.get(k["msg_intact"], None)
+            if intact is None:
+                intact = self.intact(t.sent)
+            tensordict.set(k["msg_intact"], intact)
+            received = received * intact.repeat_interleave(self.n, -1).to(received.dtype)
+        tensordict.set(k["received"], received)
         log_prob = t.log_prob if t.log_prob is not None else a.new_zeros(a.shape[:-1])
         with torch.no_grad():
             bits = channel.payload_bits(t).sum(-1)
@@ -201,4 +239,4 @@ class Communication(TensorDictModuleBase):
         return tensordict
 
 
-__all__ = ["TOPOLOGIES", "Communication", "Topology", "group_keys"]
+__all__ = ["REPLAYED", "TOPOLOGIES", "Communication", "Topology", "group_keys"]

@@ -9,6 +9,8 @@ from tensordict import TensorDict
 
 from dcomm.channels import CHANNELS
 from dcomm.codec import Codec
+from dcomm.faults import FaultConfig
+from dcomm.frames import pack_many
 from dcomm.rl.comm import Communication, Topology, group_keys
 
 N = 5
@@ -116,3 +118,48 @@ def test_a_channel_that_imposes_its_length_sets_the_message_length():
     comm = Communication(ch, 3, Topology.pairs(2))
     assert comm.n == ch.fixed_length != 3
     assert comm.sender_width == comm.codec.sender_width(ch.fixed_length)
+
+
+# -- faults in training ---------------------------------------------------------------------------------
+def _faulty(name: str, faults: FaultConfig, topology: Topology = Topology.pairs(2)) -> Communication:
+    return Communication(channel(name), N, topology, faults=faults)
+
+
+@pytest.mark.parametrize("name", ["discrete", "real", "bernoulli"])
+def test_erased_messages_read_as_zeros_and_carry_no_gradient(name):
+    comm = _faulty(name, FaultConfig(erase=0.5))
+    td = comm(message(comm, batch=400))
+    intact, received = td[K["msg_intact"]], td[K["received"]]
+    assert intact.shape == (400, 2, 1) and 0.4 < intact.float().mean() < 0.6
+    assert (received[~intact[..., 0]] == 0).all()
+    if comm.channel.differentiable:
+        received.sum().backward()
+        grad = td[K["message"]].grad  # sender s is heard by receiver 1 - s only
+        lost = ~intact[..., 0].flip(-1)
+        assert (grad[lost] == 0).all() and (grad[~lost].abs().sum(-1) > 0).all()
+    # the loss replays the same draw: the stored msg_intact and msg_noise give the same values
+    again = comm(TensorDict({k: td[k].detach() for k in comm.in_keys if k in td.keys(True)}, [400]))
+    assert torch.equal(again[K["received"]], received.detach())
+
+
+@pytest.mark.parametrize("name", ["discrete", "real"])
+def test_a_frame_survives_bit_flips_with_the_probability_of_its_length(name):
+    p = 0.01
+    comm = _faulty(name, FaultConfig(flip=p))
+    torch.manual_seed(1)
+    td = comm(message(comm, batch=3000, seed=2))
+    frames = pack_many(comm.channel, 0, (td[K["msg_symbols"]] if comm.sends_symbols
+                                         else comm.codec.encode(td[K["message"]])[0]).detach().reshape(-1, N))
+    expected = sum((1 - p) ** (8 * len(f)) for f in frames)  # agent-major order does not matter for a sum
+    got = int(td[K["msg_intact"]].sum())
+    assert abs(got - expected) < 5 * expected ** 0.5 + 1, (got, expected)
+
+
+def test_faults_in_training_are_config_checked(compose_cfg):
+    from dcomm.config import ConfigError, to_objects
+
+    with pytest.raises(ConfigError, match=r"^faults.delay applies at execution only"):
+        to_objects(compose_cfg("task=gridnav", "faults=bsc", "faults.delay=1"))
+    with pytest.raises(ConfigError, match=r"^faults apply to the RL tasks"):
+        to_objects(compose_cfg("faults=freed"))
+    assert to_objects(compose_cfg("task=gridnav", "faults=freed"))["faults"].p01 == 0.10

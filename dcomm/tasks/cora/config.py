@@ -36,6 +36,9 @@ class CoraTaskConfig:
         from dcomm.priors import build_prior
 
         model, loss, cfg = objs.get("model"), objs.get("loss"), objs.get("channel")
+        faults = objs.get("faults")
+        if faults is not None and faults.active:
+            raise ValueError("faults apply to the RL tasks (task=gridnav, task=vmas); task=cora trains without them")
         if cfg is not None and model is not None and hasattr(model, "prior"):
             channel = build_channel(cfg)
             prior = build_prior(model.prior, channel, (1,))  # raises for a prior the channel cannot have

@@ -34,8 +34,14 @@ class GridNavTaskConfig:
 
 
 def check_message_entropy(objs: Mapping[str, Any]) -> None:
-    """``train.msg_entropy_coeff`` needs a channel with symbols (it is their entropy)."""
+    """``train.msg_entropy_coeff`` needs a channel with symbols (it is their entropy); training's
+    faults are flips and erasures (a delay needs the previous step's message, only execution has it)."""
     from dcomm.channels import build_channel
+
+    faults = objs.get("faults")
+    if faults is not None and getattr(faults, "delay", 0):
+        raise ValueError("faults.delay applies at execution only (dcomm-eval --delay, dcomm-deploy --delay); "
+                         "set faults.delay=0")
 
     train, channel = objs.get("train"), objs.get("channel")
     if train is not None and channel is not None and getattr(train, "msg_entropy_coeff", 0.0) \

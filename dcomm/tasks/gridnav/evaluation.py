@@ -13,7 +13,7 @@ from dcomm.channels import Channel
 from dcomm.entropy import stream_bits
 from dcomm.msgcode import MessageCodebook
 from dcomm.priors import fit_table
-from dcomm.rl.agents import MSG_BITS
+from dcomm.rl.agents import MSG_BITS, REPLAYED_KEYS
 from dcomm.rl.dynamics import oracle_return
 from dcomm.rl.env import GROUP, GridNavEnv
 
@@ -88,7 +88,7 @@ def evaluate(env: GridNavEnv, actor, exploration: ExplorationType, comm=None) ->
     bits, symbols, previous, last = [], [], [], None
     with set_exploration_type(exploration):
         for _ in range(env.max_steps):
-            td = actor(td.exclude(("agents", "msg_noise")))
+            td = actor(td.exclude(*REPLAYED_KEYS))
             bits.append(td[MSG_BITS][active].reshape(-1))
             if comm is not None and comm.last_symbols is not None:
                 sym = comm.last_symbols

@@ -40,7 +40,8 @@ def build(objs: Objects, seed: int):
     env_cfg, model_cfg, train = objs["env"], objs["model"], objs["train"]
     channel = build_channel(objs["channel"])
     env = GridNavEnv.from_config(env_cfg, seed=seed)
-    actor, comm, critic = make_agents(env_cfg.size, channel, model_cfg, return_log_prob=train.algo == "ppo")
+    actor, comm, critic = make_agents(env_cfg.size, channel, model_cfg, return_log_prob=train.algo == "ppo",
+                                      faults=objs.get("faults"))
     loss, gae, opt = make_loss(train, actor, critic)
     return env, channel, actor, comm, critic, loss, gae, opt
 

@@ -14,11 +14,14 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictModuleBase
+from typing import Optional
+
 from torch import nn
 from torchrl.modules import MultiAgentMLP, ProbabilisticActor
 
 from dcomm.channels import Channel
 from dcomm.codec import Codec
+from dcomm.faults import FaultConfig
 from dcomm.rl.agents import LOGITS, MESSAGE, MSG_LOG_PROB, OBS, RECEIVED, MessageCategorical
 from dcomm.rl.comm import Communication, Topology
 from dcomm.rl.env import GROUP
@@ -66,13 +69,13 @@ class MlpCommPolicy(TensorDictModuleBase):
 
 
 def make_agents(obs_size: int, actions: int, agents: int, channel: Channel, cfg: MlpCommModelConfig,
-                topology: Topology, share: bool, *, return_log_prob: bool = False
-                ) -> tuple[ProbabilisticActor, MlpCommPolicy, TensorDictModule]:
+                topology: Topology, share: bool, *, return_log_prob: bool = False,
+                faults: Optional[FaultConfig] = None) -> tuple[ProbabilisticActor, MlpCommPolicy, TensorDictModule]:
     """The actor (a :class:`~torchrl.modules.ProbabilisticActor` whose log-probability includes the
     message's, for channels trained by policy gradient), its policy, and the centralised critic."""
     codec = Codec(channel, sender_gain=cfg.sender_gain, receiver_gain=cfg.receiver_gain,
                   receiver_offset=cfg.receiver_offset, logits="raw")
-    comm = Communication(channel, cfg.message_size, topology, codec=codec, group=GROUP)
+    comm = Communication(channel, cfg.message_size, topology, codec=codec, group=GROUP, faults=faults)
     policy = MlpCommPolicy(obs_size, actions, agents, comm, cfg.hidden, share)
     actor = ProbabilisticActor(policy, in_keys={"logits": LOGITS, "msg_log_prob": MSG_LOG_PROB}, out_keys=[ACTION],
                                distribution_class=MessageCategorical, return_log_prob=return_log_prob)

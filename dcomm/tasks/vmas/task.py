@@ -143,7 +143,8 @@ class VmasTask(OnPolicyTask):
         obs = self.env.full_observation_spec[GROUP, "observation"].shape[-1]
         actions = self.env.full_action_spec[GROUP, "action"].space.n
         self.actor, self.policy, self.critic = make_agents(obs, actions, agents, self.channel, m, topology, share,
-                                                           return_log_prob=self.train.algo == "ppo")
+                                                           return_log_prob=self.train.algo == "ppo",
+                                                           faults=objs.get("faults"))
         self.loss_module, self.gae, self.opt = make_loss(self.train, self.actor, self.critic)
         self.start_collector(self.env, self.actor, self.env_cfg.num_envs * self.train.steps_per_update)
         self.stats = Returns(self.env_cfg.num_envs)

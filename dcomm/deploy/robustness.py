@@ -1,0 +1,86 @@
+"""``dcomm-robustness``: a trained run's return against channel faults, for ``dcomm-report``.
+
+For each run directory it evaluates the run (:func:`dcomm.deploy.eval.evaluate`, the same episodes
+for every setting) with no faults, at each bit flip rate, and at each erasure rate, and writes
+``<run>/robustness.json``::
+
+    {"seed": S, "episodes": E, "rows": [{"fault": "flip" | "erase", "rate": p, "mean_return": ...,
+                                         "return_over_oracle": ..., "erased_fraction": ...}, ...]}
+
+(the fault-free point is in both series, at rate 0). ``dcomm-report`` draws return over the oracle's
+against each rate, one line per arm, mean and spread over the arm's seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any, Optional, Sequence
+
+from dcomm.checkpoint import CheckpointError
+from dcomm.deploy.eval import evaluate
+from dcomm.deploy.world import DeployError, load_run
+from dcomm.faults import FaultConfig
+from dcomm.io import write_json
+
+FILE = "robustness.json"
+FLIPS = (0.01, 0.05, 0.1)
+ERASES = (0.1, 0.3, 0.5)
+
+
+def measure(run_dir: Path, *, episodes: int, seed: int, flips: Sequence[float] = FLIPS,
+            erases: Sequence[float] = ERASES, log=None) -> dict[str, Any]:
+    """The rows of ``robustness.json`` for one run."""
+    run = load_run(run_dir)
+    settings = [("none", 0.0, FaultConfig())]
+    settings += [("flip", p, FaultConfig(flip=p)) for p in flips]
+    settings += [("erase", p, FaultConfig(erase=p)) for p in erases]
+    rows = []
+    for kind, rate, faults in settings:
+        out = evaluate(run, episodes=episodes, seed=seed, faults=faults)
+        row = {"rate": rate, "mean_return": out["mean_return"], "return_over_oracle": out["return_over_oracle"],
+               "erased_fraction": out["erased"] / max(out["received"], 1),
+               "wire_bits_per_message": out["wire_bits_per_message"]}
+        rows += [{"fault": k, **row} for k in (("flip", "erase") if kind == "none" else (kind,))]
+        if log is not None:
+            log(f"{run_dir}: {faults.label()}: return/oracle {out['return_over_oracle']:.3f}, "
+                f"{row['erased_fraction']:.0%} of messages erased")
+    return {"seed": seed, "episodes": episodes, "rows": rows}
+
+
+def _rates(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated rates, got {text!r}") from None
+    bad = [v for v in values if not 0 < v <= 1]
+    if bad:
+        raise argparse.ArgumentTypeError(f"rates must lie in (0, 1], got {bad[0]}")
+    return values
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    p = argparse.ArgumentParser(prog="dcomm-robustness", description=__doc__.split("\n\n")[0])
+    p.add_argument("run_dirs", type=Path, nargs="+", help="finished run directories")
+    p.add_argument("--episodes", type=int, default=256, help="episodes per setting (default 256)")
+    p.add_argument("--seed", type=int, default=0, help="evaluation seed (default 0)")
+    p.add_argument("--flips", type=_rates, default=list(FLIPS), help="bit flip rates (default 0.01,0.05,0.1)")
+    p.add_argument("--erases", type=_rates, default=list(ERASES), help="erasure rates (default 0.1,0.3,0.5)")
+    args = p.parse_args(argv)
+    if args.episodes < 1 or args.seed < 0:
+        print("dcomm-robustness: error: --episodes must be >= 1 and --seed >= 0", file=sys.stderr)
+        return 2
+    for run_dir in args.run_dirs:
+        try:
+            data = measure(run_dir, episodes=args.episodes, seed=args.seed, flips=args.flips, erases=args.erases,
+                           log=lambda line: print(line, flush=True))
+        except (DeployError, CheckpointError, ValueError) as exc:
+            print(f"dcomm-robustness: error: {str(exc).splitlines()[0]}", file=sys.stderr)
+            return 2
+        write_json(run_dir / FILE, data)
+        print(f"dcomm-robustness: wrote {run_dir / FILE}")
+    return 0
+
+
+__all__ = ["ERASES", "FILE", "FLIPS", "main", "measure"]

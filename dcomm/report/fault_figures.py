@@ -1,0 +1,108 @@
+"""Return against channel faults: the ``robustness.json`` of each run (``dcomm-robustness``), as a table
+and a figure with a panel per fault kind, one line per arm (mean over its seeds, 95% t interval)."""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+from typing import Any, Optional, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from dcomm.report.arms import Arm  # noqa: E402
+from dcomm.report.figures import Figure, Style  # noqa: E402
+from dcomm.report.stats import mean_ci  # noqa: E402
+from dcomm.report.tables import Table  # noqa: E402
+
+log = logging.getLogger(__name__)
+FILE = "robustness.json"
+KINDS = (("flip", "bit flip rate p (both directions)"), ("erase", "erasure rate"))
+
+
+def read(run_path: Path) -> Optional[list[dict[str, Any]]]:
+    """The rows of a run's ``robustness.json``, or None."""
+    path = Path(run_path) / FILE
+    if not path.is_file():
+        return None
+    try:
+        rows = json.loads(path.read_text())["rows"]
+        return [r for r in rows if r.get("fault") in dict(KINDS)]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        log.warning("%s: unreadable %s (%s); left out", path.parent, FILE, exc)
+        return None
+
+
+def _series(arm: Arm) -> dict[tuple[str, float], list[dict[str, Any]]]:
+    out: dict[tuple[str, float], list[dict[str, Any]]] = {}
+    for run in arm.finished:
+        for row in read(run.path) or []:
+            out.setdefault((row["fault"], float(row["rate"])), []).append(row)
+    return out
+
+
+def measured(arms: Sequence[Arm]) -> list[Arm]:
+    """The arms with at least one run measured by ``dcomm-robustness``."""
+    return [a for a in arms if any((r.path / FILE).is_file() for r in a.finished)]
+
+
+def robustness_table(arms: Sequence[Arm]) -> Optional[Table]:
+    """Return over the oracle's and the erased fraction per arm, fault kind and rate."""
+    rows = []
+    for arm in measured(arms):
+        for (kind, rate), got in sorted(_series(arm).items()):
+            s = mean_ci([g["return_over_oracle"] for g in got])
+            rows.append({"arm": arm.label, "fault": kind, "rate": rate, "seeds": s.n,
+                         "return_over_oracle": s.mean, "return_over_oracle_ci95": s.ci,
+                         "erased_fraction": float(sum(g["erased_fraction"] for g in got) / len(got))})
+    if not rows:
+        return None
+    md = [("arm", lambda r: r["arm"]), ("fault", lambda r: r["fault"]), ("rate", lambda r: f"{r['rate']:g}"),
+          ("seeds", lambda r: str(r["seeds"])),
+          ("return / oracle", lambda r: f"{r['return_over_oracle']:.3f}"
+           + (f" ± {r['return_over_oracle_ci95']:.3f}" if r["seeds"] > 1 else "")),
+          ("messages erased", lambda r: f"{r['erased_fraction']:.1%}")]
+    return Table("robustness", "Return against channel faults at execution",
+                 "`dcomm-robustness` (the same evaluation episodes at every rate): team return over the "
+                 "shortest paths' return, mean ± 95% t interval over seeds, and the fraction of messages a "
+                 "receiver read as erased (a frame that fails its CRC-16 or is lost reads as zeros).", rows, md)
+
+
+def fig_robustness(arms: Sequence[Arm], out: Path, styles: Optional[dict[str, Style]] = None) -> Optional[Figure]:
+    """A panel per fault kind: return over the oracle's against the rate, a line per arm."""
+    arms = measured(arms)
+    if not arms:
+        return None
+    fig, axes = plt.subplots(1, len(KINDS), figsize=(10, 3.8), sharey=True)
+    for ax, (kind, xlabel) in zip(axes, KINDS):
+        for i, arm in enumerate(arms):
+            points = sorted((rate, mean_ci([g["return_over_oracle"] for g in got]))
+                            for (k, rate), got in _series(arm).items() if k == kind)
+            if not points:
+                continue
+            style = (styles or {}).get(arm.key)
+            x = [p for p, _ in points]
+            y = [s.mean for _, s in points]
+            ci = [0.0 if s.n < 2 else s.ci for _, s in points]
+            ax.errorbar(x, y, yerr=ci, label=f"{arm.label} (n={len(arm.finished)})", capsize=3,
+                        color=style.color if style else f"C{i}", marker=style.marker if style else "o",
+                        linestyle=style.linestyle if style else "-")
+        ax.set_xlabel(xlabel)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("return / oracle return")
+    axes[0].legend(fontsize=7)
+    fig.suptitle("Return against channel faults at execution")
+    fig.tight_layout()
+    path = out / "fig_robustness.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Figure(path, "Return against channel faults",
+                  "Each run's policy evaluated by `dcomm-robustness` with faults on every link (the same "
+                  "episodes at every rate); mean over seeds with a 95% t interval. A run's label says which "
+                  "faults it trained under.")
+
+
+__all__ = ["FILE", "fig_robustness", "measured", "read", "robustness_table"]

@@ -1,0 +1,120 @@
+"""Execution (``dcomm.deploy``): agents alone with their observations rebuild the trained policy's
+messages from bytes and the seed; one process per agent over ZeroMQ gives the same episodes, actions
+and wire bits as one process; the commands' JSON and one-line errors."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from composing import compose_config
+from dcomm.deploy.agent import AgentEnd
+from dcomm.deploy.cli import eval_main
+from dcomm.deploy.eval import evaluate
+from dcomm.deploy.transport import LINK_HEADER, deploy
+from dcomm.deploy.world import load_run
+from dcomm.faults import FaultConfig
+from dcomm.frames import OVERHEAD_BYTES
+from dcomm.rl.agents import MSG_NOISE, RECEIVED
+
+from deploy_runs import trained  # noqa: F401  (the module-scoped tiny runs)
+
+
+CHANNELS = [("channel=discrete",), ("channel=discrete", "channel.dither=none"), ("channel=real",),
+            ("channel=bernoulli", "channel.bits=6"), ("channel=gumbel", "channel.levels=4"), ("channel=none",)]
+
+
+@pytest.mark.parametrize("overrides", CHANNELS, ids=lambda o: "-".join(x.split("=")[1] for x in o))
+def test_agents_alone_receive_what_the_batched_policy_receives(trained, overrides):
+    r = load_run(trained(*overrides))
+    env = r.env(16, seed=3)
+    obs = env.reset()["agents", "observation"]
+    ends = [AgentEnd(r.policy, i, seed=5, envs=16) for i in range(2)]
+    active = torch.ones(16, dtype=torch.bool)
+    out = [a.speak(0, obs[:, a.index], active) for a in ends]
+    got = torch.stack([a.read(1 - a.index, out[1 - a.index][a.index], 0, active) for a in ends], 1)
+    td = env.reset().empty()
+    td.set(("agents", "observation"), obs)
+    noise = [a._noise(a.index, 0) for a in ends]
+    if noise[0] is not None:
+        td.set(MSG_NOISE, torch.stack(noise, 1))
+    with torch.no_grad():
+        joint = r.policy(td)[RECEIVED]
+    if r.policy.channel.input_kind == "logit" and noise[0] is None:  # sampled bits: each agent draws its own
+        assert got.shape == joint.shape and set(got.unique().tolist()) <= set(joint.unique().tolist()) | {0.0}
+    else:
+        assert torch.allclose(got, joint, atol=1e-5)
+
+
+@pytest.mark.parametrize("overrides, faults", [
+    (("channel=discrete",), FaultConfig(flip_01=0.02, flip_10=0.01, delay=1)),
+    (("channel=real",), FaultConfig(erase=0.2)),
+    (("channel=discrete",), FaultConfig()),
+], ids=["discrete-asymmetric-delay", "real-erase", "discrete-perfect"])
+def test_deploy_in_processes_equals_eval_in_one(trained, overrides, faults):
+    r = load_run(trained(*overrides))
+    one = evaluate(r, episodes=12, seed=4, faults=faults)
+    many = deploy(r, episodes=12, seed=4, faults=faults)
+    assert multiprocessing.active_children() == []  # every agent process stopped
+    for key in ("episodes", "actions_sha256", "wire_bits", "messages", "frames", "erased", "received"):
+        assert many[key] == one[key], key
+    assert one["processes"] == [os.getpid()]
+    assert len(set(many["processes"])) == 2 and os.getpid() not in many["processes"]
+    if not faults.active:  # every byte handed to the sockets is a frame or a link header
+        assert one["erased"] == 0
+        links = 2 * one["steps"]
+        assert many["socket_bytes"] == one["frame_bytes"] + LINK_HEADER.size * links
+        assert many["parts"] == links * 13 and many["zmtp_header_bytes"] == 2 * many["parts"]
+        assert one["wire_bits"] == 8 * (one["frame_bytes"] - OVERHEAD_BYTES * one["frames"])
+    else:
+        assert 0 < one["erased"] < one["received"]
+
+
+def test_a_different_seed_changes_the_episodes_and_an_erased_message_reads_as_zeros(trained):
+    r = load_run(trained("channel=discrete"))
+    a, b = evaluate(r, episodes=12, seed=4), evaluate(r, episodes=12, seed=5)
+    assert a["episodes"] != b["episodes"]
+    lost = evaluate(r, episodes=12, seed=4, faults=FaultConfig(erase=1.0))
+    assert lost["erased"] == lost["received"] > 0
+    ends = [AgentEnd(r.policy, i, seed=5, envs=4, faults=FaultConfig(erase=1.0)) for i in range(2)]
+    obs, active = r.env(4, seed=3).reset()["agents", "observation"], torch.ones(4, dtype=torch.bool)
+    frames = ends[0].speak(0, obs[:, 0], active)[1]
+    assert frames == [b""] * 4 and torch.equal(ends[1].read(0, frames, 0, active), torch.zeros(4, 4))
+
+
+def test_eval_command_writes_its_json(trained, tmp_path, capsys):
+    out = tmp_path / "e.json"
+    assert eval_main([str(trained("channel=discrete")), "--episodes", "5", "--seed", "1", "--out", str(out),
+                      "--flip", "0.01"]) == 0
+    data = json.loads(out.read_text())
+    assert len(data["episodes"]) == 5 and set(data["episodes"][0]) == {"return", "length"}
+    assert data["faults"] == "flip=0.01" and data["processes"] == [os.getpid()] and data["wire_bits"] > 0
+    assert "5 episodes" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("case, message", [
+    ("missing", "not a finished run (needs run_info.json and model.pt)"),
+    ("cora", "execution supports task gridnav; this run is 'cora'"),
+    ("flip", "faults.flip must be a probability in [0, 1], got 2.0"),
+    ("episodes", "--episodes must be >= 1, got 0"),
+])
+def test_bad_runs_and_options_are_one_line_errors(trained, tmp_path, capsys, case, message):
+    run_dir, extra = trained("channel=discrete"), []
+    if case == "missing":
+        run_dir = tmp_path / "nothing"
+    elif case == "cora":
+        run_dir = tmp_path / "cora"
+        run_dir.mkdir()
+        cfg = compose_config(f"data.root={tmp_path / 'data'}")
+        (run_dir / "run_info.json").write_text(json.dumps({"config": OmegaConf.to_container(cfg, resolve=True)}))
+        (run_dir / "model.pt").write_bytes(b"")
+    extra = {"flip": ["--flip", "2"], "episodes": ["--episodes", "0"]}.get(case, [])
+    assert eval_main([str(run_dir), "--out", str(tmp_path / "o.json"), *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err and "Traceback" not in err
+    assert not (tmp_path / "o.json").exists()

@@ -1,0 +1,31 @@
+"""``dcomm-robustness``: the fault series of a run, written for the report."""
+
+from __future__ import annotations
+
+import json
+
+from dcomm.deploy.robustness import FILE, main, measure
+
+from deploy_runs import trained  # noqa: F401  (the module-scoped tiny runs)
+
+
+def test_series_start_fault_free_and_erasing_everything_erases_everything(trained):  # noqa: F811
+    data = measure(trained("channel=discrete"), episodes=8, seed=2, flips=(0.5,), erases=(1.0,))
+    rows = {(r["fault"], r["rate"]): r for r in data["rows"]}
+    assert set(rows) == {("flip", 0.0), ("flip", 0.5), ("erase", 0.0), ("erase", 1.0)}
+    assert {k: v for k, v in rows["flip", 0.0].items() if k != "fault"} == \
+        {k: v for k, v in rows["erase", 0.0].items() if k != "fault"}
+    assert rows["flip", 0.0]["erased_fraction"] == 0.0 and rows["erase", 1.0]["erased_fraction"] == 1.0
+    assert rows["flip", 0.5]["erased_fraction"] > 0.9  # a frame of a few bytes almost never survives p = 0.5
+
+
+def test_command_writes_robustness_json_and_rejects_bad_rates(trained, capsys):  # noqa: F811
+    run_dir = trained("channel=discrete")
+    assert main([str(run_dir), "--episodes", "4", "--flips", "0.1", "--erases", "0.2"]) == 0
+    data = json.loads((run_dir / FILE).read_text())
+    assert data["episodes"] == 4 and len(data["rows"]) == 4
+    try:
+        main([str(run_dir), "--flips", "2"])
+    except SystemExit as exc:
+        assert exc.code == 2
+    assert "rates must lie in (0, 1], got 2.0" in capsys.readouterr().err
