@@ -30,3 +30,27 @@ def trained(tmp_path_factory):
         return cache[overrides]
 
     return make
+
+
+CORA = ["task=cora", "train.epochs=8", "train.threads=1", "logger=csv"]
+
+
+@pytest.fixture(scope="module")
+def trained_cora(tmp_path_factory):
+    """``trained_cora(*overrides)``: the directory of a finished short Cora run (once per module)."""
+    from dcomm.data import DEFAULT_SEED_DIR
+
+    if not (DEFAULT_SEED_DIR / "Cora" / "raw").is_dir():
+        pytest.skip(f"Cora raw files not found at {DEFAULT_SEED_DIR}")
+    cache: dict[tuple[str, ...], object] = {}
+
+    def make(*overrides: str):
+        if overrides not in cache:
+            d = tmp_path_factory.mktemp("cora")
+            cfg = compose_config(*CORA, f"data.root={d / 'data'}", *overrides)
+            run(to_objects(cfg), d, seed=1)
+            (d / "run_info.json").write_text(json.dumps({"config": OmegaConf.to_container(cfg, resolve=True)}))
+            cache[overrides] = d
+        return cache[overrides]
+
+    return make

@@ -1,7 +1,10 @@
-"""``dcomm-eval`` and ``dcomm-deploy``: evaluate a trained run in one process, or one process per agent.
+"""``dcomm-eval`` and ``dcomm-deploy``: evaluate a trained run in one process, or one process per agent
+(grid) or graph partition (Cora).
 
-Both write ``{"episodes": [{"return", "length"}, ...], "wire_bits", "processes", ...}`` to ``--out``;
-the same ``--seed`` gives the same episodes, actions and wire bits in both.
+Grid runs: both write ``{"episodes": [{"return", "length"}, ...], "wire_bits", "processes", ...}`` to
+``--out``; the same ``--seed`` gives the same episodes, actions and wire bits in both. Cora runs:
+``val_acc``, ``test_acc``, ``predictions_sha256``, ``cut_links`` and the wire bits on them; the
+predictions are the same for every number of partitions.
 """
 
 from __future__ import annotations
@@ -9,7 +12,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Callable, Optional, Sequence
+from typing import Optional, Sequence
 
 from dcomm.checkpoint import CheckpointError
 from dcomm.faults import FaultConfig
@@ -29,42 +32,66 @@ def _parser(prog: str, what: str) -> argparse.ArgumentParser:
     faults.add_argument("--flip-10", type=float, default=0.0, help="1 -> 0 flip rate (asymmetric)")
     faults.add_argument("--erase", type=float, default=0.0, help="rate of lost frames")
     faults.add_argument("--delay", type=int, default=0, help="slots every frame arrives late")
+    p.add_argument("--partitions", type=int, default=None,
+                   help="Cora runs: graph partitions, one per process (default: 1 for eval, 2 for deploy)")
     return p
 
 
-def _main(prog: str, what: str, runner: Callable, argv: Optional[Sequence[str]]) -> int:
-    args = _parser(prog, what).parse_args(argv)
+def _run(args: argparse.Namespace, apart: bool) -> dict:
     from dcomm.deploy.world import DeployError, load_run
 
+    if args.episodes < 1:
+        raise DeployError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.seed < 0:
+        raise DeployError(f"--seed must be >= 0, got {args.seed}")
+    faults = FaultConfig(flip=args.flip, flip_01=args.flip_01, flip_10=args.flip_10, erase=args.erase,
+                         delay=args.delay)
+    run = load_run(args.run_dir)
+    if run.task == "cora":
+        from dcomm.deploy.graph import deploy_graph, evaluate_graph
+
+        if faults.active:
+            raise DeployError("faults at execution apply to grid runs; a Cora run is evaluated without them")
+        parts = args.partitions if args.partitions is not None else (2 if apart else 1)
+        if not 1 <= parts <= run.data.num_nodes:
+            raise DeployError(f"--partitions must be in 1..{run.data.num_nodes}, got {parts}")
+        return (deploy_graph if apart else evaluate_graph)(run, partitions=parts)
+    if args.partitions is not None:
+        raise DeployError("--partitions applies to Cora runs; a grid run has one process per agent")
+    from dcomm.deploy.eval import evaluate
+    from dcomm.deploy.grid import deploy
+
+    return (deploy if apart else evaluate)(run, episodes=args.episodes, seed=args.seed, faults=faults,
+                                           greedy=args.greedy)
+
+
+def _main(prog: str, what: str, apart: bool, argv: Optional[Sequence[str]]) -> int:
+    args = _parser(prog, what).parse_args(argv)
+    from dcomm.deploy.world import DeployError
+
     try:
-        if args.episodes < 1:
-            raise DeployError(f"--episodes must be >= 1, got {args.episodes}")
-        if args.seed < 0:
-            raise DeployError(f"--seed must be >= 0, got {args.seed}")
-        faults = FaultConfig(flip=args.flip, flip_01=args.flip_01, flip_10=args.flip_10, erase=args.erase,
-                             delay=args.delay)
-        run = load_run(args.run_dir)
-        out = runner(run, episodes=args.episodes, seed=args.seed, faults=faults, greedy=args.greedy)
+        out = _run(args, apart)
     except (DeployError, CheckpointError, ValueError) as exc:
         print(f"{prog}: error: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 2
     write_json(args.out, out)
-    print(f"{prog}: {len(out['episodes'])} episodes, mean return {out['mean_return']:.3f}, "
-          f"{out['wire_bits_per_message']:.1f} wire bits/message, {len(out['processes'])} process(es) -> {args.out}")
+    if out["task"] == "cora":
+        print(f"{prog}: {out['partitions']} partition(s), test accuracy {out['test_acc']:.4f}, {out['cut_links']} cut "
+              f"links, {out['wire_bits']} wire bits on them, {len(out['processes'])} process(es) -> {args.out}")
+    else:
+        print(f"{prog}: {len(out['episodes'])} episodes, mean return {out['mean_return']:.3f}, "
+              f"{out['wire_bits_per_message']:.1f} wire bits/message, {len(out['processes'])} process(es) -> {args.out}")
     return 0
 
 
 def eval_main(argv: Optional[Sequence[str]] = None) -> int:
-    from dcomm.deploy.eval import evaluate
-
-    return _main("dcomm-eval", "Evaluate a trained run with every agent in this process.", evaluate, argv)
+    return _main("dcomm-eval", "Evaluate a trained run with every agent (or graph partition) in this process.",
+                 False, argv)
 
 
 def deploy_main(argv: Optional[Sequence[str]] = None) -> int:
-    from dcomm.deploy.transport import deploy
-
-    return _main("dcomm-deploy", "Run a trained run's agents as separate processes over ZeroMQ on 127.0.0.1.",
-                 deploy, argv)
+    return _main("dcomm-deploy", "Run a trained run's agents (or graph partitions) as separate processes over "
+                 "ZeroMQ on 127.0.0.1.", True, argv)
 
 
 __all__ = ["deploy_main", "eval_main"]

@@ -1,19 +1,19 @@
-"""``dcomm-deploy``: every agent in its own OS process, messages as framed bytes over ZeroMQ on loopback.
+"""``dcomm-deploy``'s transport: one OS process per agent (or graph partition), bytes over ZeroMQ on loopback.
 
 Sockets (all bound to ``127.0.0.1``, ports picked by the OS):
 
-* the world (this process: the env) binds a ROUTER; each agent connects a DEALER to it, says
-  hello with its inbox's address and pid, gets the directory of inboxes, then per step gets its own
-  observation and the active slots and answers with its actions;
-* each agent binds a PULL inbox and connects a PUSH to the inbox of every agent that hears it.
-  Per step and link it sends one multipart message: a 6-byte part ``sender u16 | step u32`` and
-  then one part per env slot, the frame of :mod:`dcomm.frames` (empty when the slot is done or the
-  frame was erased). ZeroMQ keeps every part's boundaries, which is the time slot a frame owns.
+* the world (the ``dcomm-deploy`` process: the env, or the graph's owner) binds a ROUTER; each
+  worker connects a DEALER to it, says hello with its inbox's address and pid, gets the directory
+  of inboxes, then answers the world's commands (:class:`World`, :class:`Worker`);
+* each worker binds a PULL inbox and connects a PUSH to the inbox of every worker it sends to.
+  Per step and link it sends one multipart message: a 6-byte part ``sender u16 | step u32``, then
+  one part per message, the frame of :mod:`dcomm.frames` (empty when there is nothing to send or
+  the frame was erased). ZeroMQ keeps every part's boundaries: the time slot a frame owns.
 
-Byte counts: ``socket_bytes`` is every byte the agents hand to their PUSH sockets (frames and the
-6-byte link headers); ``zmtp_header_bytes`` is what ZeroMQ's wire protocol (ZMTP 3) adds on top,
-a 2-byte header per part up to 255 bytes (9 bytes above), counted from the parts sent. TCP/IP
-headers below that are not counted.
+Byte counts (:meth:`Worker.send`): ``socket_bytes`` is every byte handed to the PUSH sockets (frames
+and link headers); ``zmtp_header_bytes`` is what ZeroMQ's wire protocol (ZMTP 3) adds on top, a
+2-byte header per part up to 255 bytes (9 above), counted from the parts sent. TCP/IP headers
+below that are not counted.
 """
 
 from __future__ import annotations
@@ -22,20 +22,14 @@ import json
 import multiprocessing as mp
 import os
 import struct
-from typing import Any
+from typing import Any, Callable, Sequence
 
-import numpy as np
-import torch
 import zmq
-
-from dcomm.deploy.agent import AgentEnd, LinkStats
-from dcomm.deploy.eval import summarize
-from dcomm.deploy.world import DeployError, Run, load_run, play
-from dcomm.faults import FaultConfig
 
 LINK_HEADER = struct.Struct(">HI")  # sender, step
 HOST = "tcp://127.0.0.1"
-TIMEOUT_MS = 120_000  # an agent that says nothing this long has failed
+TIMEOUT_MS = 120_000  # a peer that says nothing this long has failed
+TRANSPORT = f"ZeroMQ {zmq.zmq_version()} (pyzmq {zmq.__version__}), PUSH/PULL over tcp on 127.0.0.1"
 
 
 def zmtp_header(size: int) -> int:
@@ -43,9 +37,9 @@ def zmtp_header(size: int) -> int:
     return 2 if size <= 255 else 9
 
 
-def _recv(sock: zmq.Socket, what: str, procs: list[Any] = ()) -> list[bytes]:
+def _recv(sock: zmq.Socket, what: str, procs: Sequence[Any] = ()) -> list[bytes]:
     """The next multipart message; ``RuntimeError`` after :data:`TIMEOUT_MS`, or at once when one
-    of ``procs`` has exited."""
+    of ``procs`` has failed."""
     for _ in range(0, TIMEOUT_MS, 500):
         if sock.poll(500):
             return sock.recv_multipart()
@@ -55,117 +49,115 @@ def _recv(sock: zmq.Socket, what: str, procs: list[Any] = ()) -> list[bytes]:
     raise RuntimeError(f"no {what} within {TIMEOUT_MS // 1000} s")
 
 
-def agent_main(run_dir: str, index: int, world: str, seed: int, episodes: int, faults: dict[str, Any],
-               greedy: bool) -> None:
-    """One agent's process: load the run, connect, then speak and act until the world says stop."""
-    torch.set_num_threads(1)
-    run = load_run(run_dir)
-    agent = AgentEnd(run.policy, index, seed=seed, envs=episodes, faults=FaultConfig(**faults), greedy=greedy)
-    ctx = zmq.Context()
-    ctrl, inbox = ctx.socket(zmq.DEALER), ctx.socket(zmq.PULL)
-    outs: dict[int, zmq.Socket] = {}
-    sent = {"socket_bytes": 0, "zmtp_header_bytes": 0, "parts": 0}
-    try:
-        ctrl.connect(world)
-        port = inbox.bind_to_random_port(HOST)
-        ctrl.send_multipart([b"hello", str(index).encode(), f"{HOST}:{port}".encode(), str(os.getpid()).encode()])
-        directory = json.loads(_recv(ctrl, "directory")[1])
-        for r in agent.receivers:
-            outs[r] = ctx.socket(zmq.PUSH)
-            outs[r].connect(directory[r])
-        heard = [s for s in agent.hears if s >= 0]
-        while True:
-            msg = _recv(ctrl, "command")
-            if msg[0] == b"stop":
-                stats = {**agent.stats.__dict__, **sent}
-                ctrl.send_multipart([b"stats", json.dumps(stats).encode()])
-                return
-            step = int(msg[1])
-            active = torch.from_numpy(np.frombuffer(msg[2], dtype=np.bool_).copy())
-            obs = torch.from_numpy(np.frombuffer(msg[3], dtype=np.float32).reshape(json.loads(msg[4])).copy())
-            for r, frames in agent.speak(step, obs, active).items():
-                parts = [LINK_HEADER.pack(index, step), *frames]
-                outs[r].send_multipart(parts)
-                sent["parts"] += len(parts)
-                sent["socket_bytes"] += sum(map(len, parts))
-                sent["zmtp_header_bytes"] += sum(zmtp_header(len(p)) for p in parts)
-            got: dict[int, list[bytes]] = {}
-            while len(got) < len(heard):
-                parts = _recv(inbox, f"frames of step {step}")
-                sender, at = LINK_HEADER.unpack(parts[0])
-                if at != step:
-                    raise RuntimeError(f"agent {index}: frames of step {at} from agent {sender} at step {step}")
-                got[sender] = parts[1:]
-            actions = agent.act(step, got, active)
-            ctrl.send_multipart([b"act", actions.to(torch.int64).numpy().tobytes()])
-    finally:
-        for sock in (ctrl, inbox, *outs.values()):
+class Worker:
+    """A worker process's sockets: a DEALER to the world, a PULL inbox, a PUSH to each receiver
+    (``receivers`` at once, any other on its first :meth:`send`)."""
+
+    def __init__(self, world: str, index: int, receivers: Sequence[int]) -> None:
+        self.index = index
+        self.ctx = zmq.Context()
+        self.ctrl, self.inbox = self.ctx.socket(zmq.DEALER), self.ctx.socket(zmq.PULL)
+        self.outs: dict[int, zmq.Socket] = {}
+        self.counts = {"socket_bytes": 0, "zmtp_header_bytes": 0, "parts": 0}
+        self.ctrl.connect(world)
+        port = self.inbox.bind_to_random_port(HOST)
+        self.ctrl.send_multipart([b"hello", str(index).encode(), f"{HOST}:{port}".encode(),
+                                  str(os.getpid()).encode()])
+        self.directory = json.loads(_recv(self.ctrl, "directory")[1])
+        for r in receivers:
+            self._out(r)
+
+    def _out(self, receiver: int) -> zmq.Socket:
+        if receiver not in self.outs:
+            self.outs[receiver] = self.ctx.socket(zmq.PUSH)
+            self.outs[receiver].connect(self.directory[receiver])
+        return self.outs[receiver]
+
+    def command(self) -> list[bytes]:
+        """The world's next command."""
+        return _recv(self.ctrl, "command")
+
+    def reply(self, *parts: bytes) -> None:
+        self.ctrl.send_multipart(list(parts))
+
+    def send(self, receiver: int, step: int, frames: Sequence[bytes]) -> None:
+        """One step's frames to ``receiver``, behind the link header."""
+        parts = [LINK_HEADER.pack(self.index, step), *frames]
+        self._out(receiver).send_multipart(parts)
+        self.counts["parts"] += len(parts)
+        self.counts["socket_bytes"] += sum(map(len, parts))
+        self.counts["zmtp_header_bytes"] += sum(zmtp_header(len(p)) for p in parts)
+
+    def receive(self, senders: Sequence[int], step: int) -> dict[int, list[bytes]]:
+        """The frames of ``step`` from each of ``senders``."""
+        got: dict[int, list[bytes]] = {}
+        while len(got) < len(senders):
+            parts = _recv(self.inbox, f"frames of step {step}")
+            sender, at = LINK_HEADER.unpack(parts[0])
+            if at != step or sender not in senders:
+                raise RuntimeError(f"worker {self.index}: frames of step {at} from {sender} at step {step}")
+            got[sender] = parts[1:]
+        return got
+
+    def close(self) -> None:
+        for sock in (self.ctrl, self.inbox, *self.outs.values()):
             sock.close(linger=1000)
-        ctx.term()
+        self.ctx.term()
 
 
-def deploy(run: Run, *, episodes: int, seed: int, faults: FaultConfig | None = None,
-           greedy: bool = False) -> dict[str, Any]:
-    """``episodes`` episodes of ``run`` from env seed ``seed``, one process per agent."""
-    faults = faults or FaultConfig()
-    ctx = zmq.Context()
-    router = ctx.socket(zmq.ROUTER)
-    spawn = mp.get_context("spawn")
-    procs: list[Any] = []
-    try:
-        world = f"{HOST}:{router.bind_to_random_port(HOST)}"
-        fault_args = {k: getattr(faults, k) for k in FaultConfig.__dataclass_fields__}
-        procs = [spawn.Process(target=agent_main, name=f"dcomm-agent-{i}", daemon=True,
-                               args=(str(run.path), i, world, seed, episodes, fault_args, greedy))
-                 for i in range(run.agents)]
-        for p in procs:
-            p.start()
-        ident: dict[int, bytes] = {}
-        inboxes, pids = [""] * run.agents, [0] * run.agents
-        while len(ident) < run.agents:
-            who, _, index, endpoint, pid = _recv(router, "hello from every agent", procs)
-            ident[int(index)] = who
-            inboxes[int(index)], pids[int(index)] = endpoint.decode(), int(pid)
-        for i in range(run.agents):
-            router.send_multipart([ident[i], b"directory", json.dumps(inboxes).encode()])
+class World:
+    """The world's end: spawns ``count`` workers running ``target(world_address, index, *args(index))``,
+    waits for their hellos and sends them the directory; :meth:`ask` and :meth:`stop` talk to them;
+    :meth:`close` stops every process it started."""
 
-        def step(t: int, obs: list[torch.Tensor], active: torch.Tensor) -> torch.Tensor:
-            mask = active.numpy().tobytes()
-            for i in range(run.agents):
-                o = obs[i].contiguous()
-                router.send_multipart([ident[i], b"obs", str(t).encode(), mask, o.numpy().tobytes(),
-                                       json.dumps(list(o.shape)).encode()])
-            actions: dict[int, torch.Tensor] = {}
-            who_is = {v: k for k, v in ident.items()}
-            while len(actions) < run.agents:
-                who, _, data = _recv(router, f"actions of step {t}", procs)
-                actions[who_is[who]] = torch.from_numpy(np.frombuffer(data, dtype=np.int64).copy())
-            return torch.stack([actions[i] for i in range(run.agents)], -1)
+    def __init__(self, target: Callable[..., None], count: int, args: Callable[[int], tuple], name: str) -> None:
+        self.ctx = zmq.Context()
+        self.router = self.ctx.socket(zmq.ROUTER)
+        self.procs: list[Any] = []
+        try:
+            address = f"{HOST}:{self.router.bind_to_random_port(HOST)}"
+            spawn = mp.get_context("spawn")
+            self.procs = [spawn.Process(target=target, name=f"{name}-{i}", daemon=True, args=(address, i, *args(i)))
+                          for i in range(count)]
+            for p in self.procs:
+                p.start()
+            self.ident: dict[int, bytes] = {}
+            inboxes, self.pids = [""] * count, [0] * count
+            while len(self.ident) < count:
+                who, _, index, endpoint, pid = _recv(self.router, "hello from every worker", self.procs)
+                self.ident[int(index)] = who
+                inboxes[int(index)], self.pids[int(index)] = endpoint.decode(), int(pid)
+            self.index = {v: k for k, v in self.ident.items()}
+            for i in range(count):
+                self.router.send_multipart([self.ident[i], b"directory", json.dumps(inboxes).encode()])
+        except BaseException:
+            self.close()
+            raise
 
-        result = play(run.env(episodes, seed), step, run.agents)
-        for i in range(run.agents):
-            router.send_multipart([ident[i], b"stop"])
-        stats: dict[int, dict[str, int]] = {}
-        who_is = {v: k for k, v in ident.items()}
-        while len(stats) < run.agents:
-            who, _, data = _recv(router, "stats", procs)
-            stats[who_is[who]] = json.loads(data)
-        for p in procs:
+    def ask(self, commands: dict[int, list[bytes]], what: str) -> dict[int, list[bytes]]:
+        """Send each worker its command, and gather one reply from each."""
+        for i, parts in commands.items():
+            self.router.send_multipart([self.ident[i], *parts])
+        out: dict[int, list[bytes]] = {}
+        while len(out) < len(commands):
+            who, *parts = _recv(self.router, what, self.procs)
+            out[self.index[who]] = parts
+        return out
+
+    def stop(self) -> dict[int, dict[str, Any]]:
+        """Every worker's final stats (JSON), then wait for them to exit."""
+        replies = self.ask({i: [b"stop"] for i in self.ident}, "stats")
+        for p in self.procs:
             p.join(timeout=30)
-    finally:
-        for p in procs:
+        return {i: json.loads(parts[-1]) for i, parts in replies.items()}
+
+    def close(self) -> None:
+        for p in self.procs:
             if p.is_alive():
                 p.terminate()
                 p.join(timeout=10)
-        router.close(linger=0)
-        ctx.term()
-    links = [LinkStats(**{k: s[k] for k in LinkStats.__dataclass_fields__}) for s in stats.values()]
-    out = summarize(run, seed, faults, greedy, result, links, pids)
-    out["transport"] = f"ZeroMQ {zmq.zmq_version()} (pyzmq {zmq.__version__}), PUSH/PULL over tcp on 127.0.0.1"
-    for key in ("socket_bytes", "zmtp_header_bytes", "parts"):
-        out[key] = sum(s[key] for s in stats.values())
-    out["link_header_bytes"] = LINK_HEADER.size
-    return out
+        self.router.close(linger=0)
+        self.ctx.term()
 
 
-__all__ = ["DeployError", "deploy", "load_run", "zmtp_header"]
+__all__ = ["LINK_HEADER", "TRANSPORT", "World", "Worker", "zmtp_header"]

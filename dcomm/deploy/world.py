@@ -15,6 +15,7 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any, Callable
 
 import torch
@@ -26,7 +27,7 @@ from dcomm.registry import REGISTRIES, load_plugins
 from dcomm.runs import RUN_INFO
 
 Step = Callable[[int, list[Tensor], Tensor], Tensor]  # (step, obs per agent, active) -> actions (N, A)
-SUPPORTED = ("gridnav",)
+SUPPORTED = ("gridnav", "cora")
 
 
 class DeployError(ValueError):
@@ -58,6 +59,8 @@ def _objects(config: dict[str, Any]) -> dict[str, Any]:
     load_plugins()
     out: dict[str, Any] = {}
     for group, values in config.items():
+        if group == "data" and isinstance(values, dict):  # a plain section, no schema
+            out[group] = SimpleNamespace(**values)
         if not isinstance(values, dict) or group not in REGISTRIES or "name" not in values:
             continue
         entry = REGISTRIES[group][values["name"]]
@@ -66,9 +69,9 @@ def _objects(config: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def load_run(path: str | Path) -> Run:
-    """The run in ``path`` (its ``run_info.json`` and ``model.pt``); :class:`DeployError` if it is
-    not a finished run of a task execution supports."""
+def run_objects(path: str | Path) -> dict[str, Any]:
+    """The config objects of the finished run in ``path``; :class:`DeployError` if it is not one of a
+    task execution supports."""
     path = Path(path)
     info_file, model_file = path / RUN_INFO, path / MODEL_FILE
     if not info_file.is_file() or not model_file.is_file():
@@ -80,6 +83,19 @@ def load_run(path: str | Path) -> Run:
     task = objs["task"].name
     if task not in SUPPORTED:
         raise DeployError(f"{path}: execution supports task {', '.join(SUPPORTED)}; this run is {task!r}")
+    return objs
+
+
+def load_run(path: str | Path):
+    """The run in ``path``: a :class:`Run` (grid) or a :class:`~dcomm.deploy.graph.GraphRun` (Cora)."""
+    path = Path(path)
+    objs = run_objects(path)
+    task = objs["task"].name
+    model_file = path / MODEL_FILE
+    if task == "cora":
+        from dcomm.deploy.graph import load_graph_run
+
+        return load_graph_run(path, objs)
     from dcomm.tasks.gridnav.task import build
 
     state = load_checkpoint(model_file, task)
@@ -127,4 +143,4 @@ def play(env, step: Step, agents: int) -> dict[str, Any]:
             "oracle_return": float(best.mean())}
 
 
-__all__ = ["DeployError", "Run", "SUPPORTED", "Step", "load_run", "play"]
+__all__ = ["DeployError", "Run", "SUPPORTED", "Step", "load_run", "play", "run_objects"]

@@ -96,7 +96,9 @@ class ChannelGATConv(GATConv):
 
     Shapes: ``x`` ``(N, in_channels)``, ``edge_index`` ``(2, E)`` ->
     ``(N, heads * out_channels)`` if ``concat`` else ``(N, out_channels)``.
-    After each forward, :attr:`messages` holds an :class:`EdgeMessages`.
+    After each forward, :attr:`messages` holds an :class:`EdgeMessages`. At execution
+    (:mod:`dcomm.deploy.graph`), :attr:`link_eps` fixes the links' noise and :attr:`link_values`
+    replaces the values of links whose messages arrived as bytes.
     """
 
     def __init__(
@@ -128,6 +130,10 @@ class ChannelGATConv(GATConv):
                            bias_init=bias_init, receiver_gain=receiver_gain, receiver_offset=receiver_offset,
                            prior_shape=(heads, out_channels), prior=prior, prior_decay=prior_decay)
         self.messages: Optional[EdgeMessages] = None
+        #: execution hooks (None in training): the links' shared noise, and ``(rows, values)`` of links
+        #: whose received values replace what the channel computed here
+        self.link_eps: Optional[Tensor] = None
+        self.link_values: Optional[tuple[Tensor, Tensor]] = None
         self._alpha: Optional[Tensor] = None
         self._bipartite = False
 
@@ -186,12 +192,17 @@ class ChannelGATConv(GATConv):
         n = int(link.sum())
         prefix = bool(link[:n].all())  # GATConv appends the self-loops: links are a prefix, no gather
         u_link, src_link = (u[:n], src[:n]) if prefix else (u[link], src[link])
-        sent = self.channel(u_link, self._eps(u_link.shape, src_link, u.device))
+        eps = self.link_eps if self.link_eps is not None else self._eps(u_link.shape, src_link, u.device)
+        sent = self.channel(u_link, eps)
+        value = sent.value
+        if self.link_values is not None:  # links whose values arrived from elsewhere (dcomm.deploy.graph)
+            rows, received = self.link_values
+            value = value.index_put((rows,), received)
         if prefix:
-            xhat = torch.cat([sent.value, own[n:]])  # a self-loop reads its own value
+            xhat = torch.cat([value, own[n:]])  # a self-loop reads its own value
         else:
             xhat = own.clone()
-            xhat[link] = sent.value
+            xhat[link] = value
         self.messages = self._account(u_link, sent)
         return self.codec.decode(xhat)
 

@@ -16,7 +16,8 @@ from composing import compose_config
 from dcomm.deploy.agent import AgentEnd
 from dcomm.deploy.cli import eval_main
 from dcomm.deploy.eval import evaluate
-from dcomm.deploy.transport import LINK_HEADER, deploy
+from dcomm.deploy.grid import deploy
+from dcomm.deploy.transport import LINK_HEADER
 from dcomm.deploy.world import load_run
 from dcomm.faults import FaultConfig
 from dcomm.frames import OVERHEAD_BYTES

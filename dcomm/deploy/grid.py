@@ -1,0 +1,76 @@
+"""A grid run deployed: each agent in its own process (:class:`~dcomm.deploy.transport.Worker`), the env in the world.
+
+Per step the world sends each agent only its own observation and the active env slots; the agent
+speaks (:meth:`AgentEnd.speak`), sends each receiver its frames, reads the frames of the agents it
+hears, and answers with its actions (:meth:`AgentEnd.act`).
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import numpy as np
+import torch
+
+from dcomm.deploy.agent import AgentEnd, LinkStats
+from dcomm.deploy.eval import summarize
+from dcomm.deploy.transport import LINK_HEADER, TRANSPORT, World, Worker
+from dcomm.deploy.world import Run, load_run, play
+from dcomm.faults import FaultConfig
+
+
+def agent_main(world: str, index: int, run_dir: str, seed: int, episodes: int, faults: dict[str, Any],
+               greedy: bool) -> None:
+    """One agent's process: load the run, connect, then speak and act until the world says stop."""
+    torch.set_num_threads(1)
+    run = load_run(run_dir)
+    agent = AgentEnd(run.policy, index, seed=seed, envs=episodes, faults=FaultConfig(**faults), greedy=greedy)
+    worker = Worker(world, index, agent.receivers)
+    try:
+        heard = [s for s in agent.hears if s >= 0]
+        while True:
+            msg = worker.command()
+            if msg[0] == b"stop":
+                worker.reply(b"stats", json.dumps({**agent.stats.__dict__, **worker.counts}).encode())
+                return
+            step = int(msg[1])
+            active = torch.from_numpy(np.frombuffer(msg[2], dtype=np.bool_).copy())
+            obs = torch.from_numpy(np.frombuffer(msg[3], dtype=np.float32).reshape(json.loads(msg[4])).copy())
+            for r, frames in agent.speak(step, obs, active).items():
+                worker.send(r, step, frames)
+            actions = agent.act(step, worker.receive(heard, step), active)
+            worker.reply(b"act", actions.to(torch.int64).numpy().tobytes())
+    finally:
+        worker.close()
+
+
+def deploy(run: Run, *, episodes: int, seed: int, faults: FaultConfig | None = None,
+           greedy: bool = False) -> dict[str, Any]:
+    """``episodes`` episodes of ``run`` from env seed ``seed``, one process per agent."""
+    faults = faults or FaultConfig()
+    fault_args = {k: getattr(faults, k) for k in FaultConfig.__dataclass_fields__}
+    world = World(agent_main, run.agents, lambda i: (str(run.path), seed, episodes, fault_args, greedy), "dcomm-agent")
+    try:
+        def step(t: int, obs: list[torch.Tensor], active: torch.Tensor) -> torch.Tensor:
+            mask = active.numpy().tobytes()
+            commands = {i: [b"obs", str(t).encode(), mask, obs[i].contiguous().numpy().tobytes(),
+                            json.dumps(list(obs[i].shape)).encode()] for i in range(run.agents)}
+            replies = world.ask(commands, f"actions of step {t}")
+            return torch.stack([torch.from_numpy(np.frombuffer(replies[i][-1], dtype=np.int64).copy())
+                                for i in range(run.agents)], -1)
+
+        result = play(run.env(episodes, seed), step, run.agents)
+        stats = world.stop()
+    finally:
+        world.close()
+    links = [LinkStats(**{k: s[k] for k in LinkStats.__dataclass_fields__}) for s in stats.values()]
+    out = summarize(run, seed, faults, greedy, result, links, world.pids)
+    out["transport"] = TRANSPORT
+    for key in ("socket_bytes", "zmtp_header_bytes", "parts"):
+        out[key] = sum(s[key] for s in stats.values())
+    out["link_header_bytes"] = LINK_HEADER.size
+    return out
+
+
+__all__ = ["agent_main", "deploy"]

@@ -1,0 +1,62 @@
+"""Cora split into partitions (``dcomm.deploy.graph``): the predictions of every split, in one process
+or one process per partition over ZeroMQ, are those of the whole graph; cut-link frames are counted."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+
+import pytest
+
+from dcomm.deploy.cli import deploy_main, eval_main
+from dcomm.deploy.graph import deploy_graph, evaluate_graph, owners
+from dcomm.deploy.world import load_run
+from dcomm.frames import OVERHEAD_BYTES
+
+from deploy_runs import trained_cora  # noqa: F401  (the module-scoped short Cora runs)
+
+RUNS = [("channel=discrete", "channel.levels=4"), ("channel=discrete", "model.dither=node"), ("channel=real",),
+        ("channel=gumbel", "channel.levels=4")]
+
+
+def test_owners_are_contiguous_blocks():
+    assert owners(10, 3).tolist() == [0, 0, 0, 0, 1, 1, 1, 2, 2, 2]
+
+
+@pytest.mark.parametrize("overrides", RUNS, ids=lambda o: "-".join(x.split("=")[1] for x in o))
+def test_every_split_predicts_what_the_whole_graph_predicts(trained_cora, overrides):  # noqa: F811
+    path = trained_cora(*overrides)
+    run, metrics = load_run(path), json.loads((path / "metrics.json").read_text())
+    one = evaluate_graph(run, partitions=1)
+    assert (one["test_acc"], one["val_acc"]) == (metrics["test_acc"], metrics["val_acc"])  # the run's own evaluation
+    assert one["cut_links"] == one["wire_bits"] == 0
+    cut = []
+    for parts in (2, 8):
+        split = evaluate_graph(run, partitions=parts)
+        assert split["predictions_sha256"] == one["predictions_sha256"]
+        assert split["frames"] == 2 * split["cut_links"]  # one frame per cut link and layer
+        assert split["wire_bits"] == 8 * (split["frame_bytes"] - OVERHEAD_BYTES * split["frames"])
+        cut.append(split["cut_links"])
+    assert 0 < cut[0] < cut[1] < one["links"]
+
+
+def test_partitions_in_processes_equal_partitions_in_one(trained_cora):  # noqa: F811
+    run = load_run(trained_cora("channel=discrete", "channel.levels=4"))
+    one, many = evaluate_graph(run, partitions=3), deploy_graph(run, partitions=3)
+    assert multiprocessing.active_children() == []
+    for key in ("predictions_sha256", "test_acc", "cut_links", "frames", "frame_bytes", "wire_bits"):
+        assert many[key] == one[key], key
+    assert len(set(many["processes"])) == 3 and os.getpid() not in many["processes"]
+    assert many["socket_bytes"] == many["frame_bytes"] + 6 * (many["parts"] - many["frames"])  # + link headers
+
+
+def test_cora_options_are_one_line_errors(trained_cora, tmp_path, capsys):  # noqa: F811
+    path = str(trained_cora("channel=discrete", "channel.levels=4"))
+    for argv, message in ((["--flip", "0.1"], "faults at execution apply to grid runs"),
+                          (["--partitions", "0"], "--partitions must be in 1..2708, got 0")):
+        assert deploy_main([path, "--out", str(tmp_path / "o.json"), *argv]) == 2
+        err = capsys.readouterr().err.strip()
+        assert message in err and "\n" not in err
+    assert eval_main([path, "--out", str(tmp_path / "e.json"), "--partitions", "4"]) == 0
+    assert json.loads((tmp_path / "e.json").read_text())["partitions"] == 4
