@@ -100,7 +100,7 @@ def test_eval_command_writes_its_json(trained, tmp_path, capsys):
 
 @pytest.mark.parametrize("case, message", [
     ("missing", "not a finished run (needs run_info.json and model.pt)"),
-    ("cora", "execution supports task gridnav; this run is 'cora'"),
+    ("vmas", "execution supports task gridnav, cora; this run is 'vmas'"),
     ("flip", "faults.flip must be a probability in [0, 1], got 2.0"),
     ("episodes", "--episodes must be >= 1, got 0"),
 ])
@@ -108,10 +108,10 @@ def test_bad_runs_and_options_are_one_line_errors(trained, tmp_path, capsys, cas
     run_dir, extra = trained("channel=discrete"), []
     if case == "missing":
         run_dir = tmp_path / "nothing"
-    elif case == "cora":
-        run_dir = tmp_path / "cora"
+    elif case == "vmas":
+        run_dir = tmp_path / "vmas"
         run_dir.mkdir()
-        cfg = compose_config(f"data.root={tmp_path / 'data'}")
+        cfg = compose_config("task=vmas", f"data.root={tmp_path / 'data'}")
         (run_dir / "run_info.json").write_text(json.dumps({"config": OmegaConf.to_container(cfg, resolve=True)}))
         (run_dir / "model.pt").write_bytes(b"")
     extra = {"flip": ["--flip", "2"], "episodes": ["--episodes", "0"]}.get(case, [])
