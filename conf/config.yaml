@@ -6,7 +6,7 @@ defaults:
   - model: gat          # the network that sends and receives
   - train: cora         # optimizer and schedule
   - env: null           # RL environment (task=gridnav selects env: gridnav)
-  - faults: none        # faults on every link in training: none | bsc (faults.flip=p) | freed; RL tasks
+  - faults: none        # faults on every link in training: none | bsc (faults.flip=p) | freed
   # task comes after the groups it may override (Hydra reads a defaults list bottom-up):
   # task=gridnav selects env: gridnav, model: ffcomm, train: a2c
   - task: cora          # what is learned: cora (GAT on a citation graph) | gridnav (two robots, RL)

@@ -91,6 +91,11 @@ class Codec(nn.Module):
         z = torch.sigmoid(pre)
         return self.channel.unit_to_input(z), z
 
+    @property
+    def silent(self) -> float:
+        """The channel value the receiver end decodes to zero: what an erased message reads as."""
+        return 0.0 if self.channel.input_kind == "real" else self.receiver_offset
+
     def decode(self, value: Tensor) -> Tensor:
         """Receiver: ``g_r (value - o)`` for bounded channels; real-valued channels' values as they are."""
         if self.channel.input_kind == "real":

@@ -98,6 +98,13 @@ class FreedFaultConfig(FaultConfig):
     flip_10: float = 0.05
 
 
+def torch_uniform(size: int) -> np.ndarray:
+    """``size`` draws of ``U(0, 1)`` from torch's global generator (which a run's checkpoint keeps)."""
+    import torch
+
+    return torch.rand(size, dtype=torch.float64).numpy()
+
+
 def link_seed(seed: int, *path: int) -> int:
     """A 63-bit seed for the stream at ``path`` (e.g. ``(kind, sender, receiver)``) under ``seed``."""
     return int(np.random.SeedSequence([int(seed), *map(int, path)]).generate_state(2, np.uint64)[0] >> np.uint64(1))
@@ -149,4 +156,4 @@ class LinkFaults:
         return [b""] * (len(frames) if count is None else count)
 
 
-__all__ = ["BscFaultConfig", "FaultConfig", "FreedFaultConfig", "LinkFaults", "link_seed"]
+__all__ = ["BscFaultConfig", "FaultConfig", "FreedFaultConfig", "LinkFaults", "link_seed", "torch_uniform"]

@@ -18,11 +18,15 @@ reads from a missing sender (:meth:`dcomm.rl.comm.Topology.route`).
 from __future__ import annotations
 
 import binascii
-from typing import Final, Optional
+from typing import TYPE_CHECKING, Final, Optional
 
+import torch
 from torch import Tensor
 
 from dcomm.channels import Channel
+
+if TYPE_CHECKING:
+    from dcomm.faults import LinkFaults
 
 HEADER_BYTES: Final = 1  # the slot
 CHECK_BYTES: Final = 2  # the CRC-16
@@ -46,6 +50,15 @@ def pack_many(channel: Channel, step: int, sent: Tensor) -> list[bytes]:
     slot = bytes((step % SLOTS,))
     heads = [slot + body for body in channel.compress_messages(sent)]
     return [head + crc16(head).to_bytes(CHECK_BYTES, "big") for head in heads]
+
+
+def arrives(channel: Channel, sent: Tensor, faults: "LinkFaults") -> Tensor:
+    """Which of the messages ``sent`` ``(R, n)`` reach the receiver intact, ``(R,)`` bool: each is packed
+    into its frame and put through ``faults`` (:meth:`~dcomm.faults.LinkFaults.corrupt`); a frame that
+    arrives changed counts as erased, as its check would say (training does not keep the rare
+    corruption a CRC-16 misses)."""
+    frames = pack_many(channel, 0, sent.detach().reshape(sent.shape[0], -1))
+    return torch.tensor([a == b for a, b in zip(faults.corrupt(frames), frames)], dtype=torch.bool)
 
 
 def body_bytes(frame: bytes) -> int:
@@ -72,4 +85,5 @@ def unpack(channel: Channel, frame: bytes, n: int, step: int) -> Optional[tuple[
     return None if sent_step < 0 else (sent_step, message)
 
 
-__all__ = ["CHECK_BYTES", "HEADER_BYTES", "OVERHEAD_BYTES", "body_bytes", "crc16", "pack", "pack_many", "unpack"]
+__all__ = ["CHECK_BYTES", "HEADER_BYTES", "OVERHEAD_BYTES", "arrives", "body_bytes", "crc16", "pack", "pack_many",
+           "unpack"]

@@ -48,10 +48,13 @@ def _run(args: argparse.Namespace, apart: bool) -> dict:
                          delay=args.delay)
     run = load_run(args.run_dir)
     if run.task == "cora":
-        from dcomm.deploy.graph import deploy_graph, evaluate_graph
+        from dcomm.deploy.graph import deploy_graph, evaluate_faults, evaluate_graph
 
         if faults.active:
-            raise DeployError("faults at execution apply to grid runs; a Cora run is evaluated without them")
+            if apart or args.partitions not in (None, 1) or faults.delay:
+                raise DeployError("faults on a Cora run apply to every link in one process: dcomm-eval without "
+                                  "--partitions and --delay")
+            return evaluate_faults(run, faults=faults, seed=args.seed)
         parts = args.partitions if args.partitions is not None else (2 if apart else 1)
         if not 1 <= parts <= run.data.num_nodes:
             raise DeployError(f"--partitions must be in 1..{run.data.num_nodes}, got {parts}")

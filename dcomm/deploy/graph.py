@@ -27,6 +27,7 @@ from torch import Tensor
 from torch_geometric.utils import remove_self_loops
 
 from dcomm.checkpoint import MODEL_FILE, load_checkpoint
+from dcomm.faults import FaultConfig, link_seed
 from dcomm.frames import body_bytes, pack_many, unpack
 
 
@@ -182,6 +183,34 @@ def evaluate_graph(run: GraphRun, *, partitions: int = 1) -> dict[str, Any]:
     return _result(run, logits, partitions, [e.stats for e in ends], [os.getpid()], time.perf_counter() - start)
 
 
+@torch.no_grad()
+def evaluate_faults(run: GraphRun, *, faults: FaultConfig, seed: int) -> dict[str, Any]:
+    """The whole graph in this process with ``faults`` on every link (each layer's faults drawn from
+    ``link_seed(seed, FAULTS, layer)``), under the evaluations' noise: accuracy, and the fraction of
+    links erased."""
+    import os
+
+    from dcomm.deploy.agent import FAULTS
+    from dcomm.tasks.cora.task import EVAL_SEED
+
+    start = time.perf_counter()
+    convs = [run.model.conv1, run.model.conv2]
+    try:
+        for layer, conv in enumerate(convs):
+            conv.faults, conv.erased = (faults if faults.active else None), 0
+            conv.fault_uniform = np.random.Generator(np.random.PCG64(link_seed(seed, FAULTS, layer))).random
+        with run.channel.replay(EVAL_SEED):
+            logits = run.model(run.data.x, run.data.edge_index)
+        erased = sum(conv.erased for conv in convs)
+    finally:
+        for conv in convs:
+            conv.faults, conv.fault_uniform = None, None
+    out = _result(run, logits, 1, [{"frames": 0, "frame_bytes": 0, "wire_bits": 0}], [os.getpid()],
+                  time.perf_counter() - start)
+    out.update(faults=faults.label(), seed=seed, erased=erased, received=2 * out["links"])
+    return out
+
+
 def partition_main(world: str, index: int, run_dir: str) -> None:
     """One partition's process: get its nodes' features from the world, exchange cut-link frames per
     layer with the other partitions, and answer with its nodes' logits."""
@@ -244,5 +273,5 @@ def deploy_graph(run: GraphRun, *, partitions: int) -> dict[str, Any]:
     return out
 
 
-__all__ = ["GraphRun", "PartitionEnd", "deploy_graph", "evaluate_graph", "load_graph_model", "load_graph_run", "owners",
+__all__ = ["GraphRun", "PartitionEnd", "deploy_graph", "evaluate_faults", "evaluate_graph", "load_graph_model", "load_graph_run", "owners",
            "partition_main"]

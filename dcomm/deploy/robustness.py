@@ -1,14 +1,15 @@
-"""``dcomm-robustness``: a trained run's return against channel faults, for ``dcomm-report``.
+"""``dcomm-robustness``: a trained run's return (grid) or accuracy (Cora) against channel faults, for ``dcomm-report``.
 
 For each run directory it evaluates the run (:func:`dcomm.deploy.eval.evaluate`, the same episodes
 for every setting) with no faults, at each bit flip rate, and at each erasure rate, and writes
 ``<run>/robustness.json``::
 
-    {"seed": S, "episodes": E, "rows": [{"fault": "flip" | "erase", "rate": p, "mean_return": ...,
-                                         "return_over_oracle": ..., "erased_fraction": ...}, ...]}
+    {"seed": S, "episodes": E, "task": T, "rows": [{"fault": "flip" | "erase", "rate": p,
+        "return_over_oracle": ... (grid) | "test_acc": ... (Cora), "erased_fraction": ...}, ...]}
 
-(the fault-free point is in both series, at rate 0). ``dcomm-report`` draws return over the oracle's
-against each rate, one line per arm, mean and spread over the arm's seeds.
+(the fault-free point is in both series, at rate 0; Cora's faults hit every link of both layers, and
+``--episodes`` does not apply). ``dcomm-report`` draws the score against each rate, one line per arm,
+mean and spread over the arm's seeds.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from typing import Any, Optional, Sequence
 
 from dcomm.checkpoint import CheckpointError
 from dcomm.deploy.eval import evaluate
+from dcomm.deploy.graph import evaluate_faults
 from dcomm.deploy.world import DeployError, load_run
 from dcomm.faults import FaultConfig
 from dcomm.io import write_json
@@ -38,15 +40,20 @@ def measure(run_dir: Path, *, episodes: int, seed: int, flips: Sequence[float] =
     settings += [("erase", p, FaultConfig(erase=p)) for p in erases]
     rows = []
     for kind, rate, faults in settings:
-        out = evaluate(run, episodes=episodes, seed=seed, faults=faults)
-        row = {"rate": rate, "mean_return": out["mean_return"], "return_over_oracle": out["return_over_oracle"],
-               "erased_fraction": out["erased"] / max(out["received"], 1),
-               "wire_bits_per_message": out["wire_bits_per_message"]}
+        if run.task == "cora":
+            out = evaluate_faults(run, faults=faults, seed=seed)
+            row = {"rate": rate, "test_acc": out["test_acc"], "val_acc": out["val_acc"]}
+        else:
+            out = evaluate(run, episodes=episodes, seed=seed, faults=faults)
+            row = {"rate": rate, "mean_return": out["mean_return"], "return_over_oracle": out["return_over_oracle"],
+                   "wire_bits_per_message": out["wire_bits_per_message"]}
+        row["erased_fraction"] = out.get("erased", 0) / max(out.get("received", 0), 1)
         rows += [{"fault": k, **row} for k in (("flip", "erase") if kind == "none" else (kind,))]
         if log is not None:
-            log(f"{run_dir}: {faults.label()}: return/oracle {out['return_over_oracle']:.3f}, "
-                f"{row['erased_fraction']:.0%} of messages erased")
-    return {"seed": seed, "episodes": episodes, "rows": rows}
+            score = f"test acc {out['test_acc']:.4f}" if run.task == "cora" else \
+                f"return/oracle {out['return_over_oracle']:.3f}"
+            log(f"{run_dir}: {faults.label()}: {score}, {row['erased_fraction']:.0%} of messages erased")
+    return {"seed": seed, "episodes": episodes, "task": run.task, "rows": rows}
 
 
 def _rates(text: str) -> list[float]:

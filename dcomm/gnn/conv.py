@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal, Optional
+from typing import Callable, Literal, Optional
 
+import numpy as np
 import torch
 from torch import Tensor
 from torch_geometric.nn import GATConv
 
 from dcomm.channels import Channel, Transmission
 from dcomm.codec import Codec
+from dcomm.faults import FaultConfig, LinkFaults, torch_uniform
+from dcomm.frames import arrives
 from dcomm.priors import Prior
 
 DitherScope = Literal["edge", "node"]
@@ -93,6 +96,8 @@ class ChannelGATConv(GATConv):
             dither draw per edge).
         sender_gain, bias_gain, bias_init, receiver_gain, receiver_offset, prior, prior_decay: the
             codec's parameters (the codec holds a prior over each ``heads x out_channels`` message).
+        faults: bit flips and erasures on every link's frame (:mod:`dcomm.faults`); a link whose frame
+            arrives changed is erased and its receiver reads zeros.
 
     Shapes: ``x`` ``(N, in_channels)``, ``edge_index`` ``(2, E)`` ->
     ``(N, heads * out_channels)`` if ``concat`` else ``(N, out_channels)``.
@@ -115,6 +120,7 @@ class ChannelGATConv(GATConv):
         receiver_offset: float = 0.5,
         prior: str = "factorized",
         prior_decay: float = 0.9,
+        faults: Optional[FaultConfig] = None,
         **kwargs,
     ) -> None:
         if kwargs.get("edge_dim") is not None:
@@ -134,6 +140,9 @@ class ChannelGATConv(GATConv):
         #: whose received values replace what the channel computed here
         self.link_eps: Optional[Tensor] = None
         self.link_values: Optional[tuple[Tensor, Tensor]] = None
+        self.faults = faults if faults is not None and faults.active else None
+        self.fault_uniform: Optional[Callable[[int], np.ndarray]] = None  # None: torch's generator
+        self.erased = 0  # links erased by the faults in the last forward
         self._alpha: Optional[Tensor] = None
         self._bipartite = False
 
@@ -198,6 +207,11 @@ class ChannelGATConv(GATConv):
         if self.link_values is not None:  # links whose values arrived from elsewhere (dcomm.deploy.graph)
             rows, received = self.link_values
             value = value.index_put((rows,), received)
+        if self.faults is not None:  # an erased link reads as zeros at the receiver end
+            ok = arrives(self.channel, sent.sent, LinkFaults(self.faults, uniform=self.fault_uniform or torch_uniform))
+            value = torch.where(ok.view(-1, *[1] * (value.dim() - 1)).to(value.device), value,
+                                value.new_tensor(self.codec.silent))
+            self.erased = int((~ok).sum())
         if prefix:
             xhat = torch.cat([value, own[n:]])  # a self-loop reads its own value
         else:

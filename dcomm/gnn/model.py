@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 import torch.nn.functional as F
 from torch import Tensor, nn
 
 from dcomm.channels import Channel
+from dcomm.faults import FaultConfig
 from dcomm.gnn.conv import ChannelGATConv, EdgeMessages
 from dcomm.priors import PRIOR_KINDS
 from dcomm.registry import register_config
@@ -51,19 +53,20 @@ class GATConfig:
 class ChannelGAT(nn.Module):
     """``dropout -> ChannelGATConv(heads x hidden) -> ELU -> dropout -> ChannelGATConv(out_heads x classes)``.
 
-    Both layers' neighbour messages cross ``channel``; the first layer's message has
-    ``heads * hidden`` elements per edge, the second ``out_heads * classes``.
+    Both layers' neighbour messages cross ``channel`` (under ``faults``, if any); the first layer's
+    message has ``heads * hidden`` elements per edge, the second ``out_heads * classes``.
 
     Shapes: ``x`` ``(N, in_channels)``, ``edge_index`` ``(2, E)`` -> logits ``(N, classes)``.
     """
 
-    def __init__(self, in_channels: int, classes: int, channel: Channel, cfg: GATConfig) -> None:
+    def __init__(self, in_channels: int, classes: int, channel: Channel, cfg: GATConfig,
+                 faults: Optional[FaultConfig] = None) -> None:
         super().__init__()
         self.dropout = cfg.dropout
         common = dict(channel=channel, dropout=cfg.dropout, dither=cfg.dither, sender_gain=cfg.sender_gain,
                       bias_gain=cfg.bias_gain, bias_init=cfg.bias_init, receiver_gain=cfg.receiver_gain,
                       receiver_offset=cfg.receiver_offset, prior=cfg.prior,
-                      prior_decay=cfg.prior_decay)
+                      prior_decay=cfg.prior_decay, faults=faults)
         self.conv1 = ChannelGATConv(in_channels, cfg.hidden, heads=cfg.heads, **common)
         self.conv2 = ChannelGATConv(cfg.hidden * cfg.heads, classes, heads=cfg.out_heads, concat=False, **common)
 

@@ -214,10 +214,12 @@ def build_report(col: Collection, out: Path, title: Optional[str] = None) -> Pat
             if fig4_arms:
                 figures.append(fig_rl(fig4_arms, out, "fig4_rl_capacity",
                                       "Fig. 4: grid task by capacity (levels x message length)", styles))
-            t = robustness_table(arms)
-            tables += [t] if t is not None else []
-            figures.append(fig_robustness([a for a in arms if a.task == "gridnav"], out, styles))
             figures = [f for f in figures if f is not None]
+        if task in ("gridnav", "cora"):
+            t = robustness_table(arms, task)
+            tables += [t] if t is not None else []
+            f = fig_robustness(arms, task, out, styles)
+            figures += [f] if f is not None else []
         generic = metrics_table(task, arms)
         if generic is not None:
             (tables if task not in KNOWN_TASKS else all_metrics).append(generic)

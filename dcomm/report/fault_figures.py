@@ -1,5 +1,5 @@
-"""Return against channel faults: the ``robustness.json`` of each run (``dcomm-robustness``), as a table
-and a figure with a panel per fault kind, one line per arm (mean over its seeds, 95% t interval)."""
+"""Scores against channel faults: the ``robustness.json`` of each run (``dcomm-robustness``), as a table and
+a figure per task with a panel per fault kind, one line per arm (mean over its seeds, 95% t interval)."""
 
 from __future__ import annotations
 
@@ -21,6 +21,7 @@ from dcomm.report.tables import Table  # noqa: E402
 log = logging.getLogger(__name__)
 FILE = "robustness.json"
 KINDS = (("flip", "bit flip rate p (both directions)"), ("erase", "erasure rate"))
+SCORES = {"gridnav": ("return_over_oracle", "return / oracle return"), "cora": ("test_acc", "test accuracy")}
 
 
 def read(run_path: Path) -> Optional[list[dict[str, Any]]]:
@@ -49,37 +50,40 @@ def measured(arms: Sequence[Arm]) -> list[Arm]:
     return [a for a in arms if any((r.path / FILE).is_file() for r in a.finished)]
 
 
-def robustness_table(arms: Sequence[Arm]) -> Optional[Table]:
-    """Return over the oracle's and the erased fraction per arm, fault kind and rate."""
+def robustness_table(arms: Sequence[Arm], task: str) -> Optional[Table]:
+    """The task's score (:data:`SCORES`) and the erased fraction per arm, fault kind and rate."""
+    key, name = SCORES[task]
     rows = []
-    for arm in measured(arms):
+    for arm in measured([a for a in arms if a.task == task]):
         for (kind, rate), got in sorted(_series(arm).items()):
-            s = mean_ci([g["return_over_oracle"] for g in got])
-            rows.append({"arm": arm.label, "fault": kind, "rate": rate, "seeds": s.n,
-                         "return_over_oracle": s.mean, "return_over_oracle_ci95": s.ci,
+            s = mean_ci([g[key] for g in got])
+            rows.append({"arm": arm.label, "fault": kind, "rate": rate, "seeds": s.n, key: s.mean, f"{key}_ci95": s.ci,
                          "erased_fraction": float(sum(g["erased_fraction"] for g in got) / len(got))})
     if not rows:
         return None
     md = [("arm", lambda r: r["arm"]), ("fault", lambda r: r["fault"]), ("rate", lambda r: f"{r['rate']:g}"),
           ("seeds", lambda r: str(r["seeds"])),
-          ("return / oracle", lambda r: f"{r['return_over_oracle']:.3f}"
-           + (f" ± {r['return_over_oracle_ci95']:.3f}" if r["seeds"] > 1 else "")),
+          (name, lambda r: f"{r[key]:.3f}" + (f" ± {r[key + '_ci95']:.3f}" if r["seeds"] > 1 else "")),
           ("messages erased", lambda r: f"{r['erased_fraction']:.1%}")]
-    return Table("robustness", "Return against channel faults at execution",
-                 "`dcomm-robustness` (the same evaluation episodes at every rate): team return over the "
-                 "shortest paths' return, mean ± 95% t interval over seeds, and the fraction of messages a "
+    what = ("the same evaluation episodes at every rate; team return over the shortest paths' return"
+            if task == "gridnav" else "faults on every link of both layers, under the evaluations' dither; "
+            "test accuracy")
+    return Table(f"robustness_{task}", f"{task}: {name} against channel faults at execution",
+                 f"`dcomm-robustness` ({what}), mean ± 95% t interval over seeds, and the fraction of messages a "
                  "receiver read as erased (a frame that fails its CRC-16 or is lost reads as zeros).", rows, md)
 
 
-def fig_robustness(arms: Sequence[Arm], out: Path, styles: Optional[dict[str, Style]] = None) -> Optional[Figure]:
-    """A panel per fault kind: return over the oracle's against the rate, a line per arm."""
-    arms = measured(arms)
+def fig_robustness(arms: Sequence[Arm], task: str, out: Path, styles: Optional[dict[str, Style]] = None
+                   ) -> Optional[Figure]:
+    """A panel per fault kind: the task's score against the rate, a line per arm."""
+    key, name = SCORES[task]
+    arms = measured([a for a in arms if a.task == task])
     if not arms:
         return None
     fig, axes = plt.subplots(1, len(KINDS), figsize=(10, 3.8), sharey=True)
     for ax, (kind, xlabel) in zip(axes, KINDS):
         for i, arm in enumerate(arms):
-            points = sorted((rate, mean_ci([g["return_over_oracle"] for g in got]))
+            points = sorted((rate, mean_ci([g[key] for g in got]))
                             for (k, rate), got in _series(arm).items() if k == kind)
             if not points:
                 continue
@@ -92,17 +96,16 @@ def fig_robustness(arms: Sequence[Arm], out: Path, styles: Optional[dict[str, St
                         linestyle=style.linestyle if style else "-")
         ax.set_xlabel(xlabel)
         ax.grid(alpha=0.3)
-    axes[0].set_ylabel("return / oracle return")
+    axes[0].set_ylabel(name)
     axes[0].legend(fontsize=7)
-    fig.suptitle("Return against channel faults at execution")
+    fig.suptitle(f"{task}: {name} against channel faults at execution")
     fig.tight_layout()
-    path = out / "fig_robustness.png"
+    path = out / f"fig_robustness_{task}.png"
     fig.savefig(path, dpi=120)
     plt.close(fig)
-    return Figure(path, "Return against channel faults",
-                  "Each run's policy evaluated by `dcomm-robustness` with faults on every link (the same "
-                  "episodes at every rate); mean over seeds with a 95% t interval. A run's label says which "
-                  "faults it trained under.")
+    return Figure(path, f"{task}: {name} against channel faults",
+                  "Each run evaluated by `dcomm-robustness` with faults on every link; mean over seeds with a "
+                  "95% t interval. A run's label says which faults it trained under.")
 
 
 __all__ = ["FILE", "fig_robustness", "measured", "read", "robustness_table"]

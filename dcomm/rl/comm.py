@@ -36,8 +36,8 @@ from torch import Tensor
 
 from dcomm.channels import Channel
 from dcomm.codec import Codec
-from dcomm.faults import FaultConfig, LinkFaults
-from dcomm.frames import pack_many
+from dcomm.faults import FaultConfig, LinkFaults, torch_uniform
+from dcomm.frames import arrives
 
 TOPOLOGIES: Final[tuple[str, ...]] = ("pairs", "all", "graph")
 
@@ -194,15 +194,13 @@ class Communication(TensorDictModuleBase):
         """
         assert self.faults is not None
         lead, agents = sent.shape[:-2], self.topology.agents
-        frames = pack_many(self.channel, 0, sent.detach().reshape(-1, sent.shape[-1]))
-        faults = LinkFaults(self.faults, uniform=lambda size: torch.rand(size, dtype=torch.float64).numpy())
-        count = len(frames) // agents
-        out = torch.ones(count, agents, self.topology.fan_in, dtype=torch.bool)
+        flat = sent.detach().reshape(-1, agents, sent.shape[-1])
+        faults = LinkFaults(self.faults, uniform=torch_uniform)
+        out = torch.ones(flat.shape[0], agents, self.topology.fan_in, dtype=torch.bool)
         for i, heard in enumerate(self.topology.senders.tolist()):
             for j, s in enumerate(heard):
                 if s >= 0:
-                    mine = frames[s::agents]
-                    out[:, i, j] = torch.tensor([a == b for a, b in zip(faults.corrupt(mine), mine)])
+                    out[:, i, j] = arrives(self.channel, flat[:, s], faults)
         return out.reshape(*lead, agents, self.topology.fan_in).to(sent.device)
 
     def key(self, name: str) -> NestedKey:

@@ -60,3 +60,18 @@ def test_cora_options_are_one_line_errors(trained_cora, tmp_path, capsys):  # no
         assert message in err and "\n" not in err
     assert eval_main([path, "--out", str(tmp_path / "e.json"), "--partitions", "4"]) == 0
     assert json.loads((tmp_path / "e.json").read_text())["partitions"] == 4
+
+
+def test_faults_on_every_link_are_seeded_and_a_perfect_link_is_the_run_itself(trained_cora):  # noqa: F811
+    from dcomm.deploy.graph import evaluate_faults
+    from dcomm.faults import FaultConfig
+
+    path = trained_cora("channel=discrete", "channel.levels=4")
+    run, metrics = load_run(path), json.loads((path / "metrics.json").read_text())
+    perfect = evaluate_faults(run, faults=FaultConfig(), seed=0)
+    assert perfect["test_acc"] == metrics["test_acc"] and perfect["erased"] == 0
+    half = [evaluate_faults(run, faults=FaultConfig(erase=0.5), seed=s) for s in (0, 0, 1)]
+    assert half[0]["predictions_sha256"] == half[1]["predictions_sha256"] != half[2]["predictions_sha256"]
+    assert 0.45 < half[0]["erased"] / half[0]["received"] < 0.55
+    everything = evaluate_faults(run, faults=FaultConfig(flip=0.5), seed=0)
+    assert everything["erased"] == everything["received"]  # no frame of a few bytes survives p = 0.5

@@ -231,3 +231,40 @@ def test_bipartite_silent_channel_cuts_every_edge():
     into = torch.unique(ei[1])
     torch.testing.assert_close(out[into], conv.bias.expand(len(into), -1), rtol=0, atol=0)
     assert conv.messages.payload_bits.numel() == ei.shape[1] and float(conv.messages.payload_bits.sum()) == 0.0
+
+
+# -- faults on the links ------------------------------------------------------------------------------
+@pytest.mark.parametrize("channel", [DiscreteChannel(8, dither="none"), RealChannel()], ids=["discrete", "real"])
+def test_an_erased_link_reads_as_zeros_and_a_perfect_one_changes_nothing(graph, channel):
+    from dcomm.faults import FaultConfig
+
+    x, ei = graph
+    links = ei.shape[1]
+    clean = _conv(channel).eval()
+    lost = _conv(channel, faults=FaultConfig(erase=1.0)).eval()
+    out = lost(x, ei)
+    assert lost.erased == links
+    silent = torch.full((links, 3, 5), clean.codec.silent)  # every link's value: what decodes to zero
+    clean.link_values = (torch.arange(links), silent)
+    assert torch.equal(out, clean(x, ei))
+    clean.link_values = None
+    assert torch.equal(_conv(channel, faults=FaultConfig()).eval()(x, ei), clean(x, ei))
+
+
+def test_nothing_crosses_an_erased_link_and_half_the_links_are_erased_at_rate_half(graph):
+    from dcomm.faults import FaultConfig
+
+    x, ei = graph
+    conv = _conv(DiscreteChannel(8), faults=FaultConfig(erase=1.0)).eval()
+    target = int(ei[1, 0])
+    x2 = x.clone()
+    others = torch.arange(40) != target
+    x2[others] += torch.randn_like(x2[others]) * 3
+    torch.manual_seed(5)
+    a = conv(x, ei)[target]
+    torch.manual_seed(5)
+    assert torch.equal(a, conv(x2, ei)[target])
+    half = _conv(DiscreteChannel(8), faults=FaultConfig(erase=0.5))
+    torch.manual_seed(3)
+    half(x, ei)
+    assert 0.35 < half.erased / ei.shape[1] < 0.65

@@ -26,20 +26,20 @@ def test_robustness_rows_average_seeds_and_the_report_draws_them(tmp_path):
     for i, run in enumerate(runs):
         (run / FILE).write_text(json.dumps({"seed": 0, "episodes": 8, "rows": _rows(0.9 + 0.02 * (i % 2))}))
     col = collect(tmp_path / "sweep")
-    table = robustness_table(group(col.runs))
+    table = robustness_table(group(col.runs), "gridnav")
     assert len(table.rows) == 2 * 5
     first = next(r for r in table.rows if r["fault"] == "erase" and r["rate"] == 0.5)
     assert first["seeds"] == 2 and abs(first["return_over_oracle"] - 0.91 * 0.5) < 1e-12
     assert abs(first["erased_fraction"] - 0.5) < 1e-12
     report = build_report(col, tmp_path / "out")
     text = report.read_text()
-    assert "Return against channel faults" in text and "fig_robustness.png" in text
-    assert_png(tmp_path / "out" / "fig_robustness.png")
-    assert (tmp_path / "out" / "robustness.csv").is_file()
+    assert "gridnav: return / oracle return against channel faults" in text and "fig_robustness_gridnav.png" in text
+    assert_png(tmp_path / "out" / "fig_robustness_gridnav.png")
+    assert (tmp_path / "out" / "robustness_gridnav.csv").is_file()
 
 
 def test_runs_without_robustness_add_nothing(tmp_path):
     write_sweep(tmp_path / "sweep", {"grid_arm": "g_m16", "seed": "0"}, base=GRID_BASE)
     col = collect(tmp_path / "sweep")
-    assert robustness_table(group(col.runs)) is None
+    assert robustness_table(group(col.runs), "gridnav") is None
     assert "fig_robustness" not in build_report(col, tmp_path / "out").read_text()

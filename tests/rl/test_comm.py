@@ -160,6 +160,6 @@ def test_faults_in_training_are_config_checked(compose_cfg):
 
     with pytest.raises(ConfigError, match=r"^faults.delay applies at execution only"):
         to_objects(compose_cfg("task=gridnav", "faults=bsc", "faults.delay=1"))
-    with pytest.raises(ConfigError, match=r"^faults apply to the RL tasks"):
-        to_objects(compose_cfg("faults=freed"))
+    with pytest.raises(ConfigError, match=r"^faults.delay applies to the RL tasks at execution only"):
+        to_objects(compose_cfg("faults=freed", "faults.delay=1"))
     assert to_objects(compose_cfg("task=gridnav", "faults=freed"))["faults"].p01 == 0.10
