@@ -91,3 +91,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
 
 __all__ = ["ERASES", "FILE", "FLIPS", "main", "measure"]
+
+
+if __name__ == "__main__":
+    sys.exit(main())
