@@ -13,17 +13,22 @@ from dcomm.runner import run
 
 GRID = ["task=gridnav", "env.size=4", "env.num_envs=8", "env.max_steps=10", "train.steps_per_update=4",
         "train.env_steps=256", "train.eval_every=64", "train.threads=1", "model.message_size=4", "logger=csv"]
+VMAS = ["task=vmas", "env.num_envs=8", "env.max_steps=6", "train.steps_per_update=3", "train.env_steps=96",
+        "train.eval_every=48", "train.threads=1", "model.hidden=16", "model.critic_hidden=16",
+        "model.message_size=3", "logger=csv"]
 
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
-    """``trained(*overrides)``: the directory of a finished tiny grid run (trained once per module)."""
+    """``trained(*overrides)``: the directory of a finished tiny grid run (a VMAS one with
+    ``task=vmas`` among the overrides), trained once per module."""
     cache: dict[tuple[str, ...], object] = {}
 
     def make(*overrides: str):
         if overrides not in cache:
             d = tmp_path_factory.mktemp("run")
-            cfg = compose_config(*GRID, f"data.root={d / 'data'}", *overrides)
+            base = VMAS if "task=vmas" in overrides else GRID
+            cfg = compose_config(*base, f"data.root={d / 'data'}", *overrides)
             run(to_objects(cfg), d, seed=0)
             (d / "run_info.json").write_text(json.dumps({"config": OmegaConf.to_container(cfg, resolve=True)}))
             cache[overrides] = d

@@ -12,8 +12,9 @@ bits, Gumbel noise) from a torch generator state of ``link_seed(seed, AGENT, i)`
 seed gives the same episodes whether the agents share a process (``dcomm-eval``) or not
 (``dcomm-deploy``).
 
-The policy is any module with ``speak(obs) -> (h, a)``, ``act(h, received) -> logits`` and a
-:class:`~dcomm.rl.comm.Communication` at ``.comm`` (:class:`~dcomm.rl.agents.CommPolicy`).
+The policy is any module with ``speak(obs, index) -> (h, a)``, ``act(h, received, index) -> logits``
+(agent ``index``'s own tensors) and a :class:`~dcomm.rl.comm.Communication` at ``.comm``
+(:class:`~dcomm.rl.agents.CommPolicy`, :class:`~dcomm.tasks.vmas.agents.MlpCommPolicy`).
 """
 
 from __future__ import annotations
@@ -37,9 +38,9 @@ DITHER, FAULTS, AGENT = 1, 2, 3  # stream kinds of link_seed
 class Speaker(Protocol):
     comm: Communication
 
-    def speak(self, obs: Tensor) -> tuple[Tensor, Tensor]: ...
+    def speak(self, obs: Tensor, index: int) -> tuple[Tensor, Tensor]: ...
 
-    def act(self, h: Tensor, received: Tensor) -> Tensor: ...
+    def act(self, h: Tensor, received: Tensor, index: int) -> Tensor: ...
 
 
 @dataclass
@@ -95,7 +96,7 @@ class AgentEnd:
         """Frames ``{receiver: [frame per env slot]}`` of step ``step`` for the agent's observation
         ``obs`` ``(N, ...)``; slots not ``active`` ``(N,)`` carry nothing (``b""``)."""
         with self._own_rng():
-            self.h, a = self.policy.speak(obs)
+            self.h, a = self.policy.speak(obs, self.index)
             u = self.codec.encode(a)[0]
             eps = self._noise(self.index, step)
             sent = (self.channel(u) if eps is None else self.channel(u, eps=eps)).sent
@@ -138,7 +139,7 @@ class AgentEnd:
         parts = [torch.zeros(self.envs, self.n) if s < 0 else self.read(s, inbox[s], step, active)
                  for s in self.hears]
         with self._own_rng():
-            logits = self.policy.act(self.h, torch.cat(parts, -1))
+            logits = self.policy.act(self.h, torch.cat(parts, -1), self.index)
             dist = Categorical(logits=logits)
             return dist.mode if self.greedy else dist.sample()
 

@@ -29,7 +29,8 @@ def summarize(run: Run, seed: int, faults: FaultConfig, greedy: bool, result: di
         "episodes": episodes,
         "mean_return": float(np.mean([e["return"] for e in episodes])),
         "mean_length": float(np.mean([e["length"] for e in episodes])),
-        "return_over_oracle": float(np.mean([e["return"] for e in episodes]) / result["oracle_return"]),
+        **({"return_over_oracle": float(np.mean([e["return"] for e in episodes]) / result["oracle_return"])}
+           if "oracle_return" in result else {}),
         "wire_bits": total["wire_bits"],
         "wire_bits_per_message": total["wire_bits"] / max(total["messages"], 1),
         "wire_bits_per_episode": total["wire_bits"] / max(len(episodes), 1),

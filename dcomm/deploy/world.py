@@ -27,7 +27,7 @@ from dcomm.registry import REGISTRIES, load_plugins
 from dcomm.runs import RUN_INFO
 
 Step = Callable[[int, list[Tensor], Tensor], Tensor]  # (step, obs per agent, active) -> actions (N, A)
-SUPPORTED = ("gridnav", "cora")
+SUPPORTED = ("gridnav", "vmas", "cora")
 
 
 class DeployError(ValueError):
@@ -36,7 +36,7 @@ class DeployError(ValueError):
 
 @dataclass
 class Run:
-    """A finished run: its config objects, its directory, and its policy (parameters loaded)."""
+    """A finished RL run: its config objects, its directory, and its policy (parameters loaded)."""
 
     path: Path
     objs: dict[str, Any]
@@ -49,9 +49,13 @@ class Run:
 
     def env(self, episodes: int, seed: int):
         """The run's env with ``episodes`` slots, seeded with ``seed``."""
+        cfg = dataclasses.replace(self.objs["env"], num_envs=episodes)
+        if self.task == "vmas":
+            from dcomm.tasks.vmas.task import make_env
+
+            return make_env(cfg, seed)
         from dcomm.rl.env import GridNavEnv
 
-        cfg = dataclasses.replace(self.objs["env"], num_envs=episodes)
         return GridNavEnv.from_config(cfg, seed=seed)
 
 
@@ -96,31 +100,40 @@ def load_run(path: str | Path):
         from dcomm.deploy.graph import load_graph_run
 
         return load_graph_run(path, objs)
-    from dcomm.tasks.gridnav.task import build
-
     state = load_checkpoint(model_file, task)
     torch.manual_seed(0)  # the modules' initial values are overwritten by the state below
-    env, channel, actor, comm, critic, loss, gae, opt = build(objs, seed=0)
+    if task == "vmas":
+        from dcomm.tasks.vmas.task import VmasTask
+
+        built = VmasTask(objs, seed=0)
+        built.collector.shutdown()
+        loss, channel, policy = built.loss_module, built.channel, built.policy
+    else:
+        from dcomm.tasks.gridnav.task import build
+
+        env, channel, actor, policy, critic, loss, gae, opt = build(objs, seed=0)
     loss.load_state_dict(state["model"])
     channel.set_state(state["channel"])
-    comm.eval()
-    return Run(path=path, objs=objs, policy=comm, agents=comm.comm.topology.agents)
+    policy.eval()
+    return Run(path=path, objs=objs, policy=policy, agents=policy.comm.topology.agents)
 
 
 def play(env, step: Step, agents: int) -> dict[str, Any]:
     """One episode in each of ``env``'s slots until all are done; ``step`` gives the actions.
 
     Returns ``episodes`` (``return``, ``length`` per slot), ``actions_sha256`` (a digest of every
-    action taken in an active slot, in order), ``step_ms`` (the time of each ``step`` call) and
-    ``oracle_return`` (the mean return of shortest paths from the same starts).
+    action taken in an active slot, in order), ``step_ms`` (the time of each ``step`` call) and, on
+    the grid, ``oracle_return`` (the mean return of shortest paths from the same starts).
     """
     from dcomm.rl.env import GROUP
 
-    from dcomm.rl.dynamics import oracle_return
-
     td = env.reset()
     n = env.batch_size[0]
-    best = oracle_return(env.loc, env.goal, env.weights).double()
+    best = None
+    if hasattr(env, "goal"):  # the grid: the return of shortest paths from these starts
+        from dcomm.rl.dynamics import oracle_return
+
+        best = oracle_return(env.loc, env.goal, env.weights).double()
     ret, length = torch.zeros(n, dtype=torch.float64), torch.zeros(n, dtype=torch.long)
     active = torch.ones(n, dtype=torch.bool)
     digest, step_ms = hashlib.sha256(), []
@@ -139,8 +152,10 @@ def play(env, step: Step, agents: int) -> dict[str, Any]:
             break
         td = nxt
     episodes = [{"return": float(r), "length": int(s)} for r, s in zip(ret.tolist(), length.tolist())]
-    return {"episodes": episodes, "actions_sha256": digest.hexdigest(), "step_ms": step_ms,
-            "oracle_return": float(best.mean())}
+    out = {"episodes": episodes, "actions_sha256": digest.hexdigest(), "step_ms": step_ms}
+    if best is not None:
+        out["oracle_return"] = float(best.mean())
+    return out
 
 
 __all__ = ["DeployError", "Run", "SUPPORTED", "Step", "load_run", "play", "run_objects"]

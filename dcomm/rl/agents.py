@@ -188,9 +188,10 @@ class CommPolicy(TensorDictModuleBase):
         """``u``: the channel's input for the sender head's output (see :class:`~dcomm.codec.Codec`)."""
         return self.codec.encode(self.sender(features))[0]
 
-    def speak(self, obs: Tensor) -> tuple[Tensor, Tensor]:
+    def speak(self, obs: Tensor, index: Optional[int] = None) -> tuple[Tensor, Tensor]:
         """``(h, a)``: features ``(..., hidden)`` and message head ``(..., sender_width)`` of robots'
-        observations ``(..., 2, G, G)`` (one robot's alone at execution, :mod:`dcomm.deploy`)."""
+        observations ``(..., 2, G, G)`` (one robot's alone at execution, :mod:`dcomm.deploy`; the
+        robots share their parameters, so ``index`` changes nothing)."""
         lead = obs.shape[:-3]
         g = self.size
         h = self.encoder(obs.reshape(-1, 2, g, g)).view(*lead, -1)
@@ -198,7 +199,7 @@ class CommPolicy(TensorDictModuleBase):
             self.goal_encoder(obs[..., 1:2, :, :].reshape(-1, 1, g, g)).view(*lead, -1))
         return h, self.sender(speaker)
 
-    def act(self, h: Tensor, received: Tensor) -> Tensor:
+    def act(self, h: Tensor, received: Tensor, index: Optional[int] = None) -> Tensor:
         """Action logits ``(..., 5)`` of features ``h`` and what the robot received ``(..., received_width)``."""
         return self.action_head(torch.cat((h, received), -1))
 

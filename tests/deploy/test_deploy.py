@@ -100,7 +100,7 @@ def test_eval_command_writes_its_json(trained, tmp_path, capsys):
 
 @pytest.mark.parametrize("case, message", [
     ("missing", "not a finished run (needs run_info.json and model.pt)"),
-    ("vmas", "execution supports task gridnav, cora; this run is 'vmas'"),
+    ("unknown", "unreadable config (task.name must be one of"),
     ("flip", "faults.flip must be a probability in [0, 1], got 2.0"),
     ("episodes", "--episodes must be >= 1, got 0"),
 ])
@@ -108,14 +108,39 @@ def test_bad_runs_and_options_are_one_line_errors(trained, tmp_path, capsys, cas
     run_dir, extra = trained("channel=discrete"), []
     if case == "missing":
         run_dir = tmp_path / "nothing"
-    elif case == "vmas":
-        run_dir = tmp_path / "vmas"
+    elif case == "unknown":
+        run_dir = tmp_path / "unknown"
         run_dir.mkdir()
-        cfg = compose_config("task=vmas", f"data.root={tmp_path / 'data'}")
-        (run_dir / "run_info.json").write_text(json.dumps({"config": OmegaConf.to_container(cfg, resolve=True)}))
+        cfg = OmegaConf.to_container(compose_config(f"data.root={tmp_path / 'data'}"), resolve=True)
+        cfg["task"]["name"] = "nope"
+        (run_dir / "run_info.json").write_text(json.dumps({"config": cfg}))
         (run_dir / "model.pt").write_bytes(b"")
     extra = {"flip": ["--flip", "2"], "episodes": ["--episodes", "0"]}.get(case, [])
     assert eval_main([str(run_dir), "--out", str(tmp_path / "o.json"), *extra]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err and "Traceback" not in err
     assert not (tmp_path / "o.json").exists()
+
+
+@pytest.mark.parametrize("scenario", ["simple_reference", "simple_speaker_listener"])
+def test_vmas_agents_alone_act_as_the_team_does_and_deploy_equals_eval(trained, scenario):
+    r = load_run(trained("task=vmas", f"env.scenario={scenario}", "channel=discrete"))
+    env = r.env(8, seed=2)
+    obs = env.reset()["agents", "observation"]
+    ends = [AgentEnd(r.policy, i, seed=5, envs=8) for i in range(r.agents)]
+    active = torch.ones(8, dtype=torch.bool)
+    out = [a.speak(0, obs[:, a.index], active) for a in ends]
+    inbox = [{a.index: sent[e.index] for a, sent in zip(ends, out) if e.index in sent} for e in ends]
+    got = torch.stack([torch.cat([torch.zeros(8, e.n) if s < 0 else e.read(s, inbox[e.index][s], 0, active)
+                                  for s in e.hears], -1) for e in ends], 1)
+    td = env.reset().empty()
+    td.set(("agents", "observation"), obs)
+    td.set(MSG_NOISE, torch.stack([a._noise(a.index, 0) for a in ends], 1))
+    with torch.no_grad():
+        joint = r.policy(td)[RECEIVED]
+    assert torch.allclose(got, joint, atol=1e-5)
+    faults = FaultConfig(flip=0.01)
+    one, many = evaluate(r, episodes=6, seed=1, faults=faults), deploy(r, episodes=6, seed=1, faults=faults)
+    for key in ("episodes", "actions_sha256", "wire_bits", "erased"):
+        assert many[key] == one[key], key
+    assert "return_over_oracle" not in one and len(set(many["processes"])) == r.agents

@@ -16,7 +16,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from typing import Optional
 
-from torch import nn
+from torch import Tensor, nn
 from torchrl.modules import MultiAgentMLP, ProbabilisticActor
 
 from dcomm.channels import Channel
@@ -60,11 +60,32 @@ class MlpCommPolicy(TensorDictModuleBase):
     def last_symbols(self):
         return self.comm.last_symbols
 
+    def _alone(self, x: Tensor, index: int) -> Tensor:
+        """Agent ``index``'s row ``(..., d)`` in an otherwise empty ``(..., A, d)``: each agent's
+        networks read only its own row, so its outputs are those of the whole team's pass."""
+        full = x.new_zeros(*x.shape[:-1], self.comm.topology.agents, x.shape[-1])
+        full[..., index, :] = x
+        return full
+
+    def speak(self, obs: Tensor, index: Optional[int] = None) -> tuple[Tensor, Tensor]:
+        """``(h, a)`` of observations ``(..., A, obs)``, or of agent ``index``'s own ``(..., obs)``."""
+        if index is not None:
+            h, a = self.speak(self._alone(obs, index))
+            return h[..., index, :], a[..., index, :]
+        h = torch.tanh(self.encoder(obs))
+        return h, self.sender(h)
+
+    def act(self, h: Tensor, received: Tensor, index: Optional[int] = None) -> Tensor:
+        """Action logits of features and received messages (of agent ``index`` alone, if given)."""
+        if index is not None:
+            return self.act(self._alone(h, index), self._alone(received, index))[..., index, :]
+        return self.action_head(torch.cat((h, received), -1))
+
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        h = torch.tanh(self.encoder(tensordict.get(OBS)))
-        tensordict.set(MESSAGE, self.sender(h))
+        h, a = self.speak(tensordict.get(OBS))
+        tensordict.set(MESSAGE, a)
         self.comm(tensordict)
-        tensordict.set(LOGITS, self.action_head(torch.cat((h, tensordict.get(RECEIVED)), -1)))
+        tensordict.set(LOGITS, self.act(h, tensordict.get(RECEIVED)))
         return tensordict
 
 
