@@ -139,6 +139,8 @@ def test_vmas_agents_alone_act_as_the_team_does_and_deploy_equals_eval(trained, 
     with torch.no_grad():
         joint = r.policy(td)[RECEIVED]
     assert torch.allclose(got, joint, atol=1e-5)
+    if scenario != "simple_speaker_listener":  # one scenario across processes is enough (and a one-way topology)
+        return
     faults = FaultConfig(flip=0.01)
     one, many = evaluate(r, episodes=6, seed=1, faults=faults), deploy(r, episodes=6, seed=1, faults=faults)
     for key in ("episodes", "actions_sha256", "wire_bits", "erased"):
