@@ -199,8 +199,13 @@ def _choose(same: list[Arm]) -> list[str]:
     def classes(keys: list[str]) -> int:
         return len({tuple(json.dumps(canonical(a.flat.get(k, "<missing>"))) for k in keys) for a in same})
 
+    def telling(k: str) -> tuple:  # ties: first in rank, then a key some arm sets to a value (not absent, 0)
+        rank = key_rank(k)
+        set_ = sum(a.flat.get(k, MISSING) not in (MISSING, 0, None, False) for a in same)
+        return (rank[0], -set_, *rank[1:])
+
     while classes(chosen) < len(same) and candidates:
-        best = max(sorted(candidates, key=key_rank), key=lambda k: classes([*chosen, k]))  # ties: first in rank
+        best = max(sorted(candidates, key=telling), key=lambda k: classes([*chosen, k]))
         if classes([*chosen, best]) == classes(chosen):
             break
         chosen.append(best)
