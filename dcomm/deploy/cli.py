@@ -34,6 +34,8 @@ def _parser(prog: str, what: str) -> argparse.ArgumentParser:
     faults.add_argument("--delay", type=int, default=0, help="slots every frame arrives late")
     p.add_argument("--partitions", type=int, default=None,
                    help="Cora runs: graph partitions, one per process (default: 1 for eval, 2 for deploy)")
+    p.add_argument("--partitioner", choices=("metis", "blocks"), default="metis",
+                   help="Cora runs: METIS parts (few cut links, default) or contiguous blocks of node ids")
     return p
 
 
@@ -58,7 +60,7 @@ def _run(args: argparse.Namespace, apart: bool) -> dict:
         parts = args.partitions if args.partitions is not None else (2 if apart else 1)
         if not 1 <= parts <= run.data.num_nodes:
             raise DeployError(f"--partitions must be in 1..{run.data.num_nodes}, got {parts}")
-        return (deploy_graph if apart else evaluate_graph)(run, partitions=parts)
+        return (deploy_graph if apart else evaluate_graph)(run, partitions=parts, partitioner=args.partitioner)
     if args.partitions is not None:
         raise DeployError("--partitions applies to Cora runs; a grid run has one process per agent")
     from dcomm.deploy.eval import evaluate

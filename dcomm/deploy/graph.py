@@ -1,7 +1,7 @@
 """A Cora run split into ``P`` partitions, one process each: messages on cut edges cross as frames.
 
 Every partition holds the model, the graph's edges (the shared topology), the shared seed, and the
-features of its own nodes only (contiguous blocks of node ids). Per GAT layer it computes the
+features of its own nodes only (METIS parts of the graph, or contiguous blocks of node ids). Per GAT layer it computes the
 messages of its nodes' out-links, sends those on cut links to the partitions that own the
 receivers (one frame per link, :mod:`dcomm.frames`, in link order), and runs the layer with the
 values it rebuilt from the frames it got in place of the links it could not compute
@@ -69,9 +69,27 @@ def load_graph_run(path: Path, objs: dict[str, Any]) -> GraphRun:
     return GraphRun(path, objs, model, channel, data)
 
 
-def owners(nodes: int, parts: int) -> Tensor:
-    """The partition of each node: ``parts`` contiguous blocks of node ids."""
-    return torch.arange(nodes) * parts // nodes
+PARTITIONERS = ("metis", "blocks")
+
+
+def owners(nodes: int, parts: int, edge_index: Tensor | None = None, method: str = "blocks") -> Tensor:
+    """The partition of each node: ``"blocks"``, ``parts`` contiguous blocks of node ids; ``"metis"``,
+    METIS's partition of the (undirected) graph of ``edge_index`` into ``parts`` balanced parts with
+    few cut edges (pymetis; deterministic)."""
+    if method not in PARTITIONERS:
+        raise ValueError(f"partitioner must be one of {', '.join(PARTITIONERS)}; got {method!r}")
+    if method == "blocks" or parts == 1:
+        return torch.arange(nodes) * parts // nodes
+    import pymetis
+
+    assert edge_index is not None
+    neighbours: list[set[int]] = [set() for _ in range(nodes)]
+    for a, b in edge_index.t().tolist():
+        if a != b:
+            neighbours[a].add(b)
+            neighbours[b].add(a)
+    _, membership = pymetis.part_graph(parts, adjacency=[sorted(n) for n in neighbours])
+    return torch.tensor(list(membership), dtype=torch.long)
 
 
 class PartitionEnd:
@@ -150,13 +168,14 @@ class PartitionEnd:
         return F.elu(out) * self.local.unsqueeze(-1)
 
 
-def _result(run: GraphRun, logits: Tensor, parts: int, stats: list[dict[str, int]], pids: list[int],
-            seconds: float) -> dict[str, Any]:
+def _result(run: GraphRun, logits: Tensor, owner: Tensor, stats: list[dict[str, int]], pids: list[int],
+            seconds: float, partitioner: str = "blocks") -> dict[str, Any]:
     data, pred = run.data, logits.argmax(-1)
     src, dst = remove_self_loops(data.edge_index)[0]
-    owner = owners(data.num_nodes, parts)
+    parts = int(owner.max()) + 1
     acc = lambda m: float((pred[m] == data.y[m]).float().mean())  # noqa: E731
     return {"run": str(run.path), "task": "cora", "channel": run.channel.label(), "partitions": parts,
+            "partitioner": partitioner,
             "nodes": int(data.num_nodes), "links": int(src.numel()), "cut_links": int((owner[src] != owner[dst]).sum()),
             "val_acc": acc(data.val_mask), "test_acc": acc(data.test_mask),
             "predictions_sha256": hashlib.sha256(pred.to(torch.int16).numpy().tobytes()).hexdigest(),
@@ -164,13 +183,13 @@ def _result(run: GraphRun, logits: Tensor, parts: int, stats: list[dict[str, int
             "processes": pids, "seconds": seconds}
 
 
-def evaluate_graph(run: GraphRun, *, partitions: int = 1) -> dict[str, Any]:
+def evaluate_graph(run: GraphRun, *, partitions: int = 1, partitioner: str = "blocks") -> dict[str, Any]:
     """Every partition in this process, their frames handed over in memory."""
     import os
 
     start = time.perf_counter()
     data = run.data
-    owner = owners(data.num_nodes, partitions)
+    owner = owners(data.num_nodes, partitions, data.edge_index, partitioner)
     ends = [PartitionEnd(run, owner, p, data.edge_index, data.x[owner == p]) for p in range(partitions)]
     h = [e.x for e in ends]
     logits = torch.zeros(data.num_nodes, int(data.y.max()) + 1)
@@ -180,7 +199,8 @@ def evaluate_graph(run: GraphRun, *, partitions: int = 1) -> dict[str, Any]:
         h = [e.hidden(o) for e, o in zip(ends, outs)]
     for e, o in zip(ends, outs):
         logits[e.local] = o[e.local]
-    return _result(run, logits, partitions, [e.stats for e in ends], [os.getpid()], time.perf_counter() - start)
+    return _result(run, logits, owner, [e.stats for e in ends], [os.getpid()], time.perf_counter() - start,
+                   partitioner)
 
 
 @torch.no_grad()
@@ -205,8 +225,8 @@ def evaluate_faults(run: GraphRun, *, faults: FaultConfig, seed: int) -> dict[st
     finally:
         for conv in convs:
             conv.faults, conv.fault_uniform = None, None
-    out = _result(run, logits, 1, [{"frames": 0, "frame_bytes": 0, "wire_bits": 0}], [os.getpid()],
-                  time.perf_counter() - start)
+    out = _result(run, logits, torch.zeros(run.data.num_nodes, dtype=torch.long),
+                  [{"frames": 0, "frame_bytes": 0, "wire_bits": 0}], [os.getpid()], time.perf_counter() - start)
     out.update(faults=faults.label(), seed=seed, erased=erased, received=2 * out["links"])
     return out
 
@@ -244,14 +264,14 @@ def partition_main(world: str, index: int, run_dir: str) -> None:
         worker.close()
 
 
-def deploy_graph(run: GraphRun, *, partitions: int) -> dict[str, Any]:
+def deploy_graph(run: GraphRun, *, partitions: int, partitioner: str = "blocks") -> dict[str, Any]:
     """The run's graph split into ``partitions`` processes; the world only hands out features and
     gathers logits."""
     from dcomm.deploy.transport import TRANSPORT, World
 
     start = time.perf_counter()
     data = run.data
-    owner = owners(data.num_nodes, partitions)
+    owner = owners(data.num_nodes, partitions, data.edge_index, partitioner)
     classes = int(data.y.max()) + 1
     world = World(partition_main, partitions, lambda i: (str(run.path),), "dcomm-partition")
     try:
@@ -266,12 +286,12 @@ def deploy_graph(run: GraphRun, *, partitions: int) -> dict[str, Any]:
     logits = torch.zeros(data.num_nodes, classes)
     for p, parts in replies.items():
         logits[owner == p] = torch.from_numpy(np.frombuffer(parts[-1], dtype=np.float32).copy()).view(-1, classes)
-    out = _result(run, logits, partitions, list(stats.values()), world.pids, time.perf_counter() - start)
+    out = _result(run, logits, owner, list(stats.values()), world.pids, time.perf_counter() - start, partitioner)
     out["transport"] = TRANSPORT
     for key in ("socket_bytes", "zmtp_header_bytes", "parts"):
         out[key] = sum(s[key] for s in stats.values())
     return out
 
 
-__all__ = ["GraphRun", "PartitionEnd", "deploy_graph", "evaluate_faults", "evaluate_graph", "load_graph_model", "load_graph_run", "owners",
+__all__ = ["PARTITIONERS", "GraphRun", "PartitionEnd", "deploy_graph", "evaluate_faults", "evaluate_graph", "load_graph_model", "load_graph_run", "owners",
            "partition_main"]

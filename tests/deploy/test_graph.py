@@ -20,8 +20,16 @@ RUNS = [("channel=discrete", "channel.levels=4"), ("channel=discrete", "model.di
         ("channel=gumbel", "channel.levels=4")]
 
 
-def test_owners_are_contiguous_blocks():
+def test_owners_are_contiguous_blocks_or_metis_parts():
+    import torch
+
     assert owners(10, 3).tolist() == [0, 0, 0, 0, 1, 1, 1, 2, 2, 2]
+    ring = torch.tensor([[i for i in range(12)], [(i + 1) % 12 for i in range(12)]])  # a 12-cycle
+    parts = owners(12, 3, ring, "metis")
+    assert sorted(parts.bincount().tolist()) == [4, 4, 4]
+    assert int((parts[ring[0]] != parts[ring[1]]).sum()) == 3  # three arcs of 4: the fewest cuts
+    with pytest.raises(ValueError, match="partitioner must be one of metis, blocks"):
+        owners(10, 2, ring, "random")
 
 
 @pytest.mark.parametrize("overrides", RUNS, ids=lambda o: "-".join(x.split("=")[1] for x in o))
@@ -31,19 +39,20 @@ def test_every_split_predicts_what_the_whole_graph_predicts(trained_cora, overri
     one = evaluate_graph(run, partitions=1)
     assert (one["test_acc"], one["val_acc"]) == (metrics["test_acc"], metrics["val_acc"])  # the run's own evaluation
     assert one["cut_links"] == one["wire_bits"] == 0
-    cut = []
-    for parts in (2, 8):
-        split = evaluate_graph(run, partitions=parts)
+    cut = {}
+    for parts, partitioner in ((2, "blocks"), (8, "blocks"), (8, "metis")):
+        split = evaluate_graph(run, partitions=parts, partitioner=partitioner)
         assert split["predictions_sha256"] == one["predictions_sha256"]
         assert split["frames"] == 2 * split["cut_links"]  # one frame per cut link and layer
         assert split["wire_bits"] == 8 * (split["frame_bytes"] - OVERHEAD_BYTES * split["frames"])
-        cut.append(split["cut_links"])
-    assert 0 < cut[0] < cut[1] < one["links"]
+        cut[parts, partitioner] = split["cut_links"]
+    assert 0 < cut[8, "metis"] < cut[2, "blocks"] < cut[8, "blocks"] < one["links"]  # METIS cuts far fewer
 
 
 def test_partitions_in_processes_equal_partitions_in_one(trained_cora):  # noqa: F811
     run = load_run(trained_cora("channel=discrete", "channel.levels=4"))
-    one, many = evaluate_graph(run, partitions=3), deploy_graph(run, partitions=3)
+    one, many = evaluate_graph(run, partitions=3, partitioner="metis"), deploy_graph(run, partitions=3,
+                                                                                    partitioner="metis")
     assert multiprocessing.active_children() == []
     for key in ("predictions_sha256", "test_acc", "cut_links", "frames", "frame_bytes", "wire_bits"):
         assert many[key] == one[key], key
@@ -53,7 +62,7 @@ def test_partitions_in_processes_equal_partitions_in_one(trained_cora):  # noqa:
 
 def test_cora_options_are_one_line_errors(trained_cora, tmp_path, capsys):  # noqa: F811
     path = str(trained_cora("channel=discrete", "channel.levels=4"))
-    for argv, message in ((["--flip", "0.1"], "faults at execution apply to grid runs"),
+    for argv, message in ((["--flip", "0.1"], "faults on a Cora run apply to every link in one process"),
                           (["--partitions", "0"], "--partitions must be in 1..2708, got 0")):
         assert deploy_main([path, "--out", str(tmp_path / "o.json"), *argv]) == 2
         err = capsys.readouterr().err.strip()
