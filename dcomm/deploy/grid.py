@@ -2,12 +2,15 @@
 
 Per step the world sends each agent only its own observation and the active env slots; the agent
 speaks (:meth:`AgentEnd.speak`), sends each receiver its frames, reads the frames of the agents it
-hears, and answers with its actions (:meth:`AgentEnd.act`).
+hears, and answers with its actions (:meth:`AgentEnd.act`). ``step_ms`` is the world's time per
+step; ``agent_compute_ms`` the slowest agent's speak and act in it (the rest is the transport and
+the waits on it).
 """
 
 from __future__ import annotations
 
 import json
+import time
 from typing import Any
 
 import numpy as np
@@ -27,19 +30,27 @@ def agent_main(world: str, index: int, run_dir: str, seed: int, episodes: int, f
     run = load_run(run_dir)
     agent = AgentEnd(run.policy, index, seed=seed, envs=episodes, faults=FaultConfig(**faults), greedy=greedy)
     worker = Worker(world, index, agent.receivers)
+    compute_ms: list[float] = []  # speak + act per step, without the waits on sockets
     try:
         heard = [s for s in agent.hears if s >= 0]
         while True:
             msg = worker.command()
             if msg[0] == b"stop":
-                worker.reply(b"stats", json.dumps({**agent.stats.__dict__, **worker.counts}).encode())
+                stats = {**agent.stats.__dict__, **worker.counts, "compute_ms": compute_ms}
+                worker.reply(b"stats", json.dumps(stats).encode())
                 return
             step = int(msg[1])
             active = torch.from_numpy(np.frombuffer(msg[2], dtype=np.bool_).copy())
             obs = torch.from_numpy(np.frombuffer(msg[3], dtype=np.float32).reshape(json.loads(msg[4])).copy())
-            for r, frames in agent.speak(step, obs, active).items():
-                worker.send(r, step, frames)
-            actions = agent.act(step, worker.receive(heard, step), active)
+            start = time.perf_counter()
+            frames = agent.speak(step, obs, active)
+            spoke = time.perf_counter()
+            for r, f in frames.items():
+                worker.send(r, step, f)
+            inbox = worker.receive(heard, step)
+            heard_at = time.perf_counter()
+            actions = agent.act(step, inbox, active)
+            compute_ms.append(1000 * (spoke - start + time.perf_counter() - heard_at))
             worker.reply(b"act", actions.to(torch.int64).numpy().tobytes())
     finally:
         worker.close()
@@ -70,6 +81,9 @@ def deploy(run: Run, *, episodes: int, seed: int, faults: FaultConfig | None = N
     for key in ("socket_bytes", "zmtp_header_bytes", "parts"):
         out[key] = sum(s[key] for s in stats.values())
     out["link_header_bytes"] = LINK_HEADER.size
+    slowest = np.max([s["compute_ms"] for s in stats.values()], axis=0)  # the world waits for the slowest agent
+    out["agent_compute_ms"] = {"mean": float(slowest.mean()), "p50": float(np.percentile(slowest, 50)),
+                               "p99": float(np.percentile(slowest, 99))}
     return out
 
 

@@ -66,6 +66,7 @@ def test_deploy_in_processes_equals_eval_in_one(trained, overrides, faults):
         assert many[key] == one[key], key
     assert one["processes"] == [os.getpid()]
     assert len(set(many["processes"])) == 2 and os.getpid() not in many["processes"]
+    assert 0 < many["agent_compute_ms"]["mean"] <= many["step_ms"]["mean"]  # a step holds its agents' compute
     if not faults.active:  # every byte handed to the sockets is a frame or a link header
         assert one["erased"] == 0
         links = 2 * one["steps"]
