@@ -54,7 +54,7 @@ def test_agents_alone_receive_what_the_batched_policy_receives(trained, override
 
 @pytest.mark.parametrize("overrides, faults", [
     (("channel=discrete",), FaultConfig(flip_01=0.02, flip_10=0.01, delay=1)),
-    (("channel=real",), FaultConfig(erase=0.2)),
+    pytest.param(("channel=real",), FaultConfig(erase=0.2), marks=pytest.mark.slow),
     (("channel=discrete",), FaultConfig()),
 ], ids=["discrete-asymmetric-delay", "real-erase", "discrete-perfect"])
 def test_deploy_in_processes_equals_eval_in_one(trained, overrides, faults):
@@ -124,7 +124,7 @@ def test_bad_runs_and_options_are_one_line_errors(trained, tmp_path, capsys, cas
 
 
 @pytest.mark.parametrize("scenario", ["simple_reference", "simple_speaker_listener"])
-def test_vmas_agents_alone_act_as_the_team_does_and_deploy_equals_eval(trained, scenario):
+def test_vmas_agents_alone_receive_what_the_team_receives(trained, scenario):
     r = load_run(trained("task=vmas", f"env.scenario={scenario}", "channel=discrete"))
     env = r.env(8, seed=2)
     obs = env.reset()["agents", "observation"]
@@ -140,8 +140,11 @@ def test_vmas_agents_alone_act_as_the_team_does_and_deploy_equals_eval(trained, 
     with torch.no_grad():
         joint = r.policy(td)[RECEIVED]
     assert torch.allclose(got, joint, atol=1e-5)
-    if scenario != "simple_speaker_listener":  # one scenario across processes is enough (and a one-way topology)
-        return
+
+
+@pytest.mark.slow
+def test_vmas_deploy_equals_eval(trained):
+    r = load_run(trained("task=vmas", "env.scenario=simple_speaker_listener", "channel=discrete"))
     faults = FaultConfig(flip=0.01)
     one, many = evaluate(r, episodes=6, seed=1, faults=faults), deploy(r, episodes=6, seed=1, faults=faults)
     for key in ("episodes", "actions_sha256", "wire_bits", "erased"):

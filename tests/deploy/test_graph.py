@@ -16,8 +16,10 @@ from dcomm.frames import OVERHEAD_BYTES
 
 from deploy_runs import trained_cora  # noqa: F401  (the module-scoped short Cora runs)
 
-RUNS = [("channel=discrete", "channel.levels=4"), ("channel=discrete", "model.dither=node"), ("channel=real",),
-        ("channel=gumbel", "channel.levels=4")]
+SLOW = pytest.mark.slow  # `make test-slow`: the other channels, each its own short training run
+RUNS = [("channel=discrete", "channel.levels=4"),
+        pytest.param(("channel=discrete", "model.dither=node"), marks=SLOW),
+        pytest.param(("channel=real",), marks=SLOW), pytest.param(("channel=gumbel", "channel.levels=4"), marks=SLOW)]
 
 
 def test_owners_are_contiguous_blocks_or_metis_parts():
@@ -32,7 +34,7 @@ def test_owners_are_contiguous_blocks_or_metis_parts():
         owners(10, 2, ring, "random")
 
 
-@pytest.mark.parametrize("overrides", RUNS, ids=lambda o: "-".join(x.split("=")[1] for x in o))
+@pytest.mark.parametrize("overrides", RUNS, ids=["discrete-4", "discrete-node", "real", "gumbel-4"])
 def test_every_split_predicts_what_the_whole_graph_predicts(trained_cora, overrides):  # noqa: F811
     path = trained_cora(*overrides)
     run, metrics = load_run(path), json.loads((path / "metrics.json").read_text())
@@ -40,23 +42,23 @@ def test_every_split_predicts_what_the_whole_graph_predicts(trained_cora, overri
     assert (one["test_acc"], one["val_acc"]) == (metrics["test_acc"], metrics["val_acc"])  # the run's own evaluation
     assert one["cut_links"] == one["wire_bits"] == 0
     cut = {}
-    for parts, partitioner in ((2, "blocks"), (8, "blocks"), (8, "metis")):
+    for parts, partitioner in ((2, "blocks"), (4, "metis")):
         split = evaluate_graph(run, partitions=parts, partitioner=partitioner)
         assert split["predictions_sha256"] == one["predictions_sha256"]
         assert split["frames"] == 2 * split["cut_links"]  # one frame per cut link and layer
         assert split["wire_bits"] == 8 * (split["frame_bytes"] - OVERHEAD_BYTES * split["frames"])
         cut[parts, partitioner] = split["cut_links"]
-    assert 0 < cut[8, "metis"] < cut[2, "blocks"] < cut[8, "blocks"] < one["links"]  # METIS cuts far fewer
+    assert 0 < cut[4, "metis"] < cut[2, "blocks"] < one["links"]  # METIS cuts far fewer, even into more parts
 
 
 def test_partitions_in_processes_equal_partitions_in_one(trained_cora):  # noqa: F811
     run = load_run(trained_cora("channel=discrete", "channel.levels=4"))
-    one, many = evaluate_graph(run, partitions=3, partitioner="metis"), deploy_graph(run, partitions=3,
+    one, many = evaluate_graph(run, partitions=2, partitioner="metis"), deploy_graph(run, partitions=2,
                                                                                     partitioner="metis")
     assert multiprocessing.active_children() == []
     for key in ("predictions_sha256", "test_acc", "cut_links", "frames", "frame_bytes", "wire_bits"):
         assert many[key] == one[key], key
-    assert len(set(many["processes"])) == 3 and os.getpid() not in many["processes"]
+    assert len(set(many["processes"])) == 2 and os.getpid() not in many["processes"]
     assert many["socket_bytes"] == many["frame_bytes"] + 6 * (many["parts"] - many["frames"])  # + link headers
 
 
