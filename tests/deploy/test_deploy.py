@@ -53,7 +53,7 @@ def test_agents_alone_receive_what_the_batched_policy_receives(trained, override
 
 
 @pytest.mark.parametrize("overrides, faults", [
-    (("channel=discrete",), FaultConfig(flip_01=0.02, flip_10=0.01, delay=1)),
+    pytest.param(("channel=discrete",), FaultConfig(flip_01=0.02, flip_10=0.01, delay=1), marks=pytest.mark.slow),
     pytest.param(("channel=real",), FaultConfig(erase=0.2), marks=pytest.mark.slow),
     (("channel=discrete",), FaultConfig()),
 ], ids=["discrete-asymmetric-delay", "real-erase", "discrete-perfect"])

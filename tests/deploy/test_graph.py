@@ -51,6 +51,7 @@ def test_every_split_predicts_what_the_whole_graph_predicts(trained_cora, overri
     assert 0 < cut[4, "metis"] < cut[2, "blocks"] < one["links"]  # METIS cuts far fewer, even into more parts
 
 
+@pytest.mark.slow
 def test_partitions_in_processes_equal_partitions_in_one(trained_cora):  # noqa: F811
     run = load_run(trained_cora("channel=discrete", "channel.levels=4"))
     one, many = evaluate_graph(run, partitions=2, partitioner="metis"), deploy_graph(run, partitions=2,
