@@ -100,8 +100,8 @@ class AgentEnd:
             u = self.codec.encode(a)[0]
             eps = self._noise(self.index, step)
             sent = (self.channel(u) if eps is None else self.channel(u, eps=eps)).sent
-        on = active.tolist()
-        frames = [f if a else b"" for f, a in zip(pack_many(self.channel, step, sent), on)]
+        packed = iter(pack_many(self.channel, step, sent[active]))  # frames of the active slots only
+        frames = [next(packed) if a else b"" for a in active.tolist()]
         sizes = [len(f) for f in frames if f]
         self.stats.messages += len(sizes)
         self.stats.wire_bits += 8 * sum(body_bytes(f) for f in frames if f)

@@ -110,16 +110,16 @@ class PartitionEnd:
             run.model(self.x, edge_index)
         self.eps = [conv.messages.eps for conv in self.convs]
         self.stats = {"frames": 0, "frame_bytes": 0, "wire_bits": 0}
+        others = [q for q in range(int(owner.max()) + 1) if q != part]
+        self.out_rows = {q: r for q in others if (r := self._rows(part, q)).numel()}  # cut links, in link order
+        self.in_rows = {q: r for q in others if (r := self._rows(q, part)).numel()}
 
     def _rows(self, sender: int, receiver: int) -> Tensor:
         return torch.nonzero((self.src_part == sender) & (self.dst_part == receiver)).squeeze(-1)
 
     def peers(self) -> tuple[list[int], list[int]]:
         """``(receivers, senders)``: the partitions this one has cut links to and from."""
-        parts = int(self.owner.max()) + 1
-        out = [q for q in range(parts) if q != self.part and self._rows(self.part, q).numel()]
-        into = [q for q in range(parts) if q != self.part and self._rows(q, self.part).numel()]
-        return out, into
+        return list(self.out_rows), list(self.in_rows)
 
     @torch.no_grad()
     def send(self, layer: int, h: Tensor) -> dict[int, list[bytes]]:
@@ -132,8 +132,7 @@ class PartitionEnd:
             conv.link_eps = None
         sent = conv.messages.sent
         out = {}
-        for q in self.peers()[0]:
-            rows = self._rows(self.part, q)
+        for q, rows in self.out_rows.items():
             out[q] = pack_many(self.channel, layer, sent[rows].reshape(rows.numel(), -1))
             self.stats["frames"] += len(out[q])
             self.stats["frame_bytes"] += sum(map(len, out[q]))
@@ -148,7 +147,7 @@ class PartitionEnd:
         shape = conv.messages.sent.shape[1:]
         rows, values = [], []
         for q, frames in sorted(inbox.items()):
-            r = self._rows(q, self.part)
+            r = self.in_rows.get(q, torch.zeros(0, dtype=torch.long))
             got = [unpack(self.channel, f, shape.numel(), layer) for f in frames]
             if len(got) != r.numel() or any(g is None for g in got):
                 raise RuntimeError(f"partition {self.part}: bad frames from partition {q} at layer {layer}")

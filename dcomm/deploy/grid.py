@@ -1,7 +1,8 @@
 """A grid run deployed: each agent in its own process (:class:`~dcomm.deploy.transport.Worker`), the env in the world.
 
 Per step the world sends each agent only its own observation and the active env slots; the agent
-speaks (:meth:`AgentEnd.speak`), sends each receiver its frames, reads the frames of the agents it
+speaks (:meth:`AgentEnd.speak`), sends each receiver the frames of the active slots (a finished
+slot has no part on the link), reads the frames of the agents it
 hears, and answers with its actions (:meth:`AgentEnd.act`). ``step_ms`` is the world's time per
 step; ``agent_compute_ms`` the slowest agent's speak and act in it (the rest is the transport and
 the waits on it).
@@ -21,6 +22,14 @@ from dcomm.deploy.eval import summarize
 from dcomm.deploy.transport import LINK_HEADER, TRANSPORT, World, Worker
 from dcomm.deploy.world import Run, load_run, play
 from dcomm.faults import FaultConfig
+
+
+def _expand(parts: list[bytes], active: list[bool]) -> list[bytes]:
+    """One frame per env slot from the parts of the active slots (``b""`` in the finished ones)."""
+    if len(parts) != sum(active):
+        raise RuntimeError(f"{len(parts)} frames for {sum(active)} active env slots")
+    got = iter(parts)
+    return [next(got) if a else b"" for a in active]
 
 
 def agent_main(world: str, index: int, run_dir: str, seed: int, episodes: int, faults: dict[str, Any],
@@ -45,9 +54,10 @@ def agent_main(world: str, index: int, run_dir: str, seed: int, episodes: int, f
             start = time.perf_counter()
             frames = agent.speak(step, obs, active)
             spoke = time.perf_counter()
-            for r, f in frames.items():
-                worker.send(r, step, f)
-            inbox = worker.receive(heard, step)
+            on = active.tolist()
+            for r, f in frames.items():  # a finished env slot has no part on the link
+                worker.send(r, step, [frame for frame, a in zip(f, on) if a])
+            inbox = {s: _expand(parts, on) for s, parts in worker.receive(heard, step).items()}
             heard_at = time.perf_counter()
             actions = agent.act(step, inbox, active)
             compute_ms.append(1000 * (spoke - start + time.perf_counter() - heard_at))

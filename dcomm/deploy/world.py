@@ -103,11 +103,13 @@ def load_run(path: str | Path):
     state = load_checkpoint(model_file, task)
     torch.manual_seed(0)  # the modules' initial values are overwritten by the state below
     if task == "vmas":
-        from dcomm.tasks.vmas.task import VmasTask
+        from dcomm.rl.train import make_loss
+        from dcomm.tasks.vmas.task import build_agents, make_env
 
-        built = VmasTask(objs, seed=0)
-        built.collector.shutdown()
-        loss, channel, policy = built.loss_module, built.channel, built.policy
+        channel = build_channel(objs["channel"])
+        env = make_env(dataclasses.replace(objs["env"], num_envs=1), 0)  # for its specs only
+        actor, policy, critic = build_agents(objs, env, channel)
+        loss = make_loss(objs["train"], actor, critic)[0]
     else:
         from dcomm.tasks.gridnav.task import build
 

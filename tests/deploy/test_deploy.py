@@ -71,7 +71,8 @@ def test_deploy_in_processes_equals_eval_in_one(trained, overrides, faults):
         assert one["erased"] == 0
         links = 2 * one["steps"]
         assert many["socket_bytes"] == one["frame_bytes"] + LINK_HEADER.size * links
-        assert many["parts"] == links * 13 and many["zmtp_header_bytes"] == 2 * many["parts"]
+        assert many["parts"] == links + one["frames"]  # a link header, then a part per active env slot
+        assert many["zmtp_header_bytes"] == 2 * many["parts"]
         assert one["wire_bits"] == 8 * (one["frame_bytes"] - OVERHEAD_BYTES * one["frames"])
     else:
         assert 0 < one["erased"] < one["received"]

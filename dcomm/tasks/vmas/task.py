@@ -60,6 +60,21 @@ def scenario_defaults(cfg: VmasConfig) -> Any:
     return SCENARIOS[cfg.scenario]
 
 
+def build_agents(objs: Objects, env: Any, channel: Any) -> tuple[Any, Any, Any]:
+    """``(actor, policy, critic)`` of the run ``objs`` for ``env`` (any number of env slots), the
+    policy's messages on ``channel``."""
+    env_cfg, m, train = objs["env"], objs["model"], objs["train"]
+    scenario = scenario_defaults(env_cfg)
+    kind = m.topology or scenario.topology
+    edges = m.edges if m.topology else scenario.edges
+    topology = Topology.build(kind, env.n_agents, edges)
+    share = scenario.share_params if m.share_params is None else m.share_params
+    obs = env.full_observation_spec[GROUP, "observation"].shape[-1]
+    actions = env.full_action_spec[GROUP, "action"].space.n
+    return make_agents(obs, actions, env.n_agents, channel, m, topology, share,
+                       return_log_prob=train.algo == "ppo", faults=objs.get("faults"))
+
+
 def expand_done(batch: TensorDictBase) -> TensorDictBase:
     """Copy the root ``done``/``terminated`` of ``next`` into the agents' group (GAE reads them there)."""
     nxt = batch.get("next")
@@ -133,18 +148,7 @@ class VmasTask(OnPolicyTask):
         self.seed = seed
         self.channel = build_channel(objs["channel"])
         self.env = make_env(self.env_cfg, seed)
-        scenario = scenario_defaults(self.env_cfg)
-        m = self.model_cfg
-        kind = m.topology or scenario.topology
-        edges = m.edges if m.topology else scenario.edges
-        agents = self.env.n_agents
-        topology = Topology.build(kind, agents, edges)
-        share = scenario.share_params if m.share_params is None else m.share_params
-        obs = self.env.full_observation_spec[GROUP, "observation"].shape[-1]
-        actions = self.env.full_action_spec[GROUP, "action"].space.n
-        self.actor, self.policy, self.critic = make_agents(obs, actions, agents, self.channel, m, topology, share,
-                                                           return_log_prob=self.train.algo == "ppo",
-                                                           faults=objs.get("faults"))
+        self.actor, self.policy, self.critic = build_agents(objs, self.env, self.channel)
         self.loss_module, self.gae, self.opt = make_loss(self.train, self.actor, self.critic)
         self.start_collector(self.env, self.actor, self.env_cfg.num_envs * self.train.steps_per_update)
         self.stats = Returns(self.env_cfg.num_envs)
