@@ -1,11 +1,11 @@
-"""``dcomm-robustness``: a trained run's return (grid) or accuracy (Cora) against channel faults, for ``dcomm-report``.
+"""``dcomm-robustness``: a trained run's return (grid, VMAS) or accuracy (Cora) against channel faults, for ``dcomm-report``.
 
 For each run directory it evaluates the run (:func:`dcomm.deploy.eval.evaluate`, the same episodes
 for every setting) with no faults, at each bit flip rate, and at each erasure rate, and writes
 ``<run>/robustness.json``::
 
     {"seed": S, "episodes": E, "task": T, "rows": [{"fault": "flip" | "erase", "rate": p,
-        "return_over_oracle": ... (grid) | "test_acc": ... (Cora), "erased_fraction": ...}, ...]}
+        "mean_return": ..., "return_over_oracle": ... (grid) | "test_acc": ... (Cora), "erased_fraction": ...}, ...]}
 
 (the fault-free point is in both series, at rate 0; Cora's faults hit every link of both layers, and
 ``--episodes`` does not apply). ``dcomm-report`` draws the score against each rate, one line per arm,
@@ -45,13 +45,15 @@ def measure(run_dir: Path, *, episodes: int, seed: int, flips: Sequence[float] =
             row = {"rate": rate, "test_acc": out["test_acc"], "val_acc": out["val_acc"]}
         else:
             out = evaluate(run, episodes=episodes, seed=seed, faults=faults)
-            row = {"rate": rate, "mean_return": out["mean_return"], "return_over_oracle": out["return_over_oracle"],
-                   "wire_bits_per_message": out["wire_bits_per_message"]}
+            row = {"rate": rate, "mean_return": out["mean_return"], "wire_bits_per_message": out["wire_bits_per_message"]}
+            if "return_over_oracle" in out:  # the grid; VMAS has no oracle
+                row["return_over_oracle"] = out["return_over_oracle"]
         row["erased_fraction"] = out.get("erased", 0) / max(out.get("received", 0), 1)
         rows += [{"fault": k, **row} for k in (("flip", "erase") if kind == "none" else (kind,))]
         if log is not None:
-            score = f"test acc {out['test_acc']:.4f}" if run.task == "cora" else \
-                f"return/oracle {out['return_over_oracle']:.3f}"
+            score = (f"test acc {out['test_acc']:.4f}" if run.task == "cora" else
+                     f"return/oracle {out['return_over_oracle']:.3f}" if "return_over_oracle" in out else
+                     f"mean return {out['mean_return']:.2f}")
             log(f"{run_dir}: {faults.label()}: {score}, {row['erased_fraction']:.0%} of messages erased")
     return {"seed": seed, "episodes": episodes, "task": run.task, "rows": rows}
 

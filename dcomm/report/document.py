@@ -20,7 +20,7 @@ from dcomm.report.collect import Collection, Run, age, public_overrides, public_
 from dcomm.report.figures import Figure, fig5, fig6, fig_accounting, fig_curves, fig_rl, palette, split_rl
 from dcomm.report.provenance import markdown as provenance_md
 from dcomm.report.provenance import provenance
-from dcomm.report.fault_figures import fig_robustness, robustness_table
+from dcomm.report.fault_figures import SCORES, fig_robustness, robustness_table
 from dcomm.report.tables import Table, metrics_table, rl_table, split_cora, table2, table3
 
 log = logging.getLogger(__name__)
@@ -215,7 +215,7 @@ def build_report(col: Collection, out: Path, title: Optional[str] = None) -> Pat
                 figures.append(fig_rl(fig4_arms, out, "fig4_rl_capacity",
                                       "Fig. 4: grid task by capacity (levels x message length)", styles))
             figures = [f for f in figures if f is not None]
-        if task in ("gridnav", "cora"):
+        if task in SCORES:
             t = robustness_table(arms, task)
             tables += [t] if t is not None else []
             f = fig_robustness(arms, task, out, styles)

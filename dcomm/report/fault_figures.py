@@ -1,5 +1,5 @@
 """Scores against channel faults: the ``robustness.json`` of each run (``dcomm-robustness``), as a table and
-a figure per task with a panel per fault kind, one line per arm (mean over its seeds, 95% t interval)."""
+a figure per task (:data:`SCORES`: grid, VMAS, Cora) with a panel per fault kind, one line per arm (mean over its seeds, 95% t interval)."""
 
 from __future__ import annotations
 
@@ -21,7 +21,11 @@ from dcomm.report.tables import Table  # noqa: E402
 log = logging.getLogger(__name__)
 FILE = "robustness.json"
 KINDS = (("flip", "bit flip rate p (both directions)"), ("erase", "erasure rate"))
-SCORES = {"gridnav": ("return_over_oracle", "return / oracle return"), "cora": ("test_acc", "test accuracy")}
+SCORES = {"gridnav": ("return_over_oracle", "return / oracle return"), "vmas": ("mean_return", "mean team return"),
+          "cora": ("test_acc", "test accuracy")}
+WHAT = {"gridnav": "the same evaluation episodes at every rate; team return over the shortest paths' return",
+        "vmas": "the same evaluation episodes at every rate; team return per episode",
+        "cora": "faults on every link of both layers, under the evaluations' dither; test accuracy"}
 
 
 def read(run_path: Path) -> Optional[list[dict[str, Any]]]:
@@ -65,9 +69,7 @@ def robustness_table(arms: Sequence[Arm], task: str) -> Optional[Table]:
           ("seeds", lambda r: str(r["seeds"])),
           (name, lambda r: f"{r[key]:.3f}" + (f" ± {r[key + '_ci95']:.3f}" if r["seeds"] > 1 else "")),
           ("messages erased", lambda r: f"{r['erased_fraction']:.1%}")]
-    what = ("the same evaluation episodes at every rate; team return over the shortest paths' return"
-            if task == "gridnav" else "faults on every link of both layers, under the evaluations' dither; "
-            "test accuracy")
+    what = WHAT[task]
     return Table(f"robustness_{task}", f"{task}: {name} against channel faults at execution",
                  f"`dcomm-robustness` ({what}), mean ± 95% t interval over seeds, and the fraction of messages a "
                  "receiver read as erased (a frame that fails its CRC-16 or is lost reads as zeros).", rows, md)
