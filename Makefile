@@ -25,8 +25,8 @@ install: $(STAMP) ## create .venv and install dcomm with its dev extra
 run: $(STAMP) ## train the default experiment (discrete channel, M=16, Cora)
 	$(DCOMM) $(ARGS)
 
-test: $(STAMP) ## run the default test suite (excludes slow tests), two workers (pytest-xdist)
-	$(PY) -m pytest -q -n 2
+test: $(STAMP) ## run the default test suite (excludes slow tests), two workers (pytest-xdist), a test file per worker
+	$(PY) -m pytest -q -n 2 --dist loadfile
 
 test-slow: $(STAMP) ## run the slow end-to-end tests only
 	$(PY) -m pytest -q -m slow

@@ -2,6 +2,7 @@
 
 Each sweep is a ``dcomm -m`` subprocess (a few seconds of imports each); the jobs train 5 epochs.
 Same seed, same metrics on CPU: joblib's and Ray's jobs must equal the local launcher's exactly.
+The Ray and Optuna sweeps are ``slow`` (``make test-slow``); ``make test`` keeps the joblib one.
 """
 
 from __future__ import annotations
@@ -183,6 +184,7 @@ def ray_temp_dir(tmp_path_factory):
         shutil.rmtree(path, ignore_errors=True)
 
 
+@pytest.mark.slow  # Ray's servers and workers start and stop in it: the longest test of the suite
 def test_ray_sweep_equals_local_on_localhost_and_stops(tmp_path, data_args, local_metrics, ray_temp_dir):
     (tmp_path / "cwd").mkdir()
     cmd = _cmd("-m", "launcher=ray", *JOBS, *data_args, f"hydra.sweep.dir={tmp_path / 'sweep'}",
@@ -232,6 +234,7 @@ def _alive(pid: int, timeout: float = 10.0) -> psutil.Process | None:
         return None
 
 
+@pytest.mark.slow
 def test_optuna_pareto_front_equals_the_runs_metrics(tmp_path, data_args, local_metrics):
     # local_metrics: data.root is processed already
     sweep = tmp_path / "sweep"
