@@ -150,3 +150,18 @@ def test_resume_matches_the_uninterrupted_run(tmp_path, monkeypatch, compose):
     resumed = run(objs, tmp_path / "cut", seed=2, resume=True)
     wall = ("train_seconds", "env_steps_per_s")
     assert {k: v for k, v in resumed.items() if k not in wall} == {k: v for k, v in full.items() if k not in wall}
+
+
+@pytest.mark.parametrize("channel", ["discrete", "bernoulli", "gumbel"])
+def test_ppos_first_epoch_replays_the_rollouts_policy_exactly(compose, channel):
+    """The loss rebuilds every message from the stored noise (and samples), so before any step the
+    policy it scores is the one that acted: the log ratio of every action is exactly 0."""
+    task = vmas_task.VmasTask(compose(*VMAS, f"channel={channel}"), seed=0)
+    try:
+        batch = vmas_task.expand_done(task.next_batch())
+        key = task.loss_module.tensor_keys.sample_log_prob
+        log_weight = task.loss_module._log_weight(batch.clone(), batch[key].shape)[0]
+        assert log_weight.numel() == batch[key].numel() == 8 * 3 * 2  # envs x steps x agents
+        assert torch.equal(log_weight.detach(), torch.zeros_like(log_weight))
+    finally:
+        task.collector.shutdown()
