@@ -44,7 +44,8 @@ class Codec(nn.Module):
             one pre-activation per element) or ``"raw"`` (the pre-activations are the logits).
         prior_shape: the message's element shape; with it, and a channel that sends symbols, the
             codec holds the :class:`~dcomm.priors.Prior` both ends code with (:attr:`prior`).
-        prior, prior_decay: the prior's kind (``"factorized"`` or ``"dithered"``) and ``decay``.
+        prior, prior_decay, prior_contexts: the prior's kind (:data:`~dcomm.priors.PRIOR_KINDS`), its
+            ``decay`` and, for ``"side"``, its number of contexts.
 
     Shapes: :meth:`encode` ``a`` ``(..., width)`` with ``width = sender_width(n)`` ->
     ``(u, own)``: ``u`` ``(..., channel.input_size(n))`` and ``own`` ``(..., n)``, the value a
@@ -56,7 +57,7 @@ class Codec(nn.Module):
                  bias_gain: float = 1.0, bias_init: float = 0.0, receiver_gain: float = 1.0,
                  receiver_offset: float = 0.0, logits: LogitMode = "from_unit",
                  prior_shape: Optional[tuple[int, ...]] = None, prior: str = "factorized",
-                 prior_decay: float = 0.9) -> None:
+                 prior_decay: float = 0.9, prior_contexts: int = 8) -> None:
         super().__init__()
         if logits not in ("from_unit", "raw"):
             raise ValueError(f"logits must be 'from_unit' or 'raw', got {logits!r}")
@@ -68,7 +69,7 @@ class Codec(nn.Module):
         self.logits = logits
         self.bias = (nn.Parameter(torch.full(bias_shape, bias_init / bias_gain)) if bias_shape is not None
                      else None)
-        self.prior: Optional[Prior] = (build_prior(prior, channel, prior_shape, prior_decay)
+        self.prior: Optional[Prior] = (build_prior(prior, channel, prior_shape, prior_decay, prior_contexts)
                                        if prior_shape is not None else None)
 
     @property

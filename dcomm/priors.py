@@ -11,8 +11,13 @@ current prior (``loss.rate``); the prior never changes the model's gradients or 
   probability of symbol ``k`` given the shared dither is the density's mass on the cell that
   decodes to ``k`` (universal quantization), so a constant element costs nothing wherever it
   sits. For subtractively dithered quantizers (:attr:`Channel.quantizer_step`).
+* :class:`SideDitherPrior` (``model.prior=side``): the dithered prior with one density per
+  *context*, the receiver's own sender output for the same element bucketed into ``C`` cells: side
+  information the decoder holds without it being sent (its own projection), which neighbours in a
+  homophilous graph share.
 
-Both are registered in :data:`PRIORS` under the names of ``model.prior``.
+They are listed in :data:`PRIOR_KINDS` under the names of ``model.prior``. Every method takes an
+optional ``context`` (the receiver's own ``z``, shaped like the messages); priors without contexts ignore it.
 """
 
 from __future__ import annotations
@@ -46,30 +51,34 @@ class Prior(nn.Module, ABC):
         self.shape, self.levels, self.decay = tuple(shape), int(levels), float(decay)
         self.register_buffer("updates", torch.zeros((), dtype=torch.long))
 
+    #: whether :meth:`rate`, :meth:`update` and :meth:`tables` need the receiver's ``context``
+    needs_context = False
+
     @abstractmethod
-    def rate(self, channel: "Channel", u: Tensor, value: Tensor) -> Tensor:
+    def rate(self, channel: "Channel", u: Tensor, value: Tensor, context: Optional[Tensor] = None) -> Tensor:
         """Expected bits per element ``(..., *shape)`` of sending ``u`` (whose channel output was
         ``value``), differentiable in ``u`` (or ``value``, straight-through)."""
 
     @abstractmethod
-    def update(self, channel: "Channel", u: Tensor) -> None:
+    def update(self, channel: "Channel", u: Tensor, context: Optional[Tensor] = None) -> None:
         """Fit to the sender outputs ``u`` ``(..., *shape)`` of one batch."""
 
     @abstractmethod
-    def tables(self, eps: Optional[Tensor]) -> Tensor:
+    def tables(self, eps: Optional[Tensor], context: Optional[Tensor] = None) -> Tensor:
         """Probabilities for the coder: ``(n, M)`` shared by all messages, or ``(count, n, M)`` given
-        the dither ``eps`` ``(count, *shape)`` that sender and receiver share."""
+        the dither ``eps`` ``(count, *shape)`` that sender and receiver share (and the receivers'
+        ``context``, ``(count, *shape)``, for a prior that :attr:`needs_context`)."""
 
     @property
     @abstractmethod
     def parameter_bits(self) -> int:
         """Bits to send the prior once (32-bit floats)."""
 
-    def fitted(self, channel: "Channel", u: Tensor) -> "Prior":
+    def fitted(self, channel: "Channel", u: Tensor, context: Optional[Tensor] = None) -> "Prior":
         """A copy fitted at once to the sender outputs ``u`` (this prior is left as it is)."""
         new = copy.deepcopy(self)
         new.updates.zero_()
-        new.update(channel, u)
+        new.update(channel, u, context)
         return new
 
     def _average(self, buf: Tensor, fit: Tensor) -> None:
@@ -110,11 +119,11 @@ class SymbolPrior(Prior):
         """The probabilities per element, flattened to ``(n, M)``."""
         return self.probs.reshape(-1, self.levels)
 
-    def rate(self, channel: "Channel", u: Tensor, value: Tensor) -> Tensor:
+    def rate(self, channel: "Channel", u: Tensor, value: Tensor, context: Optional[Tensor] = None) -> Tensor:
         return channel.rate(u, self.log2p())
 
     @torch.no_grad()
-    def update(self, channel: "Channel", u: Tensor) -> None:
+    def update(self, channel: "Channel", u: Tensor, context: Optional[Tensor] = None) -> None:
         self.fit_counts(channel.symbol_counts(u, len(self.shape)))
 
     @torch.no_grad()
@@ -123,7 +132,7 @@ class SymbolPrior(Prior):
         fit = counts.to(self.probs) + self.smoothing
         self._average(self.probs, fit / fit.sum(-1, keepdim=True))
 
-    def tables(self, eps: Optional[Tensor]) -> Tensor:
+    def tables(self, eps: Optional[Tensor], context: Optional[Tensor] = None) -> Tensor:
         return self.table()
 
     @property
@@ -164,33 +173,42 @@ class DitherPrior(Prior):
         if not step > 0 or bins < 2 or not smoothing > 0:
             raise ValueError(f"dither prior needs step > 0, bins >= 2 and smoothing > 0; got {step}, {bins}, {smoothing}")
         self.step, self.bins, self.smoothing = float(step), int(bins), float(smoothing)
-        self.register_buffer("density", torch.full((*self.shape, self.bins), 1.0 / self.bins))  # mass per cell
+        self.register_buffer("density", torch.full((*self._groups, *self.shape, self.bins), 1.0 / self.bins))
 
-    def cdf(self, x: Tensor) -> Tensor:
+    @property
+    def _groups(self) -> tuple[int, ...]:
+        """Leading dims of :attr:`density` before the element shape (none: one density per element)."""
+        return ()
+
+    def _rows(self, context: Optional[Tensor], like: Tensor) -> Tensor:
+        """The density row of each element of ``like`` ``(..., *shape)``, broadcastable to it."""
+        return torch.arange(math.prod(self.shape), device=like.device).reshape(self.shape)
+
+    def cdf(self, x: Tensor, context: Optional[Tensor] = None) -> Tensor:
         """:math:`F(x)` for ``x`` ``(..., *shape)`` (clamped to ``[0, 1]``), differentiable in ``x``."""
-        n = math.prod(self.shape)
+        rows = self.density.reshape(-1, self.bins)
         pos = x.clamp(0.0, 1.0) * self.bins
         cell = pos.detach().floor().clamp_(max=self.bins - 1).long()
-        element = torch.arange(n, device=x.device).reshape(self.shape)
-        mass = self.density.reshape(-1)
-        edges = F.pad(self.density.reshape(n, self.bins).cumsum(-1), (1, 0)).reshape(-1)  # F at cell edges
-        return edges[element * (self.bins + 1) + cell] + (pos - cell) * mass[element * self.bins + cell]
+        row = self._rows(context, x)
+        mass = rows.reshape(-1)
+        edges = F.pad(rows.cumsum(-1), (1, 0)).reshape(-1)  # F at cell edges
+        return edges[row * (self.bins + 1) + cell] + (pos - cell) * mass[row * self.bins + cell]
 
-    def rate(self, channel: "Channel", u: Tensor, value: Tensor) -> Tensor:
+    def rate(self, channel: "Channel", u: Tensor, value: Tensor, context: Optional[Tensor] = None) -> Tensor:
         half = self.step / 2
-        p = self.cdf(value + half) - self.cdf(value - half)
+        p = self.cdf(value + half, context) - self.cdf(value - half, context)
         return -torch.log2(p.clamp_min(1e-12))
 
     @torch.no_grad()
-    def update(self, channel: "Channel", u: Tensor) -> None:
-        z = u.detach().reshape(-1, math.prod(self.shape))
+    def update(self, channel: "Channel", u: Tensor, context: Optional[Tensor] = None) -> None:
+        z = u.detach()
         cell = (z * self.bins).floor().clamp_(0, self.bins - 1).long()
-        index = cell + torch.arange(z.shape[1], device=z.device) * self.bins
-        counts = torch.bincount(index.reshape(-1), minlength=z.shape[1] * self.bins).to(self.density) + self.smoothing
-        counts = counts.reshape(*self.shape, self.bins)
+        index = (self._rows(context, z) * self.bins + cell).reshape(-1)
+        counts = torch.bincount(index, minlength=self.density.numel()).to(self.density) + self.smoothing
+        counts = counts.reshape(self.density.shape)
         self._average(self.density, counts / counts.sum(-1, keepdim=True))
 
-    def tables(self, eps: Optional[Tensor]) -> Tensor:
+    def tables(self, eps: Optional[Tensor], context: Optional[Tensor] = None) -> Tensor:
         if eps is None:
             raise ValueError("the dither prior codes given the dither: pass the transmission's eps")
         count = eps.shape[0]
@@ -198,25 +216,67 @@ class DitherPrior(Prior):
         zhat = (k - eps.reshape(count, *self.shape, 1).to(self.density)) * self.step  # (count, *shape, M)
         half = self.step / 2
         flat = zhat.movedim(-1, 0)  # (M, count, *shape): cdf broadcasts over the leading dims
-        p = (self.cdf(flat + half) - self.cdf(flat - half)).movedim(0, -1)
+        p = (self.cdf(flat + half, context) - self.cdf(flat - half, context)).movedim(0, -1)
         return p.reshape(count, -1, self.levels).double()
 
     @property
     def parameter_bits(self) -> int:
-        return 32 * (self.bins - 1) * math.prod(self.shape)
+        return 32 * (self.bins - 1) * math.prod(self.shape) * math.prod(self._groups)
 
     def extra_repr(self) -> str:
         return (f"shape={self.shape}, levels={self.levels}, step={self.step:.4g}, bins={self.bins}, "
                 f"decay={self.decay}, smoothing={self.smoothing}")
 
 
-PRIOR_KINDS = ("factorized", "dithered")
+class SideDitherPrior(DitherPrior):
+    r"""A :class:`DitherPrior` per context: the receiver's own sender output ``c`` in ``[0, 1]`` for
+    the same element, bucketed into ``contexts`` equal cells, selects the density of ``z``:
+
+    .. math:: p(k \mid \epsilon, c) = F_{\lfloor C c \rfloor}(\hat z + \tfrac d2) - F_{\lfloor C c \rfloor}(\hat z - \tfrac d2).
+
+    The receiver computes ``c`` itself (its own projection, which it reads without the channel), so
+    coding under it sends nothing more; a graph whose neighbours resemble each other then pays for
+    what the receiver cannot guess. ``contexts = 1`` is the :class:`DitherPrior`.
+
+    Args:
+        shape, levels, step, decay, bins, smoothing: see :class:`DitherPrior`.
+        contexts: ``C >= 1``, the buckets of the receiver's value.
+
+    Shapes: ``context`` like the messages, ``(..., *shape)``; :attr:`density` ``(C, *shape, bins)``.
+    """
+
+    needs_context = True
+
+    def __init__(self, shape: tuple[int, ...], levels: int, step: float, decay: float = 0.9, bins: int = 256,
+                 smoothing: float = 0.05, contexts: int = 8) -> None:
+        if contexts < 1:
+            raise ValueError(f"side prior needs contexts >= 1, got {contexts}")
+        self.contexts = int(contexts)
+        super().__init__(shape, levels, step, decay, bins, smoothing)
+
+    @property
+    def _groups(self) -> tuple[int, ...]:
+        return (self.contexts,)
+
+    def _rows(self, context: Optional[Tensor], like: Tensor) -> Tensor:
+        if context is None:
+            raise ValueError("the side prior codes given the receiver's own value: pass the messages' context")
+        n = math.prod(self.shape)
+        bucket = (context.detach() * self.contexts).floor().clamp_(0, self.contexts - 1).long()
+        return bucket.to(like.device) * n + super()._rows(None, like)
+
+    def extra_repr(self) -> str:
+        return f"{super().extra_repr()}, contexts={self.contexts}"
 
 
-def build_prior(kind: str, channel: "Channel", shape: tuple[int, ...], decay: float = 0.9) -> Optional[Prior]:
+PRIOR_KINDS = ("factorized", "dithered", "side")
+
+
+def build_prior(kind: str, channel: "Channel", shape: tuple[int, ...], decay: float = 0.9,
+                contexts: int = 8) -> Optional[Prior]:
     """The prior ``kind`` (``model.prior``) for messages of ``shape`` on ``channel``; None for a
     channel that sends no symbols or does not model them (:attr:`Channel.models_symbols`).
-    ``"dithered"`` needs a subtractively dithered quantizer."""
+    ``"dithered"`` and ``"side"`` (with ``contexts`` buckets) need a subtractively dithered quantizer."""
     if kind not in PRIOR_KINDS:
         raise ValueError(f"model.prior must be one of {', '.join(PRIOR_KINDS)}; got {kind!r}")
     levels = channel.alphabet_size
@@ -226,8 +286,10 @@ def build_prior(kind: str, channel: "Channel", shape: tuple[int, ...], decay: fl
         return SymbolPrior(shape, levels, decay=decay)
     step = channel.quantizer_step
     if step is None:
-        raise ValueError(f"model.prior=dithered needs a dithered quantizer; channel {channel.label()!r} is not one "
+        raise ValueError(f"model.prior={kind} needs a dithered quantizer; channel {channel.label()!r} is not one "
                          f"(use model.prior=factorized)")
+    if kind == "side":
+        return SideDitherPrior(shape, levels, step, decay=decay, contexts=contexts)
     return DitherPrior(shape, levels, step, decay=decay)
 
 

@@ -22,4 +22,6 @@ receiver_offset: 0.0    # 0: the free symbol (k = 0, no payload bits) is a silen
                         # message is a sparse one; 0.5 centres the received values
 prior: factorized       # the entropy coder's prior: factorized (a categorical per element) | dithered (a
                         # density of z per element, coding k given the shared dither; discrete channel only)
+                        # | side (dithered, one density per bucket of the receiver's own z for that element)
 prior_decay: 0.9        # the prior's update: p <- decay * p + (1 - decay) * this epoch's statistics
+prior_contexts: 8       # side prior: buckets of the receiver's own z in [0, 1]

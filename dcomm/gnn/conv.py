@@ -41,6 +41,7 @@ class EdgeMessages:
     prior: Optional[Prior] = None
     value: Optional[Tensor] = None  # the channel's output (what the receiver rebuilt), for the rate
     eps: Optional[Tensor] = None  # the shared randomness, for a prior that codes given the dither
+    context: Optional[Tensor] = None  # each receiver's own sender output, for a prior that needs it
 
     @property
     def penalty(self) -> Tensor:
@@ -52,16 +53,16 @@ class EdgeMessages:
     def rate(self) -> Tensor:
         if self.prior is None or not self.sender.numel():
             return self.sender.new_zeros(())
-        return self.prior.rate(self.channel, self.sender, self.value).mean()
+        return self.prior.rate(self.channel, self.sender, self.value, self.context).mean()
 
     def update_prior(self) -> None:
         if self.prior is not None and self.sender.numel():
-            self.prior.update(self.channel, self.sender)
+            self.prior.update(self.channel, self.sender, self.context)
 
     def prior_table(self) -> Tensor:
         """The coder's probabilities for :attr:`sent` (eval mode): ``(n, M)`` or ``(E, n, M)``."""
         assert self.prior is not None
-        return self.prior.tables(self.eps)
+        return self.prior.tables(self.eps, self.context)
 
 
 class ChannelGATConv(GATConv):
@@ -94,8 +95,10 @@ class ChannelGATConv(GATConv):
         dither: ``"edge"`` (each edge its own link and dither, default) or ``"node"`` (one
             dithered message per sender, broadcast to all neighbours; channels without a shared
             dither draw per edge).
-        sender_gain, bias_gain, bias_init, receiver_gain, receiver_offset, prior, prior_decay: the
-            codec's parameters (the codec holds a prior over each ``heads x out_channels`` message).
+        sender_gain, bias_gain, bias_init, receiver_gain, receiver_offset, prior, prior_decay,
+            prior_contexts: the codec's parameters (the codec holds a prior over each
+            ``heads x out_channels`` message; a ``"side"`` prior codes each link given the receiver's
+            own sender output, which needs the graph's self-loops: not bipartite).
         faults: bit flips and erasures on every link's frame (:mod:`dcomm.faults`); a link whose frame
             arrives changed is erased and its receiver reads zeros.
 
@@ -120,6 +123,7 @@ class ChannelGATConv(GATConv):
         receiver_offset: float = 0.5,
         prior: str = "factorized",
         prior_decay: float = 0.9,
+        prior_contexts: int = 8,
         faults: Optional[FaultConfig] = None,
         **kwargs,
     ) -> None:
@@ -134,7 +138,8 @@ class ChannelGATConv(GATConv):
         self.dither = dither
         self.codec = Codec(channel, sender_gain=sender_gain, bias_shape=(heads, out_channels), bias_gain=bias_gain,
                            bias_init=bias_init, receiver_gain=receiver_gain, receiver_offset=receiver_offset,
-                           prior_shape=(heads, out_channels), prior=prior, prior_decay=prior_decay)
+                           prior_shape=(heads, out_channels), prior=prior, prior_decay=prior_decay,
+                           prior_contexts=prior_contexts)
         self.messages: Optional[EdgeMessages] = None
         #: execution hooks (None in training): the links' shared noise, and ``(rows, values)`` of links
         #: whose received values replace what the channel computed here
@@ -217,16 +222,28 @@ class ChannelGATConv(GATConv):
         else:
             xhat = own.clone()
             xhat[link] = value
-        self.messages = self._account(u_link, sent)
+        self.messages = self._account(u_link, sent, self._context(u, src, dst, link, n, prefix))
         return self.codec.decode(xhat)
 
-    def _account(self, u: Tensor, sent: Transmission) -> EdgeMessages:
+    def _context(self, u: Tensor, src: Tensor, dst: Tensor, link: Tensor, n: int, prefix: bool) -> Optional[Tensor]:
+        """Each link's receiver's own sender output (from its self-loop), if the prior needs it."""
+        prior = self.codec.prior
+        if prior is None or not prior.needs_context:
+            return None
+        if self._bipartite:
+            raise ValueError("model.prior=side needs each receiver's own message: not for bipartite layers")
+        loops = ~link
+        own = u.new_zeros((int(dst.max()) + 1 if dst.numel() else 0, *u.shape[1:]))
+        own[src[loops]] = u[loops].detach()
+        return own[dst[:n] if prefix else dst[link]]
+
+    def _account(self, u: Tensor, sent: Transmission, context: Optional[Tensor] = None) -> EdgeMessages:
         elements = sent.value[0].numel() if sent.value.shape[0] else 0
         if self.training:  # bits are measured at evaluation; keep the training step lean
             return EdgeMessages(self.channel, u, None, None, elements, prior=self.codec.prior, value=sent.value,
-                                eps=sent.eps)
+                                eps=sent.eps, context=context)
         with torch.no_grad():
             expected = self.channel.expected_bits(u).flatten(1).sum(-1)  # per link (no link: empty)
             payload = self.channel.payload_bits(sent).flatten(1).sum(-1)
         return EdgeMessages(self.channel, u, expected, payload, elements, sent.sent.detach(), self.codec.prior,
-                            sent.value.detach(), None if sent.eps is None else sent.eps.detach())
+                            sent.value.detach(), None if sent.eps is None else sent.eps.detach(), context)

@@ -99,8 +99,8 @@ def measure_bits(model: ChannelGAT, data, channel: Channel) -> dict[str, float]:
     out["huffman_bits_per_edge"] = sum(MessageCodebook.fit(f.reshape(edges, -1), levels).coded_bits(
         m.sent.reshape(edges, -1)) for m, f in zip(msgs, fit)) / edges
     if all(m.prior is not None for m in msgs):
-        priors = [m.prior.fitted(channel, m.sender) for m in msgs]
-        tables = [p.tables(m.eps) for p, m in zip(priors, msgs)]
+        priors = [m.prior.fitted(channel, m.sender, m.context) for m in msgs]
+        tables = [p.tables(m.eps, m.context) for p, m in zip(priors, msgs)]
         out["entropy_bits_per_edge"] = sum(channel.coded_bits(m.sent, t) for m, t in zip(msgs, tables)) / edges
         out["rate_bits_per_edge"] = sum(information_bits(m.sent, t) for m, t in zip(msgs, tables)) / edges
         out["training_prior_bits_per_edge"] = sum(information_bits(m.sent, m.prior_table()) for m in msgs) / edges
