@@ -1,6 +1,7 @@
 """dcomm.priors: the factorized prior (its update rule, the rate's minimiser) and the dither-conditioned
 prior (a constant element is free wherever it sits, tables are distributions that match the rate,
-the coded stream tracks the rate), and build_prior's rules."""
+the coded stream tracks the rate), the side prior (one such density per bucket of the receiver's own
+value: one bucket is the dithered prior, an informative context lowers the rate), and build_prior's rules."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import torch
 
 from dcomm.channels import DiscreteChannel, GumbelChannel, RealChannel
 from dcomm.entropy import information_bits, stream_bits
-from dcomm.priors import DitherPrior, SymbolPrior, build_prior
+from dcomm.priors import DitherPrior, SideDitherPrior, SymbolPrior, build_prior
 
 
 def test_prior_update_is_the_smoothed_frequency_then_an_average():
@@ -91,9 +92,62 @@ def test_dither_prior_rate_pulls_a_sender_towards_its_mode():
     assert float(z.grad.mean()) > 0  # descending the rate lowers z, towards 0.3
 
 
+def test_a_side_prior_of_one_context_is_the_dither_prior():
+    torch.manual_seed(3)
+    z, context = torch.rand(3000, 2, 3), torch.rand(3000, 2, 3)
+    ch = DiscreteChannel(8)
+    plain, side = DitherPrior((2, 3), 8, ch.step, decay=0.5), SideDitherPrior((2, 3), 8, ch.step, decay=0.5, contexts=1)
+    for _ in range(2):
+        plain.update(ch, z)
+        side.update(ch, z, context)
+    t = ch(z)
+    assert torch.equal(side.density[0], plain.density)
+    assert torch.equal(side.rate(ch, z, t.value, context), plain.rate(ch, z, t.value))
+    assert torch.equal(side.tables(t.eps, context), plain.tables(t.eps))
+    assert side.parameter_bits == plain.parameter_bits
+
+
+def test_a_side_prior_codes_what_the_receiver_can_guess_cheaply_and_its_tables_match_its_rate():
+    """z is the receiver's own value plus a little noise: given the context, each element's density is
+    narrow, so the rate falls far below the context-free prior's; the tables stay distributions whose
+    sent symbol has the rate, the stream tracks it, and no gradient reaches the context."""
+    torch.manual_seed(4)
+    context = torch.rand(20000, 2)
+    z = (context + 0.02 * torch.randn(20000, 2)).clamp(0, 1).requires_grad_()
+    ch = DiscreteChannel(16)
+    side, plain = SideDitherPrior((2,), 16, ch.step, decay=0.0, contexts=8), DitherPrior((2,), 16, ch.step, decay=0.0)
+    side.update(ch, z, context)
+    plain.update(ch, z)
+    t = ch(z)
+    rate = side.rate(ch, z, t.value, context)
+    assert float(rate.detach().mean()) < 0.5 * float(plain.rate(ch, z, t.value).detach().mean())
+    tables = side.tables(t.eps.detach(), context)
+    assert torch.allclose(tables.sum(-1), torch.ones(20000, 2, dtype=tables.dtype))
+    picked = -torch.log2(tables.gather(-1, t.symbols.unsqueeze(-1)).squeeze(-1))
+    assert torch.allclose(picked.float(), rate.detach(), rtol=1e-4, atol=1e-4)  # float32 cdf at rare symbols
+    info = information_bits(t.symbols, tables)
+    assert info <= stream_bits(t.symbols, tables) <= 1.01 * info + 23 * 8 + 64
+    context.requires_grad_()
+    side.rate(ch, z, ch(z).value, context).mean().backward()
+    assert z.grad is not None and context.grad is None
+    assert side.parameter_bits == 32 * 255 * 2 * 8 and side.density.shape == (8, 2, 256)
+
+
+def test_a_side_prior_without_its_context_says_so():
+    ch = DiscreteChannel(4)
+    side = build_prior("side", ch, (3,), contexts=4)
+    assert isinstance(side, SideDitherPrior) and side.needs_context and not DitherPrior((3,), 4, ch.step).needs_context
+    with pytest.raises(ValueError, match="receiver's own value"):
+        side.update(ch, torch.rand(10, 3))
+    with pytest.raises(ValueError, match="contexts >= 1"):
+        SideDitherPrior((3,), 4, ch.step, contexts=0)
+
+
 def test_build_prior_by_kind_and_its_channel_rules():
     assert isinstance(build_prior("factorized", GumbelChannel(8), (2, 3)), SymbolPrior)
     assert isinstance(build_prior("dithered", DiscreteChannel(8), (2, 3)), DitherPrior)
+    with pytest.raises(ValueError, match="model.prior=side needs a dithered quantizer"):
+        build_prior("side", GumbelChannel(8), (2,))
     assert build_prior("dithered", RealChannel(), (4,)) is None  # no symbols, no prior
     with pytest.raises(ValueError, match="dithered quantizer"):
         build_prior("dithered", GumbelChannel(8), (2,))

@@ -116,6 +116,21 @@ def test_node_dither_broadcasts_one_message_per_sender(graph):
     assert not (ke[src == s] == ke[src == s][0]).all()
 
 
+def test_a_side_prior_gets_each_links_receiver_own_sender_output(graph):
+    """The context of link j -> i is what i sends itself (its self-loop's z), never the link's own."""
+    x, ei = graph
+    conv = _conv(DiscreteChannel(8), prior="side", prior_contexts=4).eval()
+    conv(x, ei)
+    msgs = conv.messages
+    own, _ = conv.codec.encode(conv.lin(x).view(-1, 3, 5))  # every node's z: the sender end's output
+    assert torch.equal(msgs.context, own[ei[1]])
+    assert torch.equal(msgs.sender, own[ei[0]])
+    assert msgs.prior_table().shape == (ei.shape[1], 15, 8)
+    plain = _conv(DiscreteChannel(8), prior="dithered").eval()
+    plain(x, ei)
+    assert plain.messages.context is None  # priors without contexts cost nothing more
+
+
 def test_penalty_gradient_lowers_sender_bias(graph):
     x, ei = graph
     conv = _conv(DiscreteChannel(16))

@@ -10,6 +10,7 @@ from types import SimpleNamespace
 
 import pytest
 import torch
+import torch.nn.functional as F
 
 from dcomm.channels import DiscreteChannel, build_channel
 from dcomm import entropy
@@ -224,3 +225,36 @@ def test_measure_bits_reports_every_accounting_and_the_rate_term_shortens_the_en
 def test_rate_and_prior_need_a_channel_that_can_carry_them(objs, overrides, message):
     with pytest.raises(ConfigError, match=message):
         objs(*overrides)
+
+
+def test_the_side_prior_codes_a_homophilous_graphs_messages_in_fewer_bits_decoded_and_checked():
+    """The same trained GAT measured under the dithered prior and under the side prior (each refitted to
+    the messages): neighbours share a class, so the receiver's own value predicts what it is sent."""
+    g = torch.Generator().manual_seed(3)
+    n, classes = 300, 3
+    y = torch.randint(0, classes, (n,), generator=g)
+    x = torch.randn(n, 10, generator=g) + 2.0 * F.one_hot(y, 10).float()
+    src = torch.randint(0, n, (6000,), generator=g)
+    dst = torch.empty_like(src)
+    for c in range(classes):  # every edge joins two nodes of one class
+        members, edges = torch.nonzero(y == c).flatten(), torch.nonzero(y[src] == c).flatten()
+        dst[edges] = members[torch.randint(len(members), (len(edges),), generator=g)]
+    keep = src != dst
+    masks = torch.zeros(3, n, dtype=torch.bool)
+    masks[0, :100], masks[1, 100:200], masks[2, 200:] = True, True, True
+    data = SimpleNamespace(x=x, edge_index=torch.stack([src[keep], dst[keep]]), y=y, train_mask=masks[0],
+                           val_mask=masks[1], test_mask=masks[2])
+    torch.manual_seed(0)
+    model = ChannelGAT(10, classes, DiscreteChannel(8), _gat_cfg(prior="dithered"))
+    opt = torch.optim.Adam(model.parameters(), lr=0.01)
+    for _ in range(40):
+        train_epoch(model, opt, data, lam=0.0)
+    side = ChannelGAT(10, classes, DiscreteChannel(8), _gat_cfg(prior="side", prior_contexts=4))
+    state = {k: v for k, v in model.state_dict().items() if ".prior." not in k}
+    assert not side.load_state_dict(state, strict=False).unexpected_keys
+    plain_bits, side_bits = (measure_bits(m, data, m.conv1.channel) for m in (model, side))
+    assert plain_bits["payload_bits_per_edge"] == side_bits["payload_bits_per_edge"]  # the same symbols
+    overhead = 2 * entropy.HEADER_BITS / side_bits["edges"]
+    assert side_bits["entropy_bits_per_edge"] <= 1.01 * side_bits["rate_bits_per_edge"] + overhead
+    assert side_bits["entropy_bits_per_edge"] < 0.9 * plain_bits["entropy_bits_per_edge"]
+    assert side_bits["prior_bits"] == 4 * plain_bits["prior_bits"]
