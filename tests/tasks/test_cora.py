@@ -221,6 +221,8 @@ def test_measure_bits_reports_every_accounting_and_the_rate_term_shortens_the_en
     (("loss.rate=0.1", "channel=real"), "loss.rate needs a channel whose symbols a prior can model"),
     (("model.prior=dithered", "channel=gumbel"), "model.prior=dithered needs a dithered quantizer"),
     (("model.prior=dithered", "channel.dither=none"), "model.prior=dithered needs a dithered quantizer"),
+    (("model.prior=side", "channel=gumbel"), "model.prior=side needs a dithered quantizer"),
+    (("model.prior=side", "model.prior_contexts=0"), "model.prior_contexts must be an integer >= 1, got 0"),
 ])
 def test_rate_and_prior_need_a_channel_that_can_carry_them(objs, overrides, message):
     with pytest.raises(ConfigError, match=message):
