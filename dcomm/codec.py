@@ -46,6 +46,8 @@ class Codec(nn.Module):
             codec holds the :class:`~dcomm.priors.Prior` both ends code with (:attr:`prior`).
         prior, prior_decay, prior_contexts: the prior's kind (:data:`~dcomm.priors.PRIOR_KINDS`), its
             ``decay`` and, for ``"side"``, its number of contexts.
+        rate_prior: the kind of a second prior that the rate term trains against instead (None: the
+            coder's own, :attr:`prior`); fitted alongside it, never used to code.
 
     Shapes: :meth:`encode` ``a`` ``(..., width)`` with ``width = sender_width(n)`` ->
     ``(u, own)``: ``u`` ``(..., channel.input_size(n))`` and ``own`` ``(..., n)``, the value a
@@ -57,7 +59,7 @@ class Codec(nn.Module):
                  bias_gain: float = 1.0, bias_init: float = 0.0, receiver_gain: float = 1.0,
                  receiver_offset: float = 0.0, logits: LogitMode = "from_unit",
                  prior_shape: Optional[tuple[int, ...]] = None, prior: str = "factorized",
-                 prior_decay: float = 0.9, prior_contexts: int = 8) -> None:
+                 prior_decay: float = 0.9, prior_contexts: int = 8, rate_prior: Optional[str] = None) -> None:
         super().__init__()
         if logits not in ("from_unit", "raw"):
             raise ValueError(f"logits must be 'from_unit' or 'raw', got {logits!r}")
@@ -71,6 +73,13 @@ class Codec(nn.Module):
                      else None)
         self.prior: Optional[Prior] = (build_prior(prior, channel, prior_shape, prior_decay, prior_contexts)
                                        if prior_shape is not None else None)
+        self.rate_prior: Optional[Prior] = (build_prior(rate_prior, channel, prior_shape, prior_decay, prior_contexts)
+                                            if prior_shape is not None and rate_prior not in (None, prior) else None)
+
+    @property
+    def priors(self) -> list[Prior]:
+        """The coder's prior and the rate term's, if it has its own (fitted together)."""
+        return [p for p in (self.prior, self.rate_prior) if p is not None]
 
     @property
     def raw(self) -> bool:

@@ -25,3 +25,4 @@ prior: factorized       # the entropy coder's prior: factorized (a categorical p
                         # | side (dithered, one density per bucket of the receiver's own z for that element)
 prior_decay: 0.9        # the prior's update: p <- decay * p + (1 - decay) * this epoch's statistics
 prior_contexts: 8       # side prior: buckets of the receiver's own z in [0, 1]
+rate_prior: null        # the prior loss.rate trains against, if not the coder's (e.g. dithered under prior=side)

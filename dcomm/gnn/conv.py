@@ -28,8 +28,8 @@ class EdgeMessages:
     ``expected_bits`` and ``payload_bits`` are per edge (summed over the message elements);
     ``sent`` (what crossed the wire: symbols, or values of a real-valued channel, ``(E, ...)``) is
     kept in eval mode only, for wire encoding (:meth:`Channel.wire_bits`). With a ``prior``,
-    :attr:`rate` is the differentiable expected entropy-coded bits per element under it, averaged
-    like the penalty, and :meth:`update_prior` fits the prior to these messages.
+    :attr:`rate` is the differentiable expected entropy-coded bits per element under it (or under
+    ``rate_prior``), averaged like the penalty, and :meth:`update_prior` fits the priors to these messages.
     """
 
     channel: Channel
@@ -42,6 +42,7 @@ class EdgeMessages:
     value: Optional[Tensor] = None  # the channel's output (what the receiver rebuilt), for the rate
     eps: Optional[Tensor] = None  # the shared randomness, for a prior that codes given the dither
     context: Optional[Tensor] = None  # each receiver's own sender output, for a prior that needs it
+    rate_prior: Optional[Prior] = None  # what the rate term trains against, if not the coder's prior
 
     @property
     def penalty(self) -> Tensor:
@@ -51,13 +52,16 @@ class EdgeMessages:
 
     @property
     def rate(self) -> Tensor:
-        if self.prior is None or not self.sender.numel():
+        prior = self.rate_prior or self.prior
+        if prior is None or not self.sender.numel():
             return self.sender.new_zeros(())
-        return self.prior.rate(self.channel, self.sender, self.value, self.context).mean()
+        return prior.rate(self.channel, self.sender, self.value, self.context).mean()
 
     def update_prior(self) -> None:
-        if self.prior is not None and self.sender.numel():
-            self.prior.update(self.channel, self.sender, self.context)
+        if self.sender.numel():
+            for prior in (self.prior, self.rate_prior):
+                if prior is not None:
+                    prior.update(self.channel, self.sender, self.context)
 
     def prior_table(self) -> Tensor:
         """The coder's probabilities for :attr:`sent` (eval mode): ``(n, M)`` or ``(E, n, M)``."""
@@ -96,7 +100,7 @@ class ChannelGATConv(GATConv):
             dithered message per sender, broadcast to all neighbours; channels without a shared
             dither draw per edge).
         sender_gain, bias_gain, bias_init, receiver_gain, receiver_offset, prior, prior_decay,
-            prior_contexts: the codec's parameters (the codec holds a prior over each
+            prior_contexts, rate_prior: the codec's parameters (the codec holds a prior over each
             ``heads x out_channels`` message; a ``"side"`` prior codes each link given the receiver's
             own sender output, which needs the graph's self-loops: not bipartite).
         faults: bit flips and erasures on every link's frame (:mod:`dcomm.faults`); a link whose frame
@@ -124,6 +128,7 @@ class ChannelGATConv(GATConv):
         prior: str = "factorized",
         prior_decay: float = 0.9,
         prior_contexts: int = 8,
+        rate_prior: Optional[str] = None,
         faults: Optional[FaultConfig] = None,
         **kwargs,
     ) -> None:
@@ -139,7 +144,7 @@ class ChannelGATConv(GATConv):
         self.codec = Codec(channel, sender_gain=sender_gain, bias_shape=(heads, out_channels), bias_gain=bias_gain,
                            bias_init=bias_init, receiver_gain=receiver_gain, receiver_offset=receiver_offset,
                            prior_shape=(heads, out_channels), prior=prior, prior_decay=prior_decay,
-                           prior_contexts=prior_contexts)
+                           prior_contexts=prior_contexts, rate_prior=rate_prior)
         self.messages: Optional[EdgeMessages] = None
         #: execution hooks (None in training): the links' shared noise, and ``(rows, values)`` of links
         #: whose received values replace what the channel computed here
@@ -227,8 +232,7 @@ class ChannelGATConv(GATConv):
 
     def _context(self, u: Tensor, src: Tensor, dst: Tensor, link: Tensor, n: int, prefix: bool) -> Optional[Tensor]:
         """Each link's receiver's own sender output (from its self-loop), if the prior needs it."""
-        prior = self.codec.prior
-        if prior is None or not prior.needs_context:
+        if not any(p.needs_context for p in self.codec.priors):
             return None
         if self._bipartite:
             raise ValueError("model.prior=side needs each receiver's own message: not for bipartite layers")
@@ -241,9 +245,10 @@ class ChannelGATConv(GATConv):
         elements = sent.value[0].numel() if sent.value.shape[0] else 0
         if self.training:  # bits are measured at evaluation; keep the training step lean
             return EdgeMessages(self.channel, u, None, None, elements, prior=self.codec.prior, value=sent.value,
-                                eps=sent.eps, context=context)
+                                eps=sent.eps, context=context, rate_prior=self.codec.rate_prior)
         with torch.no_grad():
             expected = self.channel.expected_bits(u).flatten(1).sum(-1)  # per link (no link: empty)
             payload = self.channel.payload_bits(sent).flatten(1).sum(-1)
         return EdgeMessages(self.channel, u, expected, payload, elements, sent.sent.detach(), self.codec.prior,
-                            sent.value.detach(), None if sent.eps is None else sent.eps.detach(), context)
+                            sent.value.detach(), None if sent.eps is None else sent.eps.detach(), context,
+                            self.codec.rate_prior)

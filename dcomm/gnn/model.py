@@ -34,6 +34,7 @@ class GATConfig:
     prior: str = "factorized"
     prior_decay: float = 0.9
     prior_contexts: int = 8
+    rate_prior: Optional[str] = None
 
     def __post_init__(self) -> None:
         for key in ("hidden", "heads", "out_heads"):
@@ -45,6 +46,8 @@ class GATConfig:
             raise ValueError("model.sender_gain, model.bias_gain and model.receiver_gain must be > 0")
         if self.prior not in PRIOR_KINDS:
             raise ValueError(f"model.prior must be one of {', '.join(PRIOR_KINDS)}; got {self.prior!r}")
+        if self.rate_prior is not None and self.rate_prior not in PRIOR_KINDS:
+            raise ValueError(f"model.rate_prior must be null or one of {', '.join(PRIOR_KINDS)}; got {self.rate_prior!r}")
         if self.prior_contexts < 1:
             raise ValueError(f"model.prior_contexts must be an integer >= 1, got {self.prior_contexts}")
         if not 0.0 <= self.prior_decay < 1.0:
@@ -69,7 +72,8 @@ class ChannelGAT(nn.Module):
         common = dict(channel=channel, dropout=cfg.dropout, dither=cfg.dither, sender_gain=cfg.sender_gain,
                       bias_gain=cfg.bias_gain, bias_init=cfg.bias_init, receiver_gain=cfg.receiver_gain,
                       receiver_offset=cfg.receiver_offset, prior=cfg.prior,
-                      prior_decay=cfg.prior_decay, prior_contexts=cfg.prior_contexts, faults=faults)
+                      prior_decay=cfg.prior_decay, prior_contexts=cfg.prior_contexts,
+                      rate_prior=cfg.rate_prior, faults=faults)
         self.conv1 = ChannelGATConv(in_channels, cfg.hidden, heads=cfg.heads, **common)
         self.conv2 = ChannelGATConv(cfg.hidden * cfg.heads, classes, heads=cfg.out_heads, concat=False, **common)
 

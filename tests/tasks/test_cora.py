@@ -260,3 +260,26 @@ def test_the_side_prior_codes_a_homophilous_graphs_messages_in_fewer_bits_decode
     assert side_bits["entropy_bits_per_edge"] <= 1.01 * side_bits["rate_bits_per_edge"] + overhead
     assert side_bits["entropy_bits_per_edge"] < 0.9 * plain_bits["entropy_bits_per_edge"]
     assert side_bits["prior_bits"] == 4 * plain_bits["prior_bits"]
+
+
+def test_a_rate_prior_trains_as_that_prior_would_while_the_coder_codes_with_its_own():
+    """model.prior=side model.rate_prior=dithered: the same parameters as training under the dithered
+    prior (the side prior is only fitted), coded under the side prior."""
+    data = _graph(200)
+    models = {}
+    for kw in ({"prior": "dithered"}, {"prior": "side", "rate_prior": "dithered", "prior_contexts": 4}):
+        torch.manual_seed(0)
+        model = ChannelGAT(10, 3, DiscreteChannel(8), _gat_cfg(**kw))
+        opt = torch.optim.Adam(model.parameters(), lr=0.01)
+        for _ in range(20):
+            train_epoch(model, opt, data, lam=0.0, rate=1.0)
+        models[kw["prior"]] = model
+    plain, side = models["dithered"], models["side"]
+    for (name, p), q in zip(plain.named_parameters(), side.parameters()):
+        assert torch.equal(p, q), name
+    assert torch.equal(side.conv1.codec.rate_prior.density, plain.conv1.codec.prior.density)
+    assert side.conv1.codec.prior.updates == 20 and side.conv1.codec.prior.density.shape[0] == 4
+    bits = measure_bits(side, data, side.conv1.channel)
+    assert bits["prior_bits"] == 4 * measure_bits(plain, data, plain.conv1.channel)["prior_bits"]
+    with pytest.raises(ValueError, match="model.rate_prior must be null or one of"):
+        _gat_cfg(rate_prior="histogram")
