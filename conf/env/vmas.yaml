@@ -9,3 +9,5 @@ scenario: simple_reference  # simple_reference: two agents, each knows only the 
                             # simple_speaker_listener: an immovable speaker sees the goal, a listener moves
 num_envs: 256           # parallel environments batched inside one VMAS env
 max_steps: 100          # every episode lasts this many steps (the scenarios never end early; BenchMARL uses 100)
+comm: 0                 # the env's own communication (a reference arm, with channel=none): 0 off, or C >= 2
+                        # symbols, one discrete comm action per step (log2 C bits) heard by the partner

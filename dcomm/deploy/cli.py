@@ -63,6 +63,9 @@ def _run(args: argparse.Namespace, apart: bool) -> dict:
         return (deploy_graph if apart else evaluate_graph)(run, partitions=parts, partitioner=args.partitioner)
     if args.partitions is not None:
         raise DeployError("--partitions applies to Cora runs; a grid run has one process per agent")
+    if apart and getattr(run.objs.get("env"), "comm", 0):
+        raise DeployError("this VMAS run talks through the env's own communication (env.comm), which stays inside "
+                          "the env's process: dcomm-eval measures it, dcomm-deploy has no messages to send")
     from dcomm.deploy.eval import evaluate
     from dcomm.deploy.grid import deploy
 

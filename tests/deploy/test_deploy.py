@@ -14,7 +14,7 @@ from omegaconf import OmegaConf
 
 from composing import compose_config
 from dcomm.deploy.agent import AgentEnd
-from dcomm.deploy.cli import eval_main
+from dcomm.deploy.cli import deploy_main, eval_main
 from dcomm.deploy.eval import evaluate
 from dcomm.deploy.grid import deploy
 from dcomm.deploy.transport import LINK_HEADER
@@ -151,3 +151,14 @@ def test_vmas_deploy_equals_eval(trained):
     for key in ("episodes", "actions_sha256", "wire_bits", "erased"):
         assert many[key] == one[key], key
     assert "return_over_oracle" not in one and len(set(many["processes"])) == r.agents
+
+
+def test_a_vmas_run_on_the_envs_own_communication_evaluates_but_does_not_deploy(trained, tmp_path, capsys):
+    run_dir = trained("task=vmas", "channel=none", "env.comm=4")
+    out = tmp_path / "e.json"
+    assert eval_main([str(run_dir), "--episodes", "3", "--seed", "0", "--out", str(out)]) == 0
+    assert len(json.loads(out.read_text())["episodes"]) == 3
+    capsys.readouterr()
+    assert deploy_main([str(run_dir), "--episodes", "3", "--out", str(tmp_path / "d.json")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "talks through the env's own communication (env.comm)" in err and "\n" not in err

@@ -40,6 +40,21 @@ def test_every_scenario_env_passes_check_env_specs(scenario):
 
 
 @pytest.mark.parametrize("scenario", list(SCENARIOS))
+def test_with_the_envs_own_communication_each_agent_hears_its_partners_last_symbol(scenario):
+    """env.comm = C: a move and a symbol per flat action (9 C choices), and the observation ends with the
+    one-hot of the symbol the partner chose at the last step (the reference arm's channel)."""
+    env = make_env(VmasConfig("vmas", scenario, 8, 6, comm=4), 0)
+    check_env_specs(env)
+    assert env.full_observation_spec["agents", "observation"].shape == (8, 2, OBS_SIZE + 4)
+    assert env.full_action_spec["agents", "action"].space.n == 9 * 4
+    td = env.rollout(5)
+    symbols = td["agents", "action"] % 4  # (env, step, agent); VMAS's flat action: move * C + symbol
+    heard = td["next", "agents", "observation"][..., -4:]
+    assert torch.equal(heard, torch.nn.functional.one_hot(symbols.flip(-1), 4).float())
+    assert torch.equal(td["agents", "observation"][:, 0, :, -4:], torch.zeros(8, 2, 4))  # nothing said yet
+
+
+@pytest.mark.parametrize("scenario", list(SCENARIOS))
 def test_goals_are_drawn_per_environment_and_redrawn_at_its_own_reset(scenario):
     env = env_of(scenario, num_envs=64)
     env.reset()
@@ -120,10 +135,19 @@ def test_a_run_writes_return_and_bits_per_message(tmp_path, compose, channel):
             8 * (len(encode_stream(torch.zeros(0, dtype=torch.long), 16)) + math.ceil(body / 8)), abs=1e-6)
 
 
+def test_the_envs_own_communication_is_a_reference_arm_that_sends_nothing_through_dcomm(tmp_path, compose):
+    metrics = run(compose(*VMAS, "channel=none", "env.comm=4"), tmp_path / "comm", seed=0)
+    assert metrics["eval_episodes"] == 8 and math.isfinite(metrics["eval_return"])
+    assert metrics["eval_payload_bits_per_message"] == 0 and metrics["eval_wire_bits_per_message"] == 0
+
+
 def test_a_bad_scenario_or_topology_is_one_line(compose):
     from dcomm.config import ConfigError
 
     for override, words in (("env.scenario=simple_tag", "env.scenario must be one of"),
+                            ("env.comm=4", "env.comm=4 is the env's own communication, a reference arm: use it "
+                                           "with channel=none"),
+                            ("env.comm=1", "env.comm must be 0"),
                             ("model.topology=ring", "model.topology must be one of"),
                             ("model.topology=graph", "model.edges")):
         with pytest.raises(ConfigError, match=words) as info:

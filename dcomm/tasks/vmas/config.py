@@ -23,6 +23,7 @@ class VmasConfig:
     scenario: str = "simple_reference"
     num_envs: int = 256
     max_steps: int = 100
+    comm: int = 0
 
     def __post_init__(self) -> None:
         if self.scenario not in SCENARIO_NAMES:
@@ -31,6 +32,9 @@ class VmasConfig:
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"env.{key} must be an integer >= 1, got {value}")
+        if isinstance(self.comm, bool) or not isinstance(self.comm, int) or self.comm < 0 or self.comm == 1:
+            raise ValueError(f"env.comm must be 0 (off) or an integer >= 2 (symbols of the env's own "
+                             f"communication), got {self.comm}")
 
 
 @register_config("model", "mlpcomm")
@@ -77,6 +81,10 @@ class VmasTaskConfig:
         loss = objs.get("loss")
         if loss is not None and getattr(loss, "rate", 0.0):
             raise ValueError("loss.rate is not used by task=vmas; set loss.rate=0")
+        env, channel = objs.get("env"), objs.get("channel")
+        if env is not None and getattr(env, "comm", 0) and channel is not None and channel.name != "none":
+            raise ValueError(f"env.comm={env.comm} is the env's own communication, a reference arm: "
+                             f"use it with channel=none (got channel={channel.name})")
         check_message_entropy(objs)
 
 

@@ -16,6 +16,12 @@ observations are VMAS's.
   agent's part is zeros), so the two agents form one TorchRL group.
 
 Observations (11 numbers): ``[velocity (2), landmarks relative to the agent (3 x 2), goal colour (3)]``.
+
+The env's own communication stays available as a reference (``comm = C > 0``, ``env.comm``): each
+agent then has a discrete communication action of ``C`` symbols besides its move (VMAS's flat action,
+``9 C`` choices; a one-hot ``state.c``), and its observation ends with the ``C`` numbers its partner
+sent at the last step, as in VMAS's own scenarios (the listener speaks too, so that both agents keep
+one action space).
 """
 
 from __future__ import annotations
@@ -45,8 +51,8 @@ class _Landmarks(BaseScenario):
     edges: tuple[tuple[int, int], ...] | None = None
     share_params: bool = True
 
-    def _build_world(self, batch_dim: int, device: torch.device, agents: list[Agent]) -> World:
-        world = World(batch_dim=batch_dim, device=device, dim_c=0)  # no env communication at all
+    def _build_world(self, batch_dim: int, device: torch.device, agents: list[Agent], comm: int = 0) -> World:
+        world = World(batch_dim=batch_dim, device=device, dim_c=comm)  # comm = 0: no env communication at all
         for agent in agents:
             world.add_agent(agent)
         for i in range(LANDMARKS):
@@ -84,6 +90,13 @@ class _Landmarks(BaseScenario):
         rel = [landmark.state.pos - agent.state.pos for landmark in self.world.landmarks]
         return torch.cat([agent.state.vel, *rel], -1)
 
+    def _heard(self, speaker: Agent, obs: Tensor) -> Tensor:
+        """``obs`` followed by what ``speaker`` sent through the env at the last step (env communication only)."""
+        if not self.world.dim_c:
+            return obs
+        said = speaker.state.c if not speaker.silent and speaker.state.c is not None else None
+        return torch.cat([obs, said if said is not None else obs.new_zeros(obs.shape[0], self.world.dim_c)], -1)
+
 
 class Reference(_Landmarks):
     """``simple_reference`` with a goal pair per environment and no env communication.
@@ -95,9 +108,10 @@ class Reference(_Landmarks):
     topology, edges, share_params = "pairs", None, True  # the task's defaults for this scenario
 
     def make_world(self, batch_dim: int, device: torch.device, **kwargs) -> World:
+        comm = int(kwargs.pop("comm", 0))
         ScenarioUtils.check_kwargs_consumed(kwargs)
-        return self._build_world(batch_dim, device, [Agent(name=f"agent_{i}", collide=False, silent=True)
-                                               for i in range(2)])
+        return self._build_world(batch_dim, device, [Agent(name=f"agent_{i}", collide=False, silent=not comm)
+                                               for i in range(2)], comm)
 
     def reward(self, agent: Agent) -> Tensor:
         if agent is self.world.agents[0]:  # the team reward, computed once per step
@@ -108,7 +122,7 @@ class Reference(_Landmarks):
 
     def observation(self, agent: Agent) -> Tensor:
         i = self.world.agents.index(agent)
-        return torch.cat([self._view(agent), self.goal_colour(i)], -1)
+        return self._heard(self.world.agents[1 - i], torch.cat([self._view(agent), self.goal_colour(i)], -1))
 
 
 class SpeakerListener(_Landmarks):
@@ -120,19 +134,23 @@ class SpeakerListener(_Landmarks):
     topology, edges, share_params = "graph", ((0, 1),), False  # the speaker talks, the listener hears
 
     def make_world(self, batch_dim: int, device: torch.device, **kwargs) -> World:
+        comm = int(kwargs.pop("comm", 0))
         ScenarioUtils.check_kwargs_consumed(kwargs)
-        speaker = Agent(name="agent_0", collide=False, movable=False, silent=True, shape=Sphere(radius=0.075))
-        listener = Agent(name="agent_1", collide=False, silent=True, shape=Sphere(radius=0.075))
-        return self._build_world(batch_dim, device, [speaker, listener])
+        speaker = Agent(name="agent_0", collide=False, movable=False, silent=not comm, shape=Sphere(radius=0.075))
+        # with env communication the listener has the same comm action (one TorchRL group needs one
+        # action space); what it says reaches only the speaker, which cannot move
+        listener = Agent(name="agent_1", collide=False, silent=not comm, shape=Sphere(radius=0.075))
+        return self._build_world(batch_dim, device, [speaker, listener], comm)
 
     def reward(self, agent: Agent) -> Tensor:
         listener = self.world.agents[1]
         return -torch.linalg.vector_norm(listener.state.pos - self.goal_pos(0), dim=-1)
 
     def observation(self, agent: Agent) -> Tensor:
-        if agent is self.world.agents[0]:
-            return torch.cat([torch.zeros_like(self._view(agent)), self.goal_colour(0)], -1)
-        return torch.cat([self._view(agent), torch.zeros_like(self.goal_colour(0))], -1)
+        speaker, listener = self.world.agents
+        if agent is speaker:
+            return self._heard(listener, torch.cat([torch.zeros_like(self._view(agent)), self.goal_colour(0)], -1))
+        return self._heard(speaker, torch.cat([self._view(agent), torch.zeros_like(self.goal_colour(0))], -1))
 
 
 SCENARIOS: Final[dict[str, type[_Landmarks]]] = {

@@ -43,8 +43,9 @@ def make_env(cfg: VmasConfig, seed: int):
 
     from dcomm.tasks.vmas.scenarios import SCENARIOS
 
+    comm = {"comm": cfg.comm} if cfg.comm else {}
     return VmasEnv(SCENARIOS[cfg.scenario](), num_envs=cfg.num_envs, continuous_actions=False,
-                   max_steps=cfg.max_steps, seed=seed, device="cpu")
+                   max_steps=cfg.max_steps, seed=seed, device="cpu", **comm)
 
 
 def _vmas_rng() -> list:
