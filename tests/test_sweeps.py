@@ -395,15 +395,15 @@ def test_grid_wire_jobs():
 
 def test_vmas_channels_jobs():
     jobs, arms = _preset_jobs("vmas_channels")
-    assert len(jobs) == 5 * 2 * 3
+    assert len(jobs) == 6 * 2 * 3
     assert all(s == list(range(3)) for s in _seeds(jobs).values())
     got = [(o["task"].name, o["env"].scenario, o["channel"].name, getattr(o["channel"], "levels", None),
-            getattr(o["channel"], "bits", None), o["model"].receiver_gain, o["train"].msg_entropy_coeff)
+            getattr(o["channel"], "bits", None), o["model"].receiver_gain, o["train"].msg_entropy_coeff, o["env"].comm)
            for o in arms.values()]
     assert got == [("vmas", s, *arm) for arm in [
-        ("real", None, None, 4.0, 0.0), ("discrete", 16, None, 4.0, 0.0), ("bernoulli", None, 40, 1.0, 0.01),
-        ("gumbel", 16, None, 4.0, 0.0), ("none", None, None, 4.0, 0.0)] for s in ("simple_reference",
-                                                                                 "simple_speaker_listener")]
+        ("real", None, None, 4.0, 0.0, 0), ("discrete", 16, None, 4.0, 0.0, 0), ("bernoulli", None, 40, 1.0, 0.01, 0),
+        ("gumbel", 16, None, 4.0, 0.0, 0), ("none", None, None, 4.0, 0.0, 0), ("none", None, None, 4.0, 0.0, 10)]
+        for s in ("simple_reference", "simple_speaker_listener")]
 
 
 def test_grid_capacity_jobs():

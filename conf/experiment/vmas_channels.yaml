@@ -1,7 +1,7 @@
 # @package _global_
 # Channel types on the VMAS tasks: real-valued messages as the upper bound, discrete M=16, RCL read as
-# bits with its own entropy bonus (arm=rcl_fair), Gumbel, and no messages as the lower bound, on both
-# scenarios; 3 seeds. Run: dcomm experiment=vmas_channels
+# bits with its own entropy bonus (arm=rcl_fair), Gumbel, no messages as the lower bound, and the env's own
+# discrete communication (10 symbols a step) as a reference, on both scenarios; 3 seeds. Run: dcomm experiment=vmas_channels
 defaults:
   - override /task: vmas
   - override /hydra/sweeper: dcomm
@@ -19,6 +19,7 @@ hydra:
       - arm=rcl_fair channel.bits=40          # RCL: 40 Bernoulli bits, read as bits, own entropy bonus
       - channel=gumbel channel.levels=16      # straight-through Gumbel-softmax, 10 x 16 categories
       - channel=none                          # no communication (receivers get zeros)
+      - channel=none env.comm=10              # the env's own communication: one of 10 symbols per step
     params:                   # crossed with every arm
       env.scenario: simple_reference,simple_speaker_listener
       seed: range(3)
