@@ -401,7 +401,7 @@ def test_vmas_channels_jobs():
             getattr(o["channel"], "bits", None), o["model"].receiver_gain, o["train"].msg_entropy_coeff, o["env"].comm)
            for o in arms.values()]
     assert got == [("vmas", s, *arm) for arm in [
-        ("real", None, None, 4.0, 0.0, 0), ("discrete", 16, None, 4.0, 0.0, 0), ("bernoulli", None, 40, 1.0, 0.01, 0),
+        ("real", None, None, 4.0, 0.0, 0), ("discrete", 16, None, 4.0, 0.0, 0), ("bernoulli", None, 40, 2.0, 0.0, 0),
         ("gumbel", 16, None, 4.0, 0.0, 0), ("none", None, None, 4.0, 0.0, 0), ("none", None, None, 4.0, 0.0, 10)]
         for s in ("simple_reference", "simple_speaker_listener")]
 

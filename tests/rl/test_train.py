@@ -63,8 +63,10 @@ def test_at_zero_the_bonus_is_not_part_of_the_effective_config(compose):
     plain = effective_config(config_dicts(compose("task=gridnav")))
     assert "msg_entropy_coeff" not in plain["train"]
     fair = effective_config(config_dicts(compose("task=gridnav", "arm=rcl_fair")))
-    assert fair["train"]["msg_entropy_coeff"] == 0.01
-    assert (fair["model"]["receiver_gain"], fair["model"]["receiver_offset"]) == (1.0, 0.0)
+    assert "msg_entropy_coeff" not in fair["train"]  # the arm leaves the bonus off
+    assert (fair["model"]["receiver_gain"], fair["model"]["receiver_offset"]) == (2.0, 0.5)
+    bonus = effective_config(config_dicts(compose("task=gridnav", "arm=rcl_fair", "train.msg_entropy_coeff=0.01")))
+    assert bonus["train"]["msg_entropy_coeff"] == 0.01
 
 
 def test_make_loss_builds_a2c_or_ppo_with_the_agents_keys():
