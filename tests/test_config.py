@@ -130,3 +130,17 @@ def test_effective_config_of_the_objects_equals_that_of_the_composed_config(comp
     assert "delay" not in effective_config(plain)["loss"] and "threads" not in effective_config(plain)["train"]
     # an unknown option name (a plugin not loaded here) still loses the run keys
     assert effective_config({"train": {"name": "nope", "threads": 1, "steps": 3}}) == {"train": {"name": "nope", "steps": 3}}
+
+
+def test_keys_added_later_leave_the_effective_config_at_their_defaults():
+    """env.comm = 0, model.rate_prior = null and model.prior_contexts without a side prior change nothing,
+    so runs from before those keys existed group with runs after."""
+    from composing import compose_config
+
+    vmas = effective_config(compose_config("task=vmas"))
+    assert "comm" not in vmas["env"] and effective_config(compose_config("task=vmas", "env.comm=4",
+                                                                         "channel=none"))["env"]["comm"] == 4
+    cora = effective_config(compose_config("task=cora"))["model"]
+    assert "rate_prior" not in cora and "prior_contexts" not in cora
+    side = effective_config(compose_config("task=cora", "model.prior=side", "model.rate_prior=dithered"))["model"]
+    assert (side["rate_prior"], side["prior_contexts"]) == ("dithered", 8)

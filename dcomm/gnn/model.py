@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Any, Mapping, Optional
 
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -35,6 +35,14 @@ class GATConfig:
     prior_decay: float = 0.9
     prior_contexts: int = 8
     rate_prior: Optional[str] = None
+
+    @staticmethod
+    def irrelevant_keys(values: Mapping[str, Any]) -> set[str]:
+        """A rate prior equal to the coder's, and contexts without a side prior, change nothing (as before
+        these keys existed)."""
+        prior, rate_prior = values.get("prior"), values.get("rate_prior")
+        drop = set() if rate_prior not in (None, prior) else {"rate_prior"}
+        return drop if "side" in (prior, rate_prior) else drop | {"prior_contexts"}
 
     def __post_init__(self) -> None:
         for key in ("hidden", "heads", "out_heads"):

@@ -201,8 +201,8 @@ def _effective(run: Run) -> tuple[dict[str, Any], ConfigSource]:
     """The run's effective config and where it came from (see the module docstring)."""
     m = run.metrics or {}
     mcfg = m.get("config")
-    if isinstance(mcfg, dict) and "channel_label" in m:
-        return json.loads(json.dumps(mcfg, default=str)), "metrics"
+    if isinstance(mcfg, dict) and "channel_label" in m:  # reduced again: keys added since drop at their defaults
+        return effective_config(mcfg), "metrics"
     if run.config is not None:
         return effective_config(run.config), "hydra"
     if isinstance(mcfg, dict) and mcfg:  # an older metrics.json: some groups, not reduced

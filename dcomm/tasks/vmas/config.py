@@ -25,6 +25,11 @@ class VmasConfig:
     max_steps: int = 100
     comm: int = 0
 
+    @staticmethod
+    def irrelevant_keys(values: Any) -> set[str]:
+        """Without the env's own communication (``comm = 0``) the key changes nothing, as before it existed."""
+        return set() if values.get("comm") else {"comm"}
+
     def __post_init__(self) -> None:
         if self.scenario not in SCENARIO_NAMES:
             raise ValueError(f"env.scenario must be one of {', '.join(SCENARIO_NAMES)}; got {self.scenario!r}")
