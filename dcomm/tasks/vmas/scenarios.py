@@ -92,10 +92,7 @@ class _Landmarks(BaseScenario):
 
     def _heard(self, speaker: Agent, obs: Tensor) -> Tensor:
         """``obs`` followed by what ``speaker`` sent through the env at the last step (env communication only)."""
-        if not self.world.dim_c:
-            return obs
-        said = speaker.state.c if not speaker.silent and speaker.state.c is not None else None
-        return torch.cat([obs, said if said is not None else obs.new_zeros(obs.shape[0], self.world.dim_c)], -1)
+        return torch.cat([obs, speaker.state.c], -1) if self.world.dim_c else obs  # with comm, every agent speaks
 
 
 class Reference(_Landmarks):
