@@ -17,7 +17,8 @@ from typing import Any, Optional
 
 from dcomm.report.arms import Arm, group, key_rank
 from dcomm.report.collect import Collection, Run, age, public_overrides, public_value
-from dcomm.report.figures import Figure, fig5, fig6, fig_accounting, fig_curves, fig_rl, palette, split_rl
+from dcomm.report.bits_figures import fig6, fig_accounting
+from dcomm.report.figures import Figure, fig5, fig_curves, fig_rl, palette, split_rl
 from dcomm.report.provenance import markdown as provenance_md
 from dcomm.report.provenance import provenance
 from dcomm.report.fault_figures import SCORES, fig_robustness, robustness_table

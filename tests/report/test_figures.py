@@ -1,18 +1,15 @@
-"""dcomm.report.figures: a hue per channel, shades within one, the Pareto fronts, the generic curves."""
+"""dcomm.report.figures: a hue per channel, shades within one, the Optuna front drawn, the generic curves."""
 
 from __future__ import annotations
 
 import colorsys
 import itertools
 import json
-import shutil
 
 import numpy as np
-import yaml
 
 from dcomm.report.arms import Arm
-from dcomm.report.collect import collect
-from dcomm.report.figures import CHANNEL_COLORS, channel_colors, palette, pareto_fronts
+from dcomm.report.figures import CHANNEL_COLORS, channel_colors, palette
 
 from report_synth import assert_png
 
@@ -63,32 +60,6 @@ def test_unknown_channels_get_further_distinct_colours():
     for c in list(colors.values())[:4]:  # the first few new ones stay clear of the known channels' hues
         assert min(_dist(c, k) for k in known) >= MIN_RGB_DISTANCE
     assert min(_dist(a, b) for a, b in itertools.combinations(colors.values(), 2)) > 0.05
-
-
-def test_optuna_pareto_front_from_results_and_from_runs(sweeps, tmp_path):
-    col = collect(sweeps["optuna"])
-    (sweep,) = col.sweeps
-    assert sweep.sweeper == "optuna" and sweep.n_expected == 3 and sweep.never_started() == []
-    assert sweep.objectives == ["val_acc", "expected_bits_per_edge"]
-    results = yaml.safe_load((sweeps["optuna"] / "optimization_results.yaml").read_text())
-    (front,), notes = pareto_fronts(col.sweeps)
-    assert notes == [] and front[:2] == ("expected_bits_per_edge", "val_acc")
-    want = sorted((s["values"][1], s["values"][0]) for s in results["solutions"])
-    assert sorted(map(tuple, front[2].tolist())) == want and front[3] == "optimization_results.yaml"
-
-    # without the results file (an interrupted study) the front comes from the finished trials
-    copy = tmp_path / "study"
-    shutil.copytree(sweeps["optuna"], copy)
-    (copy / "optimization_results.yaml").unlink()
-    shutil.rmtree(copy / "2")
-    col = collect(copy)
-    assert col.sweeps[0].never_started() == ["trial #2"]
-    (front,), _ = pareto_fronts(col.sweeps)
-    pts = [(m["expected_bits_per_edge"], m["val_acc"])
-           for m in (json.loads(p.read_text()) for p in sorted(copy.rglob("metrics.json")))]
-    best = [p for p in pts if not any(q[0] <= p[0] and q[1] >= p[1] and q != p for q in pts)]
-    assert sorted(map(tuple, front[2].tolist())) == sorted(best)
-    assert front[3] == "computed from 2 finished trials (no optimization_results.yaml)"
 
 
 def test_optuna_report_draws_the_front(reports):

@@ -1,0 +1,263 @@
+"""The report's figures of accuracy against bits for Cora: thesis Fig. 6 (accuracy against bits per edge,
+one curve per M across λ, with the thesis's points and any Optuna Pareto front) and Fig. 7 (one panel per
+bits accounting). Styles and the figure record come from :mod:`dcomm.report.figures`."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Optional, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter  # noqa: E402
+import numpy as np  # noqa: E402
+
+from dcomm import reference  # noqa: E402
+from dcomm.report.arms import Arm, series_key  # noqa: E402
+from dcomm.report.collect import Sweep  # noqa: E402
+from dcomm.report.figures import DPI, MIN_BAND, Figure, _label_n, palette  # noqa: E402
+from dcomm.report.stats import pareto_mask  # noqa: E402
+from dcomm.report.tables import BASELINES, THESIS2_CHANNEL, THESIS_HIDDEN  # noqa: E402
+
+
+def pareto_fronts(sweeps: Sequence[Sweep]) -> tuple[list[tuple[str, str, np.ndarray, str]], list[str]]:
+    """Pareto fronts of the Optuna sweeps: (x key, y key, points (n, 2), source); notes on those skipped."""
+    fronts, notes = [], []
+    for s in sweeps:
+        if s.sweeper != "optuna":
+            continue
+        obj, dirs = s.objectives, s.directions
+        if not obj or len(obj) != 2 or len(dirs) != 2:
+            notes.append(f"{s.path.name}: Optuna objectives {obj} / directions {dirs} are not (accuracy, bits); "
+                         "no Pareto front drawn")
+            continue
+        xi = next((i for i, o in enumerate(obj) if "bits" in o), None)
+        yi = next((i for i, o in enumerate(obj) if "acc" in o), None)
+        if xi is None or yi is None or xi == yi:
+            notes.append(f"{s.path.name}: objectives {obj} are not one accuracy and one bits key; "
+                         "no Pareto front drawn")
+            continue
+        if s.results and isinstance(s.results.get("solutions"), list):
+            pts = np.array([[float(sol["values"][xi]), float(sol["values"][yi])] for sol in s.results["solutions"]])
+            source = "optimization_results.yaml"
+        else:
+            done = [r for r in s.runs if r.status == "finished" and all(o in r.metrics for o in obj)]
+            if not done:
+                continue
+            raw = np.array([[float(r.metrics[obj[xi]]), float(r.metrics[obj[yi]])] for r in done])
+            pts = raw[pareto_mask(raw, [dirs[xi] == "maximize", dirs[yi] == "maximize"])]
+            source = f"computed from {len(done)} finished trials (no optimization_results.yaml)"
+        fronts.append((obj[xi], obj[yi], pts[np.argsort(pts[:, 0])], source))
+    return fronts, notes
+
+
+def fig6(arms: Sequence[Arm], sweeps: Sequence[Sweep], out: Path, with_thesis: bool,
+         styles: Optional[dict] = None) -> Optional[Figure]:
+    """Thesis Fig. 6: accuracy against bits per edge (log x), one curve per M across λ, real as points."""
+    fronts, notes = pareto_fronts(sweeps)
+    xkey = fronts[0][0] if fronts else "expected_bits_per_edge"
+    cora = [a for a in arms if a.task == "cora" and a.summary(xkey).n]
+    if not any(a.channel not in BASELINES for a in cora):
+        return None
+    series: dict[str, list[Arm]] = {}
+    for a in cora:
+        if a.channel not in BASELINES:
+            series.setdefault(series_key(a), []).append(a)
+    reals = [a for a in cora if a.channel in BASELINES]
+    styles = styles or palette(cora)
+    fig, axes = plt.subplots(1, 3 if with_thesis else 2, figsize=(16.5 if with_thesis else 12, 4.8), squeeze=False)
+    axes = list(axes[0])
+    axes[1].sharex(axes[0])
+    for ax, ykey, ylabel in ((axes[0], "val_acc", "validation accuracy"), (axes[1], "test_acc", "test accuracy")):
+        for members in series.values():
+            members = sorted(members, key=lambda a: a.lam or 0.0)
+            st = styles[members[0].key]
+            xs, ys = [a.summary(xkey) for a in members], [a.summary(ykey) for a in members]
+            name = members[0].series_label
+            ns = sorted({s.n for s in ys})
+            ax.plot([s.mean for s in xs], [s.mean for s in ys], color=st.color, lw=1.1, ls=st.linestyle,
+                    marker=st.marker, ms=0,
+                    label=f"{name} (n={'-'.join(map(str, (ns[0], ns[-1]) if len(ns) > 1 else ns))} per point)")
+            for rank, (a, sx, sy) in enumerate(zip(members, xs, ys)):
+                size = 3.5 + 5.5 * rank / (len(members) - 1) if len(members) > 1 else 7.0
+                _point(ax, a, xkey, ykey, sx, sy, st.color, st.marker, size)
+                if ax is axes[0] and len(members) > 1 and rank in (0, len(members) - 1) and a.lam is not None:
+                    ax.annotate(f"λ={a.lam:g}", (sx.mean, sy.mean), textcoords="offset points",
+                                xytext=(5, 4 if rank else -9), fontsize=7, color=st.color)
+        for a in reals:
+            color = styles[a.key].color
+            sx, sy = a.summary(xkey), a.summary(ykey)
+            _point(ax, a, xkey, ykey, sx, sy, color, "*", 12)
+            ax.plot([], [], "*", color=color, ms=10, label=f"{a.label}, 32-bit (n={sy.n})")
+        for fx, fy, pts, source in fronts:
+            if fy == ykey:
+                ax.step(pts[:, 0], pts[:, 1], where="post", color="k", lw=1.0, ls="--")
+                ax.plot(pts[:, 0], pts[:, 1], "kD", ms=4, label=f"Optuna Pareto front ({source.split(' (')[0]})")
+        ax.margins(x=0.08)  # room for the λ labels at the ends
+        _log_x(ax)
+        ax.set_xlabel(f"{xkey.replace('_', ' ')} (log scale)")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3, which="both")
+    axes[0].set_title("validation accuracy (the thesis's measure)", fontsize=10)
+    axes[1].set_title("test accuracy", fontsize=10)
+    if with_thesis:
+        thesis_m: dict = {}  # the thesis's M curves (8 features per head) in the colour of ours
+        for m in series.values():
+            a = min(m, key=lambda a: a.lam or 0.0)
+            if a.channel == THESIS2_CHANNEL and a.get("model.hidden", THESIS_HIDDEN) == THESIS_HIDDEN:
+                thesis_m.setdefault(a.get("channel.levels"), styles[a.key].color)
+        _thesis_points(axes[2], list(thesis_m), list(thesis_m.values()))
+        _log_x(axes[2])
+        axes[2].set_xlabel("thesis bits per edge (its own accounting, log scale)")
+        axes[2].set_ylabel("validation accuracy")
+        axes[2].set_title("thesis Table 3 (for comparison)", fontsize=10)
+        axes[2].grid(alpha=0.3, which="both")
+    handles: dict = {}
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(lab, h)
+    fig.legend(list(handles.values()), list(handles.keys()), loc="lower center", ncol=3, fontsize=8, frameon=False)
+    fig.suptitle("Cora: accuracy against bits per edge", fontsize=11)
+    rows = math.ceil(len(handles) / 3)
+    fig.tight_layout(rect=(0, 0.04 + 0.045 * rows, 1, 1))
+    path = out / "fig6_acc_vs_bits.png"
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    caption = (f"Accuracy (y) against {xkey} (x, log scale): one curve per M through the means of its λ values, "
+               "in λ order (marker size grows with λ; the smallest and largest λ are labelled on the left panel), "
+               "the real-valued 32-bit baselines as stars. Faint dots: the single seeds. Error bars: 95% "
+               f"Student-t CI over seeds, drawn where an arm has at least {MIN_BAND} finished seeds.")
+    if with_thesis:
+        caption += (" Right panel: the thesis's Table 3 (validation accuracy against its own bits accounting, in "
+                    "which the real 8-per-head baseline costs 3840 bits), for the M values present here.")
+    for fx, fy, pts, source in fronts:
+        caption += f" Black diamonds/dashed steps: Optuna Pareto front ({fy} vs {fx}), {source}."
+    if notes:
+        caption += " " + " ".join(notes)
+    return Figure(path, "Fig. 6: accuracy against bits per edge", caption)
+
+
+# the accountings of fig_accounting, in panel order: (metrics.json key, panel title)
+ACCOUNTINGS = (("payload_bits_per_edge", "payload (thesis)"), ("wire_bits_per_edge", "Elias-gamma wire"),
+               ("huffman_bits_per_edge", "whole-message Huffman"), ("entropy_bits_per_edge", "entropy-coded"))
+REAL_BITS = "wire_bits_per_edge"  # where the real-valued baselines sit in every panel (32 bits a value)
+REAL_MARGIN = 0.01  # the accuracy line: the best real arm's mean test accuracy less one point
+
+
+def _bits_text(v: float) -> str:
+    return f"{v:.0f}" if v >= 100 else f"{v:.3g}"
+
+
+def fig_accounting(arms: Sequence[Arm], out: Path, styles: Optional[dict] = None) -> Optional[Figure]:
+    """Test accuracy against bits per edge (log x), a panel per accounting; None without entropy-coded runs."""
+    cora = [a for a in arms if a.task == "cora" and a.summary("test_acc").n]
+    if not any(a.summary("entropy_bits_per_edge").n for a in cora):
+        return None
+    styles = styles or palette(cora)
+    reals = [a for a in cora if a.channel in BASELINES and a.summary(REAL_BITS).n]
+    coded = [a for a in cora if a.channel not in BASELINES]
+    line = max(a.summary("test_acc").mean for a in reals) - REAL_MARGIN if reals else None
+    fig, grid = plt.subplots(1, len(ACCOUNTINGS), figsize=(4.6 * len(ACCOUNTINGS), 4.8), sharex=True, sharey=True,
+                             squeeze=False)
+    axes = list(grid[0])
+    for ax, (key, name) in zip(axes, ACCOUNTINGS):
+        drawn = []  # (arm, bits, accuracy) of each point in the panel
+        for a, xkey in [(a, key) for a in coded] + [(a, REAL_BITS) for a in reals]:
+            sx, sy = a.summary(xkey), a.summary("test_acc")
+            if not sx.n or not sx.mean > 0:  # no such accounting, or nothing a log axis can show
+                continue
+            st, real = styles[a.key], a.channel in BASELINES
+            _point(ax, a, xkey, "test_acc", sx, sy, st.color, "*" if real else st.marker, 12 if real else 6.5)
+            ax.plot([], [], "*" if real else st.marker, color=st.color, ms=10 if real else 6,
+                    label=f"{_label_n(a)}{', 32-bit' if real else ''}")
+            drawn.append((a, sx.mean, sy.mean))
+        if line is not None:
+            ax.axhline(line, color="0.25", ls=":", lw=1.1, label="real − 1 point")
+            ok = [d for d in drawn if d[2] >= line - 1e-9]  # a mean on the line counts (float rounding)
+            if ok:
+                a, x, y = min(ok, key=lambda d: d[1])
+                ax.plot([x], [y], "o", ms=14, mfc="none", mec="k", mew=1.0)
+                ax.annotate(f"{a.label}\n{_bits_text(x)} bits", (x, y), textcoords="offset points", xytext=(9, -22),
+                            fontsize=7, arrowprops={"arrowstyle": "-", "color": "0.3", "lw": 0.6})
+        ax.set_title(name, fontsize=10)
+        ax.margins(x=0.12)  # room for the label
+        ax.set_xlabel("bits per edge (log scale)")
+        ax.grid(alpha=0.3, which="both")
+    axes[0].set_ylabel("test accuracy")
+    for ax in axes:
+        _log_x(ax)
+    handles: dict = {}
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(lab, h)
+    ncol = max(1, min(4, len(handles)))
+    fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=ncol, fontsize=8, frameon=False)
+    fig.suptitle("Cora: test accuracy against bits per edge, by accounting", fontsize=11)
+    rows = math.ceil(len(handles) / ncol)
+    fig.tight_layout(rect=(0, 0.04 + 0.045 * rows, 1, 1))
+    path = out / "fig7_acc_vs_accounting.png"
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    caption = ("Test accuracy (y) against bits per edge (x, log scale, the same in every panel), one panel per "
+               "accounting of the same messages. Payload: the thesis's code length, which is not uniquely "
+               "decodable. Elias-gamma wire: each element framed as "
+               "2L+1 bits, plus a 19-byte header. Whole-message Huffman: each layer's messages as codewords of a "
+               "code agreed in advance (fitted on another noise draw). Entropy-coded: one ANS stream per layer "
+               "under the learned prior, 23-byte header included, decoded and checked; the priors' own bits are "
+               "the tables' `prior_bits`, not counted per edge. An arm appears in a panel where its runs report "
+               "that accounting; the real-valued baselines (stars) sit at their wire bits (32 bits a value) in "
+               "every panel, for reference. Faint dots: the single seeds; error bars: 95% Student-t CI over "
+               f"seeds, where an arm has at least {MIN_BAND} finished seeds.")
+    if line is not None:
+        caption += (f" Dotted line: the best real arm's mean test accuracy less {REAL_MARGIN:g} "
+                    "(\"real − 1 point\"); the ringed, labelled arm in each panel is the one with the fewest mean "
+                    "bits per edge among those at or above it.")
+    return Figure(path, "Fig. 7: accuracy against bits per edge, by accounting", caption)
+
+
+def _log_x(ax) -> None:
+    """Log x with plain-number labels, as many as the range has room for (call after plotting)."""
+    ax.set_xscale("log")
+    lo, hi = ax.get_xlim()
+    decades = math.log10(hi / lo) if lo > 0 and hi > lo else 3.0
+    if decades < 0.5:  # a narrow range: evenly spaced plain ticks read better than sparse log ones
+        ax.xaxis.set_major_locator(MaxNLocator(5))
+    else:
+        subs = (1.0, 1.5, 2.0, 3.0, 5.0, 7.0) if decades < 1.2 else ((1.0, 2.0, 5.0) if decades < 3.5 else (1.0,))
+        ax.xaxis.set_major_locator(LogLocator(base=10, subs=subs))
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.xaxis.set_minor_formatter(NullFormatter())
+
+
+def _point(ax, arm: Arm, xkey: str, ykey: str, sx, sy, color, marker: str, ms: float) -> None:
+    """One arm: its seeds as faint dots, its mean as a marker, CI bars when it has enough seeds."""
+    seeds = [(x, y) for x, y in zip(arm.values(xkey), arm.values(ykey)) if x is not None and y is not None]
+    if seeds:
+        ax.plot(*zip(*seeds), ".", color=color, alpha=0.35, ms=4)
+    if sx.n >= MIN_BAND:
+        lo = min(sx.ci, 0.95 * sx.mean)  # a log axis has no room below zero
+        ax.errorbar([sx.mean], [sy.mean], xerr=[[lo], [sx.ci]], yerr=[[sy.ci], [sy.ci]], color=color, lw=0,
+                    elinewidth=1.0, capsize=2)
+    ax.plot([sx.mean], [sy.mean], marker, color=color, ms=ms, mec="white" if marker != "*" else color, mew=0.5)
+
+
+def _thesis_points(ax, levels: Sequence, colors: Sequence) -> None:
+    rows = reference.load("table3")
+    for m, color in zip(levels, colors):
+        pts = [(float(r["bits_per_edge"]), float(r["val_accuracy"]), r["lambda"]) for r in rows
+               if r["channel"] == THESIS2_CHANNEL and r["levels"] == str(m)]
+        if pts:
+            xs, ys, lams = zip(*pts)
+            ax.plot(xs, ys, ls=":", color=color, marker="o", mfc="none", ms=4, lw=1.0, label=f"thesis M={m}")
+            for i in (0, len(pts) - 1):
+                ax.annotate(f"λ={lams[i]}", (xs[i], ys[i]), textcoords="offset points", xytext=(5, 4 if i else -9),
+                            fontsize=7, color=color)
+    for r in rows:
+        if r["channel"] == "real":
+            ax.plot([float(r["bits_per_edge"])], [float(r["val_accuracy"])], "*", color="0.4", mfc="none", ms=10,
+                    label="thesis real (8 and 1 per head)")
+            ax.annotate(f"{r['message_length']}/head", (float(r["bits_per_edge"]), float(r["val_accuracy"])),
+                        textcoords="offset points", xytext=(-8, -12), fontsize=7, color="0.4")
