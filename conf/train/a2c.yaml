@@ -10,6 +10,7 @@ steps_per_update: 8     # rollout length T per env per update
 gamma: 0.95             # discount
 lmbda: 0.95             # GAE lambda
 lr: 2.0e-3              # Adam learning rate (actor and critic)
+lr_anneal: false        # decay the learning rate linearly to 0 at env_steps
 entropy_coeff: 0.01     # weight of the action-entropy bonus
 msg_entropy_coeff: 0.0  # weight of the message-entropy bonus (the sent symbols' entropy, e.g. RCL's bits)
 critic_coeff: 1.0       # weight of the value loss (l2)

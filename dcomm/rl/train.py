@@ -50,8 +50,18 @@ def message_entropy(channel, u) -> torch.Tensor:
     return -(p * torch.log(p.clamp_min(1e-12))).sum((-1, -2))
 
 
-def update(batch: TensorDictBase, comm, loss_module, gae: GAE, opt, train: Any, lam: float) -> dict[str, float]:
-    """GAE, then ``ppo_epochs`` (1 for A2C) gradient steps on the whole batch; returns the last losses.
+def annealed_lr(train: Any, steps: int) -> float:
+    r"""The learning rate after ``steps`` env steps: ``train.lr``, or with ``train.lr_anneal`` linearly
+    down to 0 at ``train.env_steps``, :math:`\eta (1 - t / T)` (the PPO schedule of Schulman et al.)."""
+    if not getattr(train, "lr_anneal", False):
+        return train.lr
+    return train.lr * max(0.0, 1.0 - steps / train.env_steps)
+
+
+def update(batch: TensorDictBase, comm, loss_module, gae: GAE, opt, train: Any, lam: float,
+           steps: int = 0) -> dict[str, float]:
+    """GAE, then ``ppo_epochs`` (1 for A2C) gradient steps on the whole batch at the learning rate
+    :func:`annealed_lr` gives for ``steps`` env steps done so far; returns the last losses.
 
     ``comm``: whatever holds the :class:`~dcomm.rl.comm.Communication` state after the loss's actor
     forward (``last_sender_input``, with its graph, and ``channel``), for ``lam * mean(penalty(u))`` and,
@@ -62,6 +72,9 @@ def update(batch: TensorDictBase, comm, loss_module, gae: GAE, opt, train: Any, 
         adv = batch[KEYS["advantage"]]
         batch[KEYS["advantage"]] = (adv - adv.mean()) / adv.std().clamp_min(1e-6)
     epochs = train.ppo_epochs if train.algo == "ppo" else 1
+    if getattr(train, "lr_anneal", False):
+        for group in opt.param_groups:
+            group["lr"] = annealed_lr(train, steps)
     for _ in range(epochs):
         out = loss_module(batch)
         u = comm.last_sender_input  # sender output of the loss's own actor forward, with its graph
@@ -133,4 +146,4 @@ class OnPolicyTask(Task):
         return self.loop["steps"] >= self.train.env_steps
 
 
-__all__ = ["ACTION", "KEYS", "OnPolicyTask", "VALUE", "make_loss", "message_entropy", "update"]
+__all__ = ["ACTION", "KEYS", "OnPolicyTask", "VALUE", "annealed_lr", "make_loss", "message_entropy", "update"]

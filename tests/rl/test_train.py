@@ -11,7 +11,7 @@ import torch
 from dcomm.channels import CHANNELS, BernoulliChannel, DiscreteChannel
 from dcomm.config import ConfigError, effective_config
 from dcomm.rl.agents import make_agents
-from dcomm.rl.train import make_loss, message_entropy
+from dcomm.rl.train import annealed_lr, make_loss, message_entropy
 from dcomm.runner import config_dicts
 from dcomm.tasks.gridnav import GridNavTask
 
@@ -79,3 +79,28 @@ def test_make_loss_builds_a2c_or_ppo_with_the_agents_keys():
     assert type(loss).__name__ == "ClipPPOLoss" and loss.tensor_keys.reward == ("agents", "reward")
     assert gae.tensor_keys.value == ("agents", "state_value")
     assert sum(p.numel() for g in opt.param_groups for p in g["params"]) == sum(p.numel() for p in loss.parameters())
+
+
+def test_an_annealed_update_at_half_way_is_the_constant_update_at_half_the_rate(compose):
+    """Adam's step is proportional to its rate: annealing from 0.01, an update half way through the budget
+    moves every parameter exactly as a constant rate of 0.005 does."""
+    base = ("task=gridnav", "channel=discrete", "env.size=4", "env.num_envs=16", "env.max_steps=8",
+            "train.steps_per_update=4", "train.env_steps=1024")
+    params = {}
+    for name, extra in (("annealed", ("train.lr=0.01", "train.lr_anneal=true")), ("half", ("train.lr=0.005",))):
+        objs = compose(*base, *extra)
+        torch.manual_seed(0)
+        task = GridNavTask(objs, seed=0)
+        task.loop["steps"] = 512
+        task.train_iteration()
+        params[name] = [p.detach().clone() for p in task.loss_module.parameters()]
+        assert task.opt.param_groups[0]["lr"] == 0.005
+    assert all(torch.equal(a, b) for a, b in zip(params["annealed"], params["half"]))
+    objs = compose(*base, "train.lr=0.01", "train.lr_anneal=true")
+    assert [annealed_lr(objs["train"], t) for t in (0, 256, 1024, 2048)] == [0.01, 0.0075, 0.0, 0.0]
+
+
+def test_a_constant_rate_is_not_part_of_the_effective_config(compose):
+    assert "lr_anneal" not in effective_config(config_dicts(compose("task=vmas")))["train"]
+    annealed = effective_config(config_dicts(compose("task=vmas", "train.lr_anneal=true")))
+    assert annealed["train"]["lr_anneal"] is True

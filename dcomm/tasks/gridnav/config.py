@@ -72,11 +72,14 @@ class A2CTrainConfig:
     threads: int
     checkpoint_every: int
     msg_entropy_coeff: float = 0.0
+    lr_anneal: bool = False
 
     @staticmethod
     def irrelevant_keys(values: Mapping[str, Any]) -> set[str]:
-        """At ``msg_entropy_coeff = 0`` there is no message bonus, as before the key existed."""
-        return set() if values.get("msg_entropy_coeff") else {"msg_entropy_coeff"}
+        """At ``msg_entropy_coeff = 0`` there is no message bonus, and without ``lr_anneal`` the learning rate
+        is constant, as before these keys existed."""
+        drop = set() if values.get("msg_entropy_coeff") else {"msg_entropy_coeff"}
+        return drop if values.get("lr_anneal") else drop | {"lr_anneal"}
 
     def __post_init__(self) -> None:
         if self.algo not in ("a2c", "ppo"):

@@ -85,7 +85,7 @@ class GridNavTask(OnPolicyTask):
         loop = self.loop
         self.stats.update(batch)
         losses = update(batch, self.comm, self.loss_module, self.gae, self.opt, self.train,
-                        self.loss_cfg.weight(loop["steps"]))
+                        self.loss_cfg.weight(loop["steps"]), loop["steps"])
         loop["steps"] += self.frames
         loop["updates"] += 1
         steps = loop["steps"]

@@ -163,7 +163,7 @@ class VmasTask(OnPolicyTask):
         self.stats.update(batch)
         loop = self.loop
         losses = update(batch, self.policy, self.loss_module, self.gae, self.opt, self.train,
-                        self.loss_cfg.weight(loop["steps"]))
+                        self.loss_cfg.weight(loop["steps"]), loop["steps"])
         loop["steps"] += self.frames
         loop["updates"] += 1
         if not (loop["steps"] >= loop["next_eval"] or loop["steps"] >= self.train.env_steps):
