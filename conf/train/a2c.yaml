@@ -16,7 +16,8 @@ msg_entropy_coeff: 0.0  # weight of the message-entropy bonus (the sent symbols'
 critic_coeff: 1.0       # weight of the value loss (l2)
 max_grad_norm: 0.0      # gradient clipping on the global norm (0: off)
 normalize_advantage: false  # standardize advantages over the batch
-ppo_epochs: 4           # algo=ppo only: gradient steps per batch
+ppo_epochs: 4           # algo=ppo only: passes over each batch
+minibatch_size: 0       # env steps per gradient step, shuffled each pass (0: the whole batch, one step a pass)
 clip_epsilon: 0.2       # algo=ppo only
 eval_every: 51200       # env steps between rows of train.csv (stats of the episodes ended since)
 threads: 0              # torch CPU threads (0: torch's default)

@@ -8,7 +8,7 @@ keeps done at the root expands it into the group first), the critic's ``state_va
 from __future__ import annotations
 
 import math
-from typing import Any, Final
+from typing import Any, Final, Iterator
 
 import torch
 from tensordict import TensorDictBase
@@ -58,10 +58,26 @@ def annealed_lr(train: Any, steps: int) -> float:
     return train.lr * max(0.0, 1.0 - steps / train.env_steps)
 
 
+def passes(batch: TensorDictBase, epochs: int, size: int) -> Iterator[TensorDictBase]:
+    """``epochs`` passes over ``batch``: the whole batch each time (``size = 0``), or its env steps
+    (all leading dims flattened) in a fresh random order, ``size`` at a time (the last part may be smaller)."""
+    if not size:
+        for _ in range(epochs):
+            yield batch
+        return
+    flat = batch.reshape(-1)
+    for _ in range(epochs):
+        order = torch.randperm(flat.shape[0], device=flat.device)
+        for start in range(0, flat.shape[0], size):
+            yield flat[order[start:start + size]]
+
+
 def update(batch: TensorDictBase, comm, loss_module, gae: GAE, opt, train: Any, lam: float,
            steps: int = 0) -> dict[str, float]:
-    """GAE, then ``ppo_epochs`` (1 for A2C) gradient steps on the whole batch at the learning rate
-    :func:`annealed_lr` gives for ``steps`` env steps done so far; returns the last losses.
+    """GAE, then ``ppo_epochs`` (1 for A2C) passes over the batch at the learning rate :func:`annealed_lr`
+    gives for ``steps`` env steps done so far: one gradient step per pass on the whole batch, or with
+    ``train.minibatch_size`` one per minibatch of that many env steps (shuffled each pass). Returns the
+    last step's losses.
 
     ``comm``: whatever holds the :class:`~dcomm.rl.comm.Communication` state after the loss's actor
     forward (``last_sender_input``, with its graph, and ``channel``), for ``lam * mean(penalty(u))`` and,
@@ -75,8 +91,8 @@ def update(batch: TensorDictBase, comm, loss_module, gae: GAE, opt, train: Any, 
     if getattr(train, "lr_anneal", False):
         for group in opt.param_groups:
             group["lr"] = annealed_lr(train, steps)
-    for _ in range(epochs):
-        out = loss_module(batch)
+    for part in passes(batch, epochs, getattr(train, "minibatch_size", 0)):
+        out = loss_module(part)
         u = comm.last_sender_input  # sender output of the loss's own actor forward, with its graph
         total = out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", 0.0)
         if getattr(train, "msg_entropy_coeff", 0.0):
@@ -146,4 +162,4 @@ class OnPolicyTask(Task):
         return self.loop["steps"] >= self.train.env_steps
 
 
-__all__ = ["ACTION", "KEYS", "OnPolicyTask", "VALUE", "annealed_lr", "make_loss", "message_entropy", "update"]
+__all__ = ["ACTION", "KEYS", "OnPolicyTask", "VALUE", "annealed_lr", "make_loss", "message_entropy", "passes", "update"]

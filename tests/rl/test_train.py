@@ -7,11 +7,12 @@ import math
 
 import pytest
 import torch
+from tensordict import TensorDict
 
 from dcomm.channels import CHANNELS, BernoulliChannel, DiscreteChannel
 from dcomm.config import ConfigError, effective_config
 from dcomm.rl.agents import make_agents
-from dcomm.rl.train import annealed_lr, make_loss, message_entropy
+from dcomm.rl.train import passes, annealed_lr, make_loss, message_entropy
 from dcomm.runner import config_dicts
 from dcomm.tasks.gridnav import GridNavTask
 
@@ -100,7 +101,46 @@ def test_an_annealed_update_at_half_way_is_the_constant_update_at_half_the_rate(
     assert [annealed_lr(objs["train"], t) for t in (0, 256, 1024, 2048)] == [0.01, 0.0075, 0.0, 0.0]
 
 
-def test_a_constant_rate_is_not_part_of_the_effective_config(compose):
-    assert "lr_anneal" not in effective_config(config_dicts(compose("task=vmas")))["train"]
-    annealed = effective_config(config_dicts(compose("task=vmas", "train.lr_anneal=true")))
-    assert annealed["train"]["lr_anneal"] is True
+def test_a_constant_rate_and_whole_batch_steps_are_not_part_of_the_effective_config(compose):
+    plain = effective_config(config_dicts(compose("task=vmas")))["train"]
+    assert "lr_anneal" not in plain and "minibatch_size" not in plain
+    tuned = effective_config(config_dicts(compose("task=vmas", "train.lr_anneal=true", "train.minibatch_size=512")))
+    assert tuned["train"]["lr_anneal"] is True and tuned["train"]["minibatch_size"] == 512
+
+
+def test_minibatch_passes_visit_every_env_step_once_per_epoch():
+    batch = TensorDict({"i": torch.arange(24).reshape(4, 6), "agents": TensorDict(
+        {"x": torch.arange(48.0).reshape(4, 6, 2)}, batch_size=(4, 6, 2))}, batch_size=(4, 6))
+    torch.manual_seed(0)
+    parts = list(passes(batch, epochs=3, size=5))
+    assert [p.shape[0] for p in parts] == [5, 5, 5, 5, 4] * 3
+    for epoch in range(3):
+        seen = torch.cat([p["i"] for p in parts[5 * epoch:5 * epoch + 5]])
+        assert sorted(seen.tolist()) == list(range(24))
+        assert all(torch.equal(p["agents", "x"][:, 0], 2.0 * p["i"]) for p in parts)  # rows stay whole
+    assert [p["i"].tolist() for p in parts[:5]] != [p["i"].tolist() for p in parts[5:10]]  # reshuffled
+    assert list(passes(batch, epochs=2, size=0)) == [batch, batch]
+
+
+def _ppo_update(compose, *extra):
+    """The gradients of each optimizer step of one PPO update of a small grid task."""
+    objs = compose("task=gridnav", "channel=discrete", "env.size=4", "env.num_envs=16", "env.max_steps=8",
+                   "train.steps_per_update=4", "train.algo=ppo", "train.ppo_epochs=1", *extra)
+    torch.manual_seed(0)
+    task = GridNavTask(objs, seed=0)
+    grads = []
+    params = list(task.loss_module.parameters())
+    task.opt.register_step_pre_hook(lambda *_: grads.append([p.grad.clone() for p in params if p.grad is not None]))
+    task.train_iteration()
+    return grads
+
+
+def test_one_minibatch_of_the_whole_batch_is_the_full_batch_step_and_smaller_ones_step_more(compose):
+    """The loss of the shuffled batch is the loss of the batch: the same gradients (to rounding);
+    minibatches of a quarter take 4 steps a pass."""
+    (full,) = _ppo_update(compose)
+    (whole,) = _ppo_update(compose, "train.minibatch_size=64")  # 16 envs x 4 steps, shuffled
+    assert len(full) == len(whole) and all(torch.allclose(a, b, rtol=1e-4, atol=1e-7) for a, b in zip(full, whole))
+    quarter = _ppo_update(compose, "train.minibatch_size=16", "train.ppo_epochs=2")
+    assert len(quarter) == 8
+    assert not all(torch.allclose(a, b, rtol=1e-2, atol=1e-5) for a, b in zip(full, quarter[0]))

@@ -16,6 +16,7 @@ from dcomm.channels import CHANNELS
 from dcomm.checkpoint import CHECKPOINT, load_checkpoint
 from dcomm.coding import encode_stream
 from dcomm.rl.agents import LOGITS, OBS
+from dcomm.rl.train import passes
 from dcomm.runner import run
 from dcomm.tasks.vmas import MlpCommModelConfig, VmasConfig, make_env
 from dcomm.tasks.vmas.agents import make_agents
@@ -179,7 +180,8 @@ def test_resume_matches_the_uninterrupted_run(tmp_path, monkeypatch, compose):
 @pytest.mark.parametrize("channel", ["discrete", "bernoulli", "gumbel"])
 def test_ppos_first_epoch_replays_the_rollouts_policy_exactly(compose, channel):
     """The loss rebuilds every message from the stored noise (and samples), so before any step the
-    policy it scores is the one that acted: the log ratio of every action is exactly 0."""
+    policy it scores is the one that acted: the log ratio of every action is exactly 0, on the whole
+    batch and on a shuffled minibatch of its env steps."""
     task = vmas_task.VmasTask(compose(*VMAS, f"channel={channel}"), seed=0)
     try:
         batch = vmas_task.expand_done(task.next_batch())
@@ -187,5 +189,10 @@ def test_ppos_first_epoch_replays_the_rollouts_policy_exactly(compose, channel):
         log_weight = task.loss_module._log_weight(batch.clone(), batch[key].shape)[0]
         assert log_weight.numel() == batch[key].numel() == 8 * 3 * 2  # envs x steps x agents
         assert torch.equal(log_weight.detach(), torch.zeros_like(log_weight))
+        with torch.no_grad():
+            task.gae(batch)
+        part = next(passes(batch, 1, 10))  # a shuffled minibatch of env steps (train.minibatch_size)
+        log_weight = task.loss_module._log_weight(part.clone(), part[key].shape)[0]
+        assert log_weight.numel() == 10 * 2 and torch.equal(log_weight.detach(), torch.zeros_like(log_weight))
     finally:
         task.collector.shutdown()

@@ -73,19 +73,19 @@ class A2CTrainConfig:
     checkpoint_every: int
     msg_entropy_coeff: float = 0.0
     lr_anneal: bool = False
+    minibatch_size: int = 0
 
     @staticmethod
     def irrelevant_keys(values: Mapping[str, Any]) -> set[str]:
-        """At ``msg_entropy_coeff = 0`` there is no message bonus, and without ``lr_anneal`` the learning rate
-        is constant, as before these keys existed."""
-        drop = set() if values.get("msg_entropy_coeff") else {"msg_entropy_coeff"}
-        return drop if values.get("lr_anneal") else drop | {"lr_anneal"}
+        """At ``msg_entropy_coeff = 0`` there is no message bonus, without ``lr_anneal`` the learning rate is
+        constant, and at ``minibatch_size = 0`` every step takes the whole batch, as before these keys existed."""
+        return {key for key in ("msg_entropy_coeff", "lr_anneal", "minibatch_size") if not values.get(key)}
 
     def __post_init__(self) -> None:
         if self.algo not in ("a2c", "ppo"):
             raise ValueError(f"train.algo must be one of a2c, ppo; got {self.algo!r}")
         for key, low in (("env_steps", 1), ("steps_per_update", 1), ("ppo_epochs", 1), ("eval_every", 1),
-                         ("threads", 0), ("checkpoint_every", 0)):
+                         ("threads", 0), ("checkpoint_every", 0), ("minibatch_size", 0)):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise ValueError(f"train.{key} must be an integer >= {low}, got {value}")
