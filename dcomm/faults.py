@@ -12,7 +12,8 @@ frames (:mod:`dcomm.frames`) one link carries in one time slot:
   slots); the receiver decodes it with the dither of the slot it was sent in.
 
 What the receiver does with a frame the faults broke is :func:`dcomm.frames.unpack`'s rule: a
-missing or failed frame is erased and reads as zeros.
+missing or failed frame is erased and reads as zeros; at execution, ``hold`` (``--hold``) makes an RL
+receiver read the sender's last intact message instead (zeros until one arrived).
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ class FaultConfig:
     flip_10: float = 0.0
     erase: float = 0.0
     delay: int = 0  # slots; execution only
+    hold: bool = False  # execution only (RL): an erased message reads as the sender's last intact one
 
     def __post_init__(self) -> None:
         for key in ("flip", "flip_01", "flip_10", "erase"):
@@ -51,6 +53,8 @@ class FaultConfig:
             raise ValueError("set either faults.flip (symmetric) or faults.flip_01 / faults.flip_10, not both")
         if isinstance(self.delay, bool) or not isinstance(self.delay, int) or not 0 <= self.delay < 256:
             raise ValueError(f"faults.delay must be an integer in 0..255 (slots), got {self.delay!r}")
+        if not isinstance(self.hold, bool):
+            raise ValueError(f"faults.hold must be true or false, got {self.hold!r}")
 
     @property
     def p01(self) -> float:
@@ -66,14 +70,15 @@ class FaultConfig:
 
     @staticmethod
     def irrelevant_keys(values: Mapping[str, Any]) -> list[str]:
-        """A perfect link changes nothing: the whole group drops out of the effective config."""
+        """A perfect link changes nothing: the whole group drops out of the effective config (and so does
+        ``hold`` when off, as before the key existed)."""
         rates = [values.get(k, 0) for k in ("flip", "flip_01", "flip_10", "erase", "delay")]
-        return list(values) if not any(rates) else ["name"]
+        return list(values) if not any(rates) else ["name"] + ([] if values.get("hold") else ["hold"])
 
     def label(self) -> str:
         parts = [f"{f.name}={getattr(self, f.name):g}" for f in fields(self)
-                 if f.name != "name" and getattr(self, f.name)]
-        return ", ".join(parts) or "no faults"
+                 if f.name not in ("name", "hold") and getattr(self, f.name)]
+        return ", ".join(parts + (["receiver holds"] if self.hold else [])) or "no faults"
 
 
 register_config("faults", "none")(FaultConfig)

@@ -21,6 +21,7 @@ from dcomm.frames import pack_many, unpack
     ({"flip": 0.1, "flip_01": 0.1}, "set either faults.flip (symmetric) or faults.flip_01"),
     ({"delay": -1}, "faults.delay must be an integer in 0..255"),
     ({"delay": 1.5}, "faults.delay must be an integer"),
+    ({"hold": "yes"}, "faults.hold must be true or false, got 'yes'"),
 ])
 def test_bad_fault_configs_are_one_line_errors(kwargs, message):
     with pytest.raises(ValueError) as exc:
@@ -33,6 +34,9 @@ def test_a_perfect_link_drops_out_of_the_effective_config():
     assert "faults" not in effective_config({"faults": none})
     bsc = {**none, "name": "bsc", "flip": 0.05}
     assert effective_config({"faults": bsc})["faults"] == {k: v for k, v in bsc.items() if k != "name"}
+    assert effective_config({"faults": {**bsc, "hold": False}})["faults"] == {k: v for k, v in bsc.items() if k != "name"}
+    assert "faults" not in effective_config({"faults": {**none, "hold": True}})  # nothing to hold on a perfect link
+    assert FaultConfig(erase=0.1, hold=True).label() == "erase=0.1, receiver holds"
 
 
 def _sigma_ok(count: int, trials: int, p: float) -> bool:

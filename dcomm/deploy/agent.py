@@ -63,7 +63,8 @@ class AgentEnd:
         index: which agent this is.
         seed: the shared seed of the evaluation.
         envs: env slots ``N`` (episodes run side by side).
-        faults: the faults of this agent's outgoing links.
+        faults: the faults of this agent's outgoing links; its ``hold`` is what this agent does with
+            an erased message: read the sender's last intact one in that env slot (zeros before any).
         greedy: take the most likely action instead of sampling it.
     """
 
@@ -78,6 +79,8 @@ class AgentEnd:
         self.noise = {s: SharedNoise(link_seed(seed, DITHER, s)) for s in {index, *self.hears} if s >= 0}
         faults = faults or FaultConfig()
         self.faults = {r: LinkFaults(faults, link_seed(seed, FAULTS, index, r)) for r in self.receivers}
+        self.hold = faults.hold
+        self.held: dict[int, Tensor] = {}  # with hold: each sender's last values as read, (N, n)
         self.rng = torch.Generator().manual_seed(link_seed(seed, AGENT, index)).get_state()
         self.stats = LinkStats()
         self.h: Tensor | None = None
@@ -110,7 +113,8 @@ class AgentEnd:
         return {r: self.faults[r](frames) for r in self.receivers}
 
     def read(self, sender: int, frames: list[bytes], step: int, active: Tensor) -> Tensor:
-        """What the agent's input from ``sender`` is at ``step``: ``(N, n)``, zeros where erased."""
+        """What the agent's input from ``sender`` is at ``step``: ``(N, n)``, zeros where erased (with
+        ``hold``, what it read from ``sender`` at the step before)."""
         out = torch.zeros(self.envs, self.n)
         rows, messages, noise = [], [], []
         draws: dict[int, Tensor | None] = {}
@@ -132,6 +136,12 @@ class AgentEnd:
             eps = None if noise[0] is None else torch.stack(noise)
             value = self.channel.receive(torch.stack(messages), eps)
             out[rows] = self.codec.decode(value)
+        if self.hold:
+            fresh = torch.zeros(self.envs, 1, dtype=torch.bool)
+            fresh[rows] = True
+            if sender in self.held:
+                out = torch.where(fresh, out, self.held[sender])
+            self.held[sender] = out
         return out
 
     def act(self, step: int, inbox: dict[int, list[bytes]], active: Tensor) -> Tensor:

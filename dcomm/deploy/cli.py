@@ -32,6 +32,8 @@ def _parser(prog: str, what: str) -> argparse.ArgumentParser:
     faults.add_argument("--flip-10", type=float, default=0.0, help="1 -> 0 flip rate (asymmetric)")
     faults.add_argument("--erase", type=float, default=0.0, help="rate of lost frames")
     faults.add_argument("--delay", type=int, default=0, help="slots every frame arrives late")
+    faults.add_argument("--hold", action="store_true",
+                        help="RL runs: a receiver reads an erased message as the sender's last intact one (default: zeros)")
     p.add_argument("--partitions", type=int, default=None,
                    help="Cora runs: graph partitions, one per process (default: 1 for eval, 2 for deploy)")
     p.add_argument("--partitioner", choices=("metis", "blocks"), default="metis",
@@ -47,8 +49,10 @@ def _run(args: argparse.Namespace, apart: bool) -> dict:
     if args.seed < 0:
         raise DeployError(f"--seed must be >= 0, got {args.seed}")
     faults = FaultConfig(flip=args.flip, flip_01=args.flip_01, flip_10=args.flip_10, erase=args.erase,
-                         delay=args.delay)
+                         delay=args.delay, hold=args.hold)
     run = load_run(args.run_dir)
+    if run.task == "cora" and faults.hold:
+        raise DeployError("--hold applies to RL runs: a Cora link carries one message per layer, with nothing before it")
     if run.task == "cora":
         from dcomm.deploy.graph import deploy_graph, evaluate_faults, evaluate_graph
 

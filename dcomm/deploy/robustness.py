@@ -8,8 +8,9 @@ for every setting) with no faults, at each bit flip rate, and at each erasure ra
         "mean_return": ..., "return_over_oracle": ... (grid) | "test_acc": ... (Cora), "erased_fraction": ...}, ...]}
 
 (the fault-free point is in both series, at rate 0; Cora's faults hit every link of both layers, and
-``--episodes`` does not apply). ``dcomm-report`` draws the score against each rate, one line per arm,
-mean and spread over the arm's seeds.
+``--episodes`` does not apply). With ``--hold`` (RL runs) every receiver reads an erased message as the
+sender's last intact one, and the rows go to ``<run>/robustness_hold.json`` instead. ``dcomm-report``
+draws the score against each rate, one line per arm and receiver, mean and spread over the arm's seeds.
 """
 
 from __future__ import annotations
@@ -27,17 +28,20 @@ from dcomm.faults import FaultConfig
 from dcomm.io import write_json
 
 FILE = "robustness.json"
+HOLD_FILE = "robustness_hold.json"
 FLIPS = (0.01, 0.05, 0.1)
 ERASES = (0.1, 0.3, 0.5)
 
 
 def measure(run_dir: Path, *, episodes: int, seed: int, flips: Sequence[float] = FLIPS,
-            erases: Sequence[float] = ERASES, log=None) -> dict[str, Any]:
-    """The rows of ``robustness.json`` for one run."""
+            erases: Sequence[float] = ERASES, hold: bool = False, log=None) -> dict[str, Any]:
+    """The rows of ``robustness.json`` (with ``hold``: ``robustness_hold.json``) for one run."""
     run = load_run(run_dir)
-    settings = [("none", 0.0, FaultConfig())]
-    settings += [("flip", p, FaultConfig(flip=p)) for p in flips]
-    settings += [("erase", p, FaultConfig(erase=p)) for p in erases]
+    if hold and run.task == "cora":
+        raise DeployError("--hold applies to RL runs: a Cora link carries one message per layer, with nothing before it")
+    settings = [("none", 0.0, FaultConfig(hold=hold))]
+    settings += [("flip", p, FaultConfig(flip=p, hold=hold)) for p in flips]
+    settings += [("erase", p, FaultConfig(erase=p, hold=hold)) for p in erases]
     rows = []
     for kind, rate, faults in settings:
         if run.task == "cora":
@@ -55,7 +59,7 @@ def measure(run_dir: Path, *, episodes: int, seed: int, flips: Sequence[float] =
                      f"return/oracle {out['return_over_oracle']:.3f}" if "return_over_oracle" in out else
                      f"mean return {out['mean_return']:.2f}")
             log(f"{run_dir}: {faults.label()}: {score}, {row['erased_fraction']:.0%} of messages erased")
-    return {"seed": seed, "episodes": episodes, "task": run.task, "rows": rows}
+    return {"seed": seed, "episodes": episodes, "task": run.task, "hold": hold, "rows": rows}
 
 
 def _rates(text: str) -> list[float]:
@@ -76,6 +80,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--seed", type=int, default=0, help="evaluation seed (default 0)")
     p.add_argument("--flips", type=_rates, default=list(FLIPS), help="bit flip rates (default 0.01,0.05,0.1)")
     p.add_argument("--erases", type=_rates, default=list(ERASES), help="erasure rates (default 0.1,0.3,0.5)")
+    p.add_argument("--hold", action="store_true", help="RL runs: receivers read an erased message as the "
+                   f"sender's last intact one (writes {HOLD_FILE})")
     args = p.parse_args(argv)
     if args.episodes < 1 or args.seed < 0:
         print("dcomm-robustness: error: --episodes must be >= 1 and --seed >= 0", file=sys.stderr)
@@ -83,16 +89,17 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     for run_dir in args.run_dirs:
         try:
             data = measure(run_dir, episodes=args.episodes, seed=args.seed, flips=args.flips, erases=args.erases,
-                           log=lambda line: print(line, flush=True))
+                           hold=args.hold, log=lambda line: print(line, flush=True))
         except (DeployError, CheckpointError, ValueError) as exc:
             print(f"dcomm-robustness: error: {str(exc).splitlines()[0]}", file=sys.stderr)
             return 2
-        write_json(run_dir / FILE, data)
-        print(f"dcomm-robustness: wrote {run_dir / FILE}")
+        path = run_dir / (HOLD_FILE if args.hold else FILE)
+        write_json(path, data)
+        print(f"dcomm-robustness: wrote {path}")
     return 0
 
 
-__all__ = ["ERASES", "FILE", "FLIPS", "main", "measure"]
+__all__ = ["ERASES", "FILE", "FLIPS", "HOLD_FILE", "main", "measure"]
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ from dcomm.report.tables import Table  # noqa: E402
 
 log = logging.getLogger(__name__)
 FILE = "robustness.json"
+RECEIVERS = ((FILE, ""), ("robustness_hold.json", ", receiver holds"))  # dcomm-robustness, and with --hold
 KINDS = (("flip", "bit flip rate p (both directions)"), ("erase", "erasure rate"))
 SCORES = {"gridnav": ("return_over_oracle", "return / oracle return"), "vmas": ("mean_return", "mean team return"),
           "cora": ("test_acc", "test accuracy")}
@@ -28,40 +29,45 @@ WHAT = {"gridnav": "the same evaluation episodes at every rate; team return over
         "cora": "faults on every link of both layers, under the evaluations' dither; test accuracy"}
 
 
-def read(run_path: Path) -> Optional[list[dict[str, Any]]]:
-    """The rows of a run's ``robustness.json``, or None."""
-    path = Path(run_path) / FILE
+def read(run_path: Path, file: str = FILE) -> Optional[list[dict[str, Any]]]:
+    """The rows of a run's ``robustness.json`` (or another of :data:`RECEIVERS`), or None."""
+    path = Path(run_path) / file
     if not path.is_file():
         return None
     try:
         rows = json.loads(path.read_text())["rows"]
         return [r for r in rows if r.get("fault") in dict(KINDS)]
     except (OSError, ValueError, KeyError, TypeError) as exc:
-        log.warning("%s: unreadable %s (%s); left out", path.parent, FILE, exc)
+        log.warning("%s: unreadable %s (%s); left out", path.parent, file, exc)
         return None
 
 
-def _series(arm: Arm) -> dict[tuple[str, float], list[dict[str, Any]]]:
+def _series(arm: Arm, file: str = FILE) -> dict[tuple[str, float], list[dict[str, Any]]]:
     out: dict[tuple[str, float], list[dict[str, Any]]] = {}
     for run in arm.finished:
-        for row in read(run.path) or []:
+        for row in read(run.path, file) or []:
             out.setdefault((row["fault"], float(row["rate"])), []).append(row)
     return out
 
 
-def measured(arms: Sequence[Arm]) -> list[Arm]:
-    """The arms with at least one run measured by ``dcomm-robustness``."""
-    return [a for a in arms if any((r.path / FILE).is_file() for r in a.finished)]
+def measured(arms: Sequence[Arm], file: str = FILE) -> list[Arm]:
+    """The arms with at least one run measured by ``dcomm-robustness`` (into ``file``)."""
+    return [a for a in arms if any((r.path / file).is_file() for r in a.finished)]
+
+
+def _lines(arms: Sequence[Arm]) -> list[tuple[Arm, str, str]]:
+    """``(arm, file, label suffix)`` of every measured arm and receiver (zeros first, then holding)."""
+    return [(a, file, suffix) for file, suffix in RECEIVERS for a in measured(arms, file)]
 
 
 def robustness_table(arms: Sequence[Arm], task: str) -> Optional[Table]:
     """The task's score (:data:`SCORES`) and the erased fraction per arm, fault kind and rate."""
     key, name = SCORES[task]
     rows = []
-    for arm in measured([a for a in arms if a.task == task]):
-        for (kind, rate), got in sorted(_series(arm).items()):
+    for arm, file, suffix in _lines([a for a in arms if a.task == task]):
+        for (kind, rate), got in sorted(_series(arm, file).items()):
             s = mean_ci([g[key] for g in got])
-            rows.append({"arm": arm.label, "fault": kind, "rate": rate, "seeds": s.n, key: s.mean, f"{key}_ci95": s.ci,
+            rows.append({"arm": arm.label + suffix, "fault": kind, "rate": rate, "seeds": s.n, key: s.mean, f"{key}_ci95": s.ci,
                          "erased_fraction": float(sum(g["erased_fraction"] for g in got) / len(got))})
     if not rows:
         return None
@@ -72,30 +78,33 @@ def robustness_table(arms: Sequence[Arm], task: str) -> Optional[Table]:
     what = WHAT[task]
     return Table(f"robustness_{task}", f"{task}: {name} against channel faults at execution",
                  f"`dcomm-robustness` ({what}), mean ± 95% t interval over seeds, and the fraction of messages a "
-                 "receiver read as erased (a frame that fails its CRC-16 or is lost reads as zeros).", rows, md)
+                 "receiver read as erased (a frame that fails its CRC-16 or is lost reads as zeros; with \"receiver holds\" "
+                 "(`--hold`) as the sender's last intact message).", rows, md)
 
 
 def fig_robustness(arms: Sequence[Arm], task: str, out: Path, styles: Optional[dict[str, Style]] = None
                    ) -> Optional[Figure]:
     """A panel per fault kind: the task's score against the rate, a line per arm."""
     key, name = SCORES[task]
-    arms = measured([a for a in arms if a.task == task])
-    if not arms:
+    lines = _lines([a for a in arms if a.task == task])
+    if not lines:
         return None
     fig, axes = plt.subplots(1, len(KINDS), figsize=(10, 3.8), sharey=True)
     for ax, (kind, xlabel) in zip(axes, KINDS):
-        for i, arm in enumerate(arms):
+        for i, (arm, file, suffix) in enumerate(lines):
             points = sorted((rate, mean_ci([g[key] for g in got]))
-                            for (k, rate), got in _series(arm).items() if k == kind)
+                            for (k, rate), got in _series(arm, file).items() if k == kind)
             if not points:
                 continue
             style = (styles or {}).get(arm.key)
             x = [p for p, _ in points]
             y = [s.mean for _, s in points]
             ci = [0.0 if s.n < 2 else s.ci for _, s in points]
-            ax.errorbar(x, y, yerr=ci, label=f"{arm.label} (n={len(arm.finished)})", capsize=3,
+            held = file != FILE  # the same arm's colour, dotted and hollow
+            ax.errorbar(x, y, yerr=ci, label=f"{arm.label}{suffix} (n={len(arm.finished)})", capsize=3,
                         color=style.color if style else f"C{i}", marker=style.marker if style else "o",
-                        linestyle=style.linestyle if style else "-")
+                        linestyle=":" if held else (style.linestyle if style else "-"),
+                        mfc="none" if held else None)
         ax.set_xlabel(xlabel)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel(name)
@@ -107,7 +116,8 @@ def fig_robustness(arms: Sequence[Arm], task: str, out: Path, styles: Optional[d
     plt.close(fig)
     return Figure(path, f"{task}: {name} against channel faults",
                   "Each run evaluated by `dcomm-robustness` with faults on every link; mean over seeds with a "
-                  "95% t interval. A run's label says which faults it trained under.")
+                  "95% t interval. A run's label says which faults it trained under; \"receiver holds\" lines "
+                  "(dotted) read an erased message as the sender's last intact one (`dcomm-robustness --hold`).")
 
 
-__all__ = ["FILE", "fig_robustness", "measured", "read", "robustness_table"]
+__all__ = ["FILE", "RECEIVERS", "fig_robustness", "measured", "read", "robustness_table"]

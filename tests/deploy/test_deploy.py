@@ -90,6 +90,33 @@ def test_a_different_seed_changes_the_episodes_and_an_erased_message_reads_as_ze
     assert frames == [b""] * 4 and torch.equal(ends[1].read(0, frames, 0, active), torch.zeros(4, 4))
 
 
+def test_a_holding_receiver_reads_an_erased_message_as_the_last_intact_one(trained):
+    """Over steps with half the frames lost: every slot a frame reached reads what a plain receiver reads,
+    and every erased slot reads the same as at the step before (zeros before anything arrived)."""
+    r = load_run(trained("channel=discrete"))
+    env = r.env(32, seed=3)
+    obs, active = env.reset()["agents", "observation"], torch.ones(32, dtype=torch.bool)
+    plain, holding = ([AgentEnd(r.policy, i, seed=5, envs=32, faults=FaultConfig(erase=0.5, hold=hold))
+                       for i in range(2)] for hold in (False, True))
+    before, held_any = torch.zeros(32, 4), False
+    for t in range(6):
+        frames = plain[0].speak(t, obs[:, 0], active)[1]
+        assert holding[0].speak(t, obs[:, 0], active)[1] == frames  # the same link faults
+        got, want = holding[1].read(0, frames, t, active), plain[1].read(0, frames, t, active)
+        lost = torch.tensor([not f for f in frames])
+        assert 0 < int(lost.sum()) < 32
+        assert torch.equal(got[~lost], want[~lost]) and torch.equal(got[lost], before[lost])
+        assert torch.equal(want[lost], torch.zeros_like(want[lost]))
+        held_any |= bool(before[lost].abs().sum() > 0)
+        before = got
+    assert held_any  # some erased slot read a message it had heard before, not zeros
+    one = evaluate(r, episodes=12, seed=4, faults=FaultConfig(erase=0.5, hold=True))
+    assert one["faults"] == "erase=0.5, receiver holds"
+    many = deploy(r, episodes=12, seed=4, faults=FaultConfig(erase=0.5, hold=True))
+    for key in ("episodes", "actions_sha256", "erased", "received"):
+        assert many[key] == one[key], key
+
+
 def test_eval_command_writes_its_json(trained, tmp_path, capsys):
     out = tmp_path / "e.json"
     assert eval_main([str(trained("channel=discrete")), "--episodes", "5", "--seed", "1", "--out", str(out),

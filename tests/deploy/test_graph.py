@@ -66,7 +66,8 @@ def test_partitions_in_processes_equal_partitions_in_one(trained_cora):  # noqa:
 def test_cora_options_are_one_line_errors(trained_cora, tmp_path, capsys):  # noqa: F811
     path = str(trained_cora("channel=discrete", "channel.levels=4"))
     for argv, message in ((["--flip", "0.1"], "faults on a Cora run apply to every link in one process"),
-                          (["--partitions", "0"], "--partitions must be in 1..2708, got 0")):
+                          (["--partitions", "0"], "--partitions must be in 1..2708, got 0"),
+                          (["--erase", "0.1", "--hold"], "--hold applies to RL runs")):
         assert deploy_main([path, "--out", str(tmp_path / "o.json"), *argv]) == 2
         err = capsys.readouterr().err.strip()
         assert message in err and "\n" not in err

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from dcomm.deploy.robustness import FILE, main, measure
+from dcomm.deploy.robustness import FILE, HOLD_FILE, main, measure
 
 from deploy_runs import trained  # noqa: F401  (the module-scoped tiny runs)
 
@@ -29,6 +29,14 @@ def test_command_writes_robustness_json_and_rejects_bad_rates(trained, capsys): 
     except SystemExit as exc:
         assert exc.code == 2
     assert "rates must lie in (0, 1], got 2.0" in capsys.readouterr().err
+    assert main([str(run_dir), "--episodes", "4", "--flips", "0.1", "--erases", "0.2", "--hold"]) == 0
+    held = json.loads((run_dir / HOLD_FILE).read_text())
+    assert held["hold"] is True and json.loads((run_dir / FILE).read_text())["hold"] is False
+    zeros = {(r["fault"], r["rate"]): r for r in data["rows"]}
+    for r in held["rows"]:  # the same frames are lost; only what the receiver reads for them differs
+        assert r["erased_fraction"] == zeros[r["fault"], r["rate"]]["erased_fraction"]
+    fault_free = [r for r in held["rows"] if r["rate"] == 0.0]
+    assert all(r["mean_return"] == zeros[r["fault"], 0.0]["mean_return"] for r in fault_free)
 
 
 def test_a_vmas_run_is_scored_by_its_return_and_the_report_tables_it(trained):  # noqa: F811

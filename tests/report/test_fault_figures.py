@@ -7,7 +7,7 @@ import json
 from dcomm.report.arms import group
 from dcomm.report.collect import collect
 from dcomm.report.document import build_report
-from dcomm.report.fault_figures import FILE, robustness_table
+from dcomm.report.fault_figures import FILE, RECEIVERS, robustness_table
 
 from report_synth import GRID_BASE, assert_png, write_sweep
 
@@ -43,3 +43,18 @@ def test_runs_without_robustness_add_nothing(tmp_path):
     col = collect(tmp_path / "sweep")
     assert robustness_table(group(col.runs), "gridnav") is None
     assert "fig_robustness" not in build_report(col, tmp_path / "out").read_text()
+
+
+def test_a_holding_receivers_series_is_its_own_line_of_the_same_arm(tmp_path):
+    (run,) = write_sweep(tmp_path / "sweep", {"grid_arm": "g_m16", "seed": "0"}, base=GRID_BASE)
+    (run / FILE).write_text(json.dumps({"seed": 0, "episodes": 8, "rows": _rows(0.9)}))
+    assert dict(RECEIVERS)["robustness_hold.json"] == ", receiver holds"  # dcomm-robustness --hold writes it
+    (run / "robustness_hold.json").write_text(json.dumps({"seed": 0, "episodes": 8, "hold": True, "rows": _rows(0.95)}))
+    col = collect(tmp_path / "sweep")
+    table = robustness_table(group(col.runs), "gridnav")
+    labels = sorted({r["arm"] for r in table.rows})
+    assert len(labels) == 2 and labels[1] == labels[0] + ", receiver holds"
+    held = next(r for r in table.rows if r["arm"] == labels[1] and r["fault"] == "erase" and r["rate"] == 0.5)
+    assert abs(held["return_over_oracle"] - 0.95 * 0.5) < 1e-12
+    build_report(col, tmp_path / "out")
+    assert_png(tmp_path / "out" / "fig_robustness_gridnav.png")

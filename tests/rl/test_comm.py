@@ -162,4 +162,9 @@ def test_faults_in_training_are_config_checked(compose_cfg):
         to_objects(compose_cfg("task=gridnav", "faults=bsc", "faults.delay=1"))
     with pytest.raises(ConfigError, match=r"^faults.delay applies to the RL tasks at execution only"):
         to_objects(compose_cfg("faults=freed", "faults.delay=1"))
+    for task in ("gridnav", "vmas"):
+        with pytest.raises(ConfigError, match=r"^faults.hold applies at execution only"):
+            to_objects(compose_cfg(f"task={task}", "faults=bsc", "faults.hold=true"))
+    with pytest.raises(ConfigError, match=r"^faults.hold applies to the RL tasks at execution only"):
+        to_objects(compose_cfg("faults=bsc", "faults.hold=true"))
     assert to_objects(compose_cfg("task=gridnav", "faults=freed"))["faults"].p01 == 0.10

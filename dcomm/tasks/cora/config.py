@@ -39,6 +39,8 @@ class CoraTaskConfig:
         faults = objs.get("faults")
         if faults is not None and faults.delay:
             raise ValueError("faults.delay applies to the RL tasks at execution only; set faults.delay=0")
+        if faults is not None and getattr(faults, "hold", False):
+            raise ValueError("faults.hold applies to the RL tasks at execution only; set faults.hold=false")
         if cfg is not None and model is not None and hasattr(model, "prior"):
             channel = build_channel(cfg)
             prior = build_prior(model.prior, channel, (1,))  # raises for a prior the channel cannot have
