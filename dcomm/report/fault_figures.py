@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
@@ -89,7 +90,8 @@ def fig_robustness(arms: Sequence[Arm], task: str, out: Path, styles: Optional[d
     lines = _lines([a for a in arms if a.task == task])
     if not lines:
         return None
-    fig, axes = plt.subplots(1, len(KINDS), figsize=(10, 3.8), sharey=True)
+    rows = math.ceil(len(lines) / 2)  # the legend, two entries a row, under the panels
+    fig, axes = plt.subplots(1, len(KINDS), figsize=(10, 3.8 + 0.22 * rows), sharey=True)
     for ax, (kind, xlabel) in zip(axes, KINDS):
         for i, (arm, file, suffix) in enumerate(lines):
             points = sorted((rate, mean_ci([g[key] for g in got]))
@@ -101,16 +103,19 @@ def fig_robustness(arms: Sequence[Arm], task: str, out: Path, styles: Optional[d
             y = [s.mean for _, s in points]
             ci = [0.0 if s.n < 2 else s.ci for _, s in points]
             held = file != FILE  # the same arm's colour, dotted and hollow
-            ax.errorbar(x, y, yerr=ci, label=f"{arm.label}{suffix} (n={len(arm.finished)})", capsize=3,
+            n = sum((r.path / file).is_file() for r in arm.finished)
+            ax.errorbar(x, y, yerr=ci, label=f"{arm.label}{suffix} (n={n})", capsize=3,
                         color=style.color if style else f"C{i}", marker=style.marker if style else "o",
                         linestyle=":" if held else (style.linestyle if style else "-"),
                         mfc="none" if held else None)
         ax.set_xlabel(xlabel)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel(name)
-    axes[0].legend(fontsize=7)
+    handles, labels = axes[0].get_legend_handles_labels()
+    bottom = (0.22 * rows + 0.05) / (3.8 + 0.22 * rows)
+    fig.legend(handles, labels, loc="lower center", ncol=2, fontsize=7, frameon=False)
     fig.suptitle(f"{task}: {name} against channel faults at execution")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, bottom, 1, 1))
     path = out / f"fig_robustness_{task}.png"
     fig.savefig(path, dpi=120)
     plt.close(fig)
