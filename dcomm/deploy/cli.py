@@ -42,7 +42,7 @@ def _parser(prog: str, what: str) -> argparse.ArgumentParser:
 
 
 def _run(args: argparse.Namespace, apart: bool) -> dict:
-    from dcomm.deploy.world import DeployError, load_run
+    from dcomm.deploy.world import DeployError, load_run, refuse_hold
 
     if args.episodes < 1:
         raise DeployError(f"--episodes must be >= 1, got {args.episodes}")
@@ -51,8 +51,7 @@ def _run(args: argparse.Namespace, apart: bool) -> dict:
     faults = FaultConfig(flip=args.flip, flip_01=args.flip_01, flip_10=args.flip_10, erase=args.erase,
                          delay=args.delay, hold=args.hold)
     run = load_run(args.run_dir)
-    if run.task == "cora" and faults.hold:
-        raise DeployError("--hold applies to RL runs: a Cora link carries one message per layer, with nothing before it")
+    refuse_hold(run.task, faults.hold)
     if run.task == "cora":
         from dcomm.deploy.graph import deploy_graph, evaluate_faults, evaluate_graph
 

@@ -23,7 +23,7 @@ from typing import Any, Optional, Sequence
 from dcomm.checkpoint import CheckpointError
 from dcomm.deploy.eval import evaluate
 from dcomm.deploy.graph import evaluate_faults
-from dcomm.deploy.world import DeployError, load_run
+from dcomm.deploy.world import DeployError, load_run, refuse_hold
 from dcomm.faults import FaultConfig
 from dcomm.io import write_json
 
@@ -37,8 +37,7 @@ def measure(run_dir: Path, *, episodes: int, seed: int, flips: Sequence[float] =
             erases: Sequence[float] = ERASES, hold: bool = False, log=None) -> dict[str, Any]:
     """The rows of ``robustness.json`` (with ``hold``: ``robustness_hold.json``) for one run."""
     run = load_run(run_dir)
-    if hold and run.task == "cora":
-        raise DeployError("--hold applies to RL runs: a Cora link carries one message per layer, with nothing before it")
+    refuse_hold(run.task, hold)
     settings = [("none", 0.0, FaultConfig(hold=hold))]
     settings += [("flip", p, FaultConfig(flip=p, hold=hold)) for p in flips]
     settings += [("erase", p, FaultConfig(erase=p, hold=hold)) for p in erases]

@@ -34,6 +34,12 @@ class DeployError(ValueError):
     """A run or an option that execution cannot use (one line, exit code 2)."""
 
 
+def refuse_hold(task: str, hold: bool) -> None:
+    """``--hold`` is an RL option: a Cora link carries one message per layer, with nothing before it."""
+    if hold and task == "cora":
+        raise DeployError("--hold applies to RL runs: a Cora link carries one message per layer, with nothing before it")
+
+
 @dataclass
 class Run:
     """A finished RL run: its config objects, its directory, and its policy (parameters loaded)."""
@@ -160,4 +166,4 @@ def play(env, step: Step, agents: int) -> dict[str, Any]:
     return out
 
 
-__all__ = ["DeployError", "Run", "SUPPORTED", "Step", "load_run", "play", "run_objects"]
+__all__ = ["DeployError", "Run", "SUPPORTED", "Step", "load_run", "play", "refuse_hold", "run_objects"]
