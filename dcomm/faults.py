@@ -68,6 +68,15 @@ class FaultConfig:
     def active(self) -> bool:
         return bool(self.p01 or self.p10 or self.erase or self.delay)
 
+    def check_training(self, rl: bool) -> None:
+        """Training draws flips and erasures only: a delay and a holding receiver need the messages of
+        earlier steps, which only execution has (``rl``: the RL tasks' wording; Cora has neither)."""
+        for key, off in (("delay", "0"), ("hold", "false")):
+            if getattr(self, key):
+                where = (f"at execution only (dcomm-eval --{key}, dcomm-deploy --{key})" if rl
+                         else "to the RL tasks at execution only")
+                raise ValueError(f"faults.{key} applies {where}; set faults.{key}={off}")
+
     @staticmethod
     def irrelevant_keys(values: Mapping[str, Any]) -> list[str]:
         """A perfect link changes nothing: the whole group drops out of the effective config (and so does

@@ -88,9 +88,8 @@ def update(batch: TensorDictBase, comm, loss_module, gae: GAE, opt, train: Any, 
         adv = batch[KEYS["advantage"]]
         batch[KEYS["advantage"]] = (adv - adv.mean()) / adv.std().clamp_min(1e-6)
     epochs = train.ppo_epochs if train.algo == "ppo" else 1
-    if getattr(train, "lr_anneal", False):
-        for group in opt.param_groups:
-            group["lr"] = annealed_lr(train, steps)
+    for group in opt.param_groups:
+        group["lr"] = annealed_lr(train, steps)
     for part in passes(batch, epochs, getattr(train, "minibatch_size", 0)):
         out = loss_module(part)
         u = comm.last_sender_input  # sender output of the loss's own actor forward, with its graph

@@ -37,10 +37,8 @@ class CoraTaskConfig:
 
         model, loss, cfg = objs.get("model"), objs.get("loss"), objs.get("channel")
         faults = objs.get("faults")
-        if faults is not None and faults.delay:
-            raise ValueError("faults.delay applies to the RL tasks at execution only; set faults.delay=0")
-        if faults is not None and getattr(faults, "hold", False):
-            raise ValueError("faults.hold applies to the RL tasks at execution only; set faults.hold=false")
+        if faults is not None:
+            faults.check_training(rl=False)
         if cfg is not None and model is not None and hasattr(model, "prior"):
             channel = build_channel(cfg)
             prior = build_prior(model.prior, channel, (1,))  # raises for a prior the channel cannot have

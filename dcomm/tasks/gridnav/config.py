@@ -39,12 +39,8 @@ def check_message_entropy(objs: Mapping[str, Any]) -> None:
     from dcomm.channels import build_channel
 
     faults = objs.get("faults")
-    if faults is not None and getattr(faults, "delay", 0):
-        raise ValueError("faults.delay applies at execution only (dcomm-eval --delay, dcomm-deploy --delay); "
-                         "set faults.delay=0")
-    if faults is not None and getattr(faults, "hold", False):
-        raise ValueError("faults.hold applies at execution only (dcomm-eval --hold, dcomm-deploy --hold); "
-                         "set faults.hold=false")
+    if faults is not None:
+        faults.check_training(rl=True)
 
     train, channel = objs.get("train"), objs.get("channel")
     if train is not None and channel is not None and getattr(train, "msg_entropy_coeff", 0.0) \
