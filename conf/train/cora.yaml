@@ -8,8 +8,6 @@ patience: 100           # stop when neither val accuracy nor val loss improved f
 lr: 0.005               # Adam learning rate
 weight_decay: 5.0e-4    # L2 on all parameters
 log_every: 50           # progress line every N epochs (0: quiet)
-eval_draws: 1           # validation accuracy and loss (model selection, early stopping) averaged over this many
-                        # fixed draws of the channel's noise; test accuracy and bits are the first draw's
 threads: 0              # torch CPU threads (0: torch's default)
 checkpoint_every: 50    # save checkpoint.pt (model, optimizer, RNG, early stopping) every N epochs (0: never);
                         # `resume=true` (single run) or relaunching a sweep continues from it

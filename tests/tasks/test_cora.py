@@ -17,11 +17,11 @@ from dcomm import entropy
 from dcomm.channels.discrete import DiscreteChannelConfig
 from dcomm.channels.real import RealChannelConfig
 from dcomm.checkpoint import MODEL_FILE, load_checkpoint
-from dcomm.config import ConfigError, effective_config
+from dcomm.config import ConfigError
 from dcomm.data import load_planetoid
 from dcomm.gnn import ChannelGAT, GATConfig
-from dcomm.runner import config_dicts, run
-from dcomm.tasks.cora import DRAW_STRIDE, EVAL_SEED, CoraTask, EarlyStopping, EvalResult, evaluate, measure_bits, train_epoch
+from dcomm.runner import run
+from dcomm.tasks.cora import EVAL_SEED, CoraTask, EarlyStopping, EvalResult, evaluate, measure_bits, train_epoch
 
 TINY = ("train.log_every=0",)
 
@@ -128,36 +128,6 @@ def test_two_evaluations_in_a_row_see_the_same_dither(seed):
     assert bits == measure_bits(model, data, channel)
     assert bits["edges"] == int((data.edge_index[0] != data.edge_index[1]).sum())
     assert bits["elements_per_edge"] == 2 * 4 + 3
-
-
-def test_evaluation_over_several_draws_averages_validation_only():
-    """eval_draws=K: the validation loss and accuracy are the means of K fixed replay draws (the first is
-    EVAL_SEED's, so K=1 is the single-draw evaluation); test and train accuracy stay the first draw's."""
-    data = _graph()
-    channel = build_channel(DiscreteChannelConfig(levels=4))
-    torch.manual_seed(0)
-    model = ChannelGAT(10, 3, channel, _gat_cfg())
-    rng = torch.get_rng_state()
-    one, three = evaluate(model, data, channel), evaluate(model, data, channel, draws=3)
-    per_draw = []
-    for i in range(3):
-        with channel.replay(EVAL_SEED + i * DRAW_STRIDE), torch.no_grad():
-            logits = model(data.x, data.edge_index)
-        per_draw.append((float(F.cross_entropy(logits[data.val_mask], data.y[data.val_mask])),
-                         float((logits[data.val_mask].argmax(-1) == data.y[data.val_mask]).float().mean())))
-    assert per_draw[0] == (one.loss, one.val_acc)
-    assert len({acc for _, acc in per_draw}) > 1  # the draws differ, so the mean is not one draw's
-    assert three.loss == pytest.approx(sum(l for l, _ in per_draw) / 3, abs=1e-12)
-    assert three.val_acc == pytest.approx(sum(a for _, a in per_draw) / 3, abs=1e-12)
-    assert (three.test_acc, three.train_acc) == (one.test_acc, one.train_acc)
-    assert torch.equal(torch.get_rng_state(), rng)
-
-
-def test_eval_draws_is_checked_and_drops_out_of_the_effective_config_at_1(objs):
-    with pytest.raises(ConfigError, match=r"train.eval_draws must be an integer >= 1, got 0"):
-        objs("train.eval_draws=0")
-    assert "eval_draws" not in effective_config(config_dicts(objs()))["train"]
-    assert effective_config(config_dicts(objs("train.eval_draws=4")))["train"]["eval_draws"] == 4
 
 
 def test_train_epoch_keeps_the_penalty_out_of_the_graph_at_lam_0():

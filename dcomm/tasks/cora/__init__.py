@@ -1,7 +1,7 @@
 """Cora: a GAT whose neighbours exchange only channel messages; accuracy against bits per edge."""
 
 from dcomm.tasks.cora.config import CoraTaskConfig, CoraTrainConfig
-from dcomm.tasks.cora.task import DRAW_STRIDE, EVAL_SEED, CoraTask, EarlyStopping, EvalResult, evaluate, measure_bits, train_epoch
+from dcomm.tasks.cora.task import EVAL_SEED, CoraTask, EarlyStopping, EvalResult, evaluate, measure_bits, train_epoch
 
-__all__ = ["DRAW_STRIDE", "EVAL_SEED", "CoraTask", "CoraTaskConfig", "CoraTrainConfig", "EarlyStopping", "EvalResult", "evaluate",
+__all__ = ["EVAL_SEED", "CoraTask", "CoraTaskConfig", "CoraTrainConfig", "EarlyStopping", "EvalResult", "evaluate",
            "measure_bits", "train_epoch"]

@@ -65,16 +65,8 @@ class CoraTrainConfig:
     log_every: int
     threads: int
     checkpoint_every: int
-    eval_draws: int = 1
-
-    @staticmethod
-    def irrelevant_keys(values: Mapping[str, Any]) -> set[str]:
-        """One validation draw is how runs were selected before ``eval_draws`` existed."""
-        return {"eval_draws"} if values.get("eval_draws", 1) == 1 else set()
 
     def __post_init__(self) -> None:
-        if self.eval_draws < 1:
-            raise ValueError(f"train.eval_draws must be an integer >= 1, got {self.eval_draws}")
         if self.epochs < 1:
             raise ValueError(f"train.epochs must be an integer >= 1, got {self.epochs}")
         if not self.lr > 0:

@@ -18,7 +18,6 @@ from dcomm.tasks.base import Objects, Task
 from dcomm.tasks.cora.config import CoraTaskConfig
 
 EVAL_SEED = 12345  # evaluations replay one draw of the channel's randomness, so epochs are comparable
-DRAW_STRIDE = 1000  # the i-th extra validation draw replays EVAL_SEED + i * DRAW_STRIDE (EVAL_SEED + 1 fits Huffman)
 
 
 @dataclass
@@ -50,27 +49,15 @@ def _accuracy(logits: torch.Tensor, y: torch.Tensor, mask: torch.Tensor) -> floa
 
 
 @torch.no_grad()
-def evaluate(model: ChannelGAT, data, channel: Channel, draws: int = 1) -> EvalResult:
-    """Eval-mode forward under the channel's fixed replay draw (the global RNG is left untouched).
-
-    With ``draws > 1`` the validation loss and accuracy are means over that many fixed draws of the
-    channel's noise (the first is ``EVAL_SEED``'s), so that model selection follows the model rather than
-    one draw's luck; test and train accuracy stay those of the first draw, the one whose bits are measured.
-    """
+def evaluate(model: ChannelGAT, data, channel: Channel) -> EvalResult:
+    """Eval-mode forward under the channel's fixed replay draw (the global RNG is left untouched)."""
     model.eval()
     with channel.replay(EVAL_SEED):
         logits = model(data.x, data.edge_index)
     loss = float(F.cross_entropy(logits[data.val_mask], data.y[data.val_mask]))
-    first = EvalResult(loss, *(_accuracy(logits, data.y, m) for m in (data.val_mask, data.test_mask, data.train_mask)))
-    if draws == 1:
-        return first
-    losses, accs = [first.loss], [first.val_acc]
-    for i in range(1, draws):
-        with channel.replay(EVAL_SEED + i * DRAW_STRIDE):
-            logits = model(data.x, data.edge_index)
-        losses.append(float(F.cross_entropy(logits[data.val_mask], data.y[data.val_mask])))
-        accs.append(_accuracy(logits, data.y, data.val_mask))
-    return EvalResult(sum(losses) / draws, sum(accs) / draws, first.test_acc, first.train_acc)
+    return EvalResult(
+        loss, *(_accuracy(logits, data.y, m) for m in (data.val_mask, data.test_mask, data.train_mask))
+    )
 
 
 @torch.no_grad()
@@ -202,7 +189,7 @@ class CoraTask(Task):
         epoch, progress = self.epoch, self.epoch - 1
         loss, task_loss, penalty, rate = train_epoch(self.model, self.opt, self.data, self.loss_cfg.weight(progress),
                                                      self.loss_cfg.rate_weight(progress))
-        ev = evaluate(self.model, self.data, self.channel, self.train_cfg.eval_draws)
+        ev = evaluate(self.model, self.data, self.channel)
         # Model selection and early stopping count only epochs trained at the full lambda
         # (after loss.delay + loss.ramp), so a delayed penalty cannot select an unpenalized model.
         full = self.loss_cfg.full(progress)
