@@ -15,10 +15,12 @@ import dcomm.tasks.vmas.task as vmas_task
 from dcomm.channels import CHANNELS
 from dcomm.checkpoint import CHECKPOINT, load_checkpoint
 from dcomm.coding import encode_stream
+from dcomm.entropy import HEADER_BITS
 from dcomm.rl.agents import LOGITS, OBS
 from dcomm.rl.train import passes
 from dcomm.runner import run
 from dcomm.tasks.vmas import MlpCommModelConfig, VmasConfig, make_env
+from dcomm.tasks.vmas.task import env_comm_bits
 from dcomm.tasks.vmas.agents import make_agents
 from dcomm.tasks.vmas.scenarios import COLOURS, OBS_SIZE, SCENARIOS
 from dcomm.rl.comm import Topology
@@ -140,6 +142,21 @@ def test_the_envs_own_communication_is_a_reference_arm_that_sends_nothing_throug
     metrics = run(compose(*VMAS, "channel=none", "env.comm=4"), tmp_path / "comm", seed=0)
     assert metrics["eval_episodes"] == 8 and math.isfinite(metrics["eval_return"])
     assert metrics["eval_payload_bits_per_message"] == 0 and metrics["eval_wire_bits_per_message"] == 0
+    assert metrics["eval_env_comm_fixed_bits_per_message"] == 2  # its own symbols, counted apart: 4 symbols
+    assert 0 < metrics["eval_env_comm_coded_bits_per_message"] <= 2 + (HEADER_BITS + 32) / (8 * 2 * 6)  # 8 envs, 6 steps, 2 agents
+
+
+def test_the_envs_own_symbols_are_counted_as_a_fixed_length_code_and_as_one_coded_stream():
+    """Flat actions ``move * C + symbol``: the symbols are the actions modulo C; the coded stream costs
+    their empirical entropy per symbol, plus its header and at most one 32-bit word of the coder."""
+    torch.manual_seed(0)
+    symbols = torch.multinomial(torch.tensor([0.7, 0.2, 0.1, 0.0, 0.0]), 4000, replacement=True)
+    bits = env_comm_bits((torch.randint(0, 9, (4000,)) * 5 + symbols).view(100, 20, 2), 5)
+    assert bits["env_comm_fixed_bits_per_message"] == 3
+    p = torch.bincount(symbols, minlength=5).double() / 4000
+    entropy = float(-(p[p > 0] * p[p > 0].log2()).sum())
+    coded = bits["env_comm_coded_bits_per_message"] * 4000 - HEADER_BITS
+    assert entropy * 4000 <= coded <= entropy * 4000 * 1.01 + 32
 
 
 def test_a_bad_scenario_or_topology_is_one_line(compose):

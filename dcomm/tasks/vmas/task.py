@@ -8,7 +8,9 @@ VMAS keeps ``done`` at the root; each batch gets it expanded into the agents' gr
 One iteration is one update on ``num_envs x steps_per_update`` env steps. Episodes all last
 ``env.max_steps`` steps (the scenarios never terminate early). The final evaluation runs one episode
 in each of ``num_envs`` environments seeded apart from training, samples actions, and counts every
-message's payload bits and the channel's wire bits (its framed stream, decoded and checked).
+message's payload bits and the channel's wire bits (its framed stream, decoded and checked). The env's
+own communication (``env.comm``, a reference arm) sends nothing through dcomm; its symbols are counted
+apart (:func:`env_comm_bits`).
 """
 
 from __future__ import annotations
@@ -22,11 +24,12 @@ from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from dcomm.channels import Channel, build_channel
+from dcomm.entropy import stream_bits
 from dcomm.registry import TASKS
 from dcomm.rl.agents import MESSAGE, MSG_BITS, FreshNoise
 from dcomm.rl.comm import Topology
 from dcomm.rl.env import GROUP
-from dcomm.rl.train import OnPolicyTask, make_loss, update
+from dcomm.rl.train import ACTION, OnPolicyTask, make_loss, update
 from dcomm.tasks.base import Objects
 from dcomm.tasks.vmas.agents import make_agents
 from dcomm.tasks.vmas.config import VmasConfig, VmasTaskConfig
@@ -118,10 +121,24 @@ class Returns:
         self.ret, self.returns, self.bits = state["ret"].clone(), list(state["returns"]), list(state["bits"])
 
 
+def env_comm_bits(actions: torch.Tensor, comm: int) -> dict[str, float]:
+    """Bits of the env's own communication (``env.comm = C``), which no dcomm channel counts: each agent's
+    symbol at each step is VMAS's flat action modulo ``C`` (``actions``, any shape), and every one is heard.
+
+    ``env_comm_fixed_bits_per_message``: a fixed-length code, ``ceil(log2 C)`` bits a symbol.
+    ``env_comm_coded_bits_per_message``: one entropy-coded stream of all the symbols under their own
+    frequencies (decoded and checked, header included), per symbol; the ``C`` frequencies are not counted."""
+    symbols = (actions.long() % comm).reshape(-1, 1)
+    freq = torch.bincount(symbols.reshape(-1), minlength=comm).double()
+    return {"env_comm_fixed_bits_per_message": float(math.ceil(math.log2(comm))),
+            "env_comm_coded_bits_per_message": stream_bits(symbols, (freq / freq.sum()).unsqueeze(0)) / len(symbols)}
+
+
 @torch.no_grad()
 def evaluate(env, actor, policy, exploration: ExplorationType = ExplorationType.RANDOM) -> dict[str, float]:
     """One episode in each of ``env``'s environments: mean team return, payload bits per message, and
-    the wire bits per message of the channel's own stream of every message sent (decoded and checked)."""
+    the wire bits per message of the channel's own stream of every message sent (decoded and checked);
+    with the env's own communication, its symbols' bits too (:func:`env_comm_bits`)."""
     with set_exploration_type(exploration):
         td = env.rollout(env.max_steps, policy=FreshNoise(actor), break_when_any_done=False)
     channel: Channel = policy.channel
@@ -130,10 +147,12 @@ def evaluate(env, actor, policy, exploration: ExplorationType = ExplorationType.
     else:  # a real-valued channel sends its input as is (the none channel sends nothing)
         sent = channel(policy.comm.codec.encode(td.get(MESSAGE))[0]).value
     messages = sent.shape[:-1].numel()
+    comm = env._env.world.dim_c
     return {"episodes": env.batch_size[0],
             "return": float(td.get(("next", GROUP, "reward"))[..., 0, 0].sum(1).mean()),
             "payload_bits_per_message": float(td.get(MSG_BITS).float().mean()),
-            "wire_bits_per_message": channel.wire_bits(sent) / messages if messages else math.nan}
+            "wire_bits_per_message": channel.wire_bits(sent) / messages if messages else math.nan,
+            **(env_comm_bits(td.get(ACTION), comm) if comm else {})}
 
 
 @TASKS.register("vmas", VmasTaskConfig)
@@ -226,4 +245,4 @@ class VmasTask(OnPolicyTask):
         return {"model": self.loss_module.state_dict(), "channel": self.channel.get_state()}
 
 
-__all__ = ["EVAL_SEED_OFFSET", "FIELDS", "VmasTask", "evaluate", "expand_done", "make_env"]
+__all__ = ["EVAL_SEED_OFFSET", "FIELDS", "VmasTask", "env_comm_bits", "evaluate", "expand_done", "make_env"]
