@@ -22,7 +22,7 @@ from dcomm.report.figures import Figure, fig5, fig_curves, fig_rl, palette, spli
 from dcomm.report.provenance import markdown as provenance_md
 from dcomm.report.provenance import provenance
 from dcomm.report.fault_figures import SCORES, fig_robustness, robustness_table
-from dcomm.report.tables import Table, metrics_table, rl_table, split_cora, table2, table3
+from dcomm.report.tables import Table, metrics_table, rl_table, split_cora, table2, table3, vmas_table
 
 log = logging.getLogger(__name__)
 KNOWN_TASKS = ("cora", "gridnav")  # tasks with their own tables and figures; any other gets the generic ones
@@ -216,6 +216,9 @@ def build_report(col: Collection, out: Path, title: Optional[str] = None) -> Pat
                 figures.append(fig_rl(fig4_arms, out, "fig4_rl_capacity",
                                       "Fig. 4: grid task by capacity (levels x message length)", styles))
             figures = [f for f in figures if f is not None]
+        elif task == "vmas":
+            t = vmas_table(arms)
+            tables += [t] if t is not None else []
         if task in SCORES:
             t = robustness_table(arms, task)
             tables += [t] if t is not None else []

@@ -1,4 +1,4 @@
-"""The report's tables (thesis Tables 2 and 3, RL steps to target) as CSV rows and Markdown."""
+"""The report's tables (thesis Tables 2 and 3, RL steps to target, VMAS returns) as CSV rows and Markdown."""
 
 from __future__ import annotations
 
@@ -285,6 +285,48 @@ def rl_table(arms: list[Arm]) -> Optional[Table]:
                "step's message in one ANS stream; send on change: per sender episode, a change flag per step "
                "and each changed message as one word (docs/design.md).")
     return Table("rl_steps_to_target", "RL: env steps to target per channel arm", caption, rows, md)
+
+
+VMAS_BITS = ("eval_payload_bits_per_message", "eval_wire_bits_per_message", "eval_env_comm_coded_bits_per_message")
+
+
+def vmas_table(arms: list[Arm]) -> Optional[Table]:
+    """Final evaluation return of each VMAS arm per seed and its median, against the best real arm's median
+    in the same scenario (returns are negative: ``real / arm`` is 1 at real's return, above 1 better)."""
+    mine = [a for a in arms if a.task == "vmas" and a.finished]
+    if not mine:
+        return None
+    keys = config_columns(mine)
+    medians = {id(a): median_or_none([r.metrics.get("eval_return") for r in a.finished]) for a in mine}
+    best_real: dict[Any, float] = {}
+    for a in mine:
+        m, scenario = medians[id(a)], a.get("env.scenario")
+        if a.channel == "real" and m is not None and m > best_real.get(scenario, -math.inf):
+            best_real[scenario] = m
+    rows = []
+    for a in mine:
+        med, real = medians[id(a)], best_real.get(a.get("env.scenario"))
+        per_seed = {f"eval_return_seed{r.seed}": r.metrics.get("eval_return") for r in a.finished}
+        ratio = real / med if real is not None and med is not None and med < 0 and real < 0 else None
+        rows.append({**_arm_row(a, keys), "scenario": a.get("env.scenario"), **per_seed,
+                     "median_eval_return": med, "real_median_over_median": ratio, **_summaries(a, VMAS_BITS)})
+    md: list[tuple[str, Callable[[dict[str, Any]], str]]] = [
+        ("arm", lambda r: r["arm"]), ("n", lambda r: str(r["n"])),
+        ("eval return per seed", lambda r: "; ".join(f"s{k[len('eval_return_seed'):]}: {v:.1f}" for k, v in r.items()
+                                                     if k.startswith("eval_return_seed") and v is not None)),
+        ("median", lambda r: "–" if r["median_eval_return"] is None else f"{r['median_eval_return']:.1f}"),
+        ("real's median / median", lambda r: "–" if r["real_median_over_median"] is None
+         else f"{r['real_median_over_median']:.3f}"),
+        ("payload bits/msg", lambda r: fmt_summary(r["_eval_payload_bits_per_message"], 1)),
+        ("wire bits/msg", lambda r: fmt_summary(r["_eval_wire_bits_per_message"], 1)),
+        ("env's own symbols, coded bits/msg", lambda r: fmt_summary(r["_eval_env_comm_coded_bits_per_message"], 2))]
+    caption = ("Final evaluation (one sampled episode in each of the evaluation envs, seeded apart from training): "
+               "team return per seed and its median. The ratio divides the best real arm's median (same scenario) "
+               "by this arm's: returns are negative, so 1 is real's return and below 1 worse. Bits: mean ± 95% "
+               "t-CI over seeds; wire bits are the channel's framed stream; the env's own communication "
+               "(`env.comm`) sends nothing through dcomm, and its symbols are counted apart, as one "
+               "entropy-coded stream.")
+    return Table("vmas_returns", "vmas: final return per seed and median, against real", caption, rows, md)
 
 
 def is_timing(key: str) -> bool:
