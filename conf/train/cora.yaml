@@ -8,7 +8,6 @@ patience: 100           # stop when neither val accuracy nor val loss improved f
 lr: 0.005               # Adam learning rate
 weight_decay: 5.0e-4    # L2 on all parameters
 log_every: 50           # progress line every N epochs (0: quiet)
-ema: 0.0                # evaluate and select the moving average of the parameters, b * avg + (1 - b) * live (0: off)
 threads: 0              # torch CPU threads (0: torch's default)
 checkpoint_every: 50    # save checkpoint.pt (model, optimizer, RNG, early stopping) every N epochs (0: never);
                         # `resume=true` (single run) or relaunching a sweep continues from it

@@ -17,10 +17,10 @@ from dcomm import entropy
 from dcomm.channels.discrete import DiscreteChannelConfig
 from dcomm.channels.real import RealChannelConfig
 from dcomm.checkpoint import MODEL_FILE, load_checkpoint
-from dcomm.config import ConfigError, effective_config
+from dcomm.config import ConfigError
 from dcomm.data import load_planetoid
 from dcomm.gnn import ChannelGAT, GATConfig
-from dcomm.runner import config_dicts, run
+from dcomm.runner import run
 from dcomm.tasks.cora import EVAL_SEED, CoraTask, EarlyStopping, EvalResult, evaluate, measure_bits, train_epoch
 
 TINY = ("train.log_every=0",)
@@ -87,48 +87,6 @@ def test_saved_model_reproduces_the_selected_epoch(tmp_path, objs):
     ev = evaluate(model, data, channel)
     assert (ev.val_acc, ev.test_acc) == pytest.approx((m["val_acc"], m["test_acc"]), abs=1e-9)
     assert torch.equal(model.conv1.lin.weight, state["model"]["conv1.lin.weight"])
-
-
-def test_ema_evaluates_and_selects_the_averaged_parameters_and_trains_the_live_ones(objs):
-    """train.ema = b: the evaluated model has the moving average of the parameters after each step; the
-    live parameters train exactly as without averaging; the selected state is the averaged one."""
-    o_off, o_on = objs("train.epochs=4", "model.heads=2", "train.patience=0"), \
-        objs("train.epochs=4", "model.heads=2", "train.patience=0", "train.ema=0.5")
-    torch.manual_seed(0)
-    off = CoraTask.from_config(o_off, seed=0)
-    trajectory = []
-    for _ in range(4):
-        off.train_iteration()
-        trajectory.append([p.detach().clone() for p in off.model.parameters()])
-    torch.manual_seed(0)
-    on = CoraTask.from_config(o_on, seed=0)
-    average = [p.detach().clone() for p in on.model.parameters()]
-    rows = []
-    for expected in trajectory:
-        rows.append(on.train_iteration())
-        live = [p.detach() for p in on.model.parameters()]
-        assert all(torch.equal(a, b) for a, b in zip(live, expected))  # training unchanged
-        average = [0.5 * a + 0.5 * p for a, p in zip(average, live)]
-        assert all(torch.allclose(a, e, atol=1e-7) for a, e in zip(average, on.ema))
-    torch.manual_seed(1)
-    model = ChannelGAT(on.data.num_features, 7, on.channel, o_on["model"])
-    model.load_state_dict(on.model.state_dict())
-    with torch.no_grad():
-        for p, e in zip(model.parameters(), on.ema):
-            p.copy_(e)
-    assert evaluate(model, on.data, on.channel).val_acc == rows[-1]["val_acc"]
-    best = on.best["state"]
-    assert not torch.equal(best["conv1.lin.weight"], off.best["state"]["conv1.lin.weight"])
-    again = CoraTask.from_config(o_on, seed=0)
-    again.load_state_dict(on.state_dict())  # the average survives a checkpoint
-    assert all(torch.equal(a, b) for a, b in zip(again.ema, on.ema))
-
-
-def test_ema_is_checked_and_drops_out_of_the_effective_config_at_0(objs):
-    with pytest.raises(ConfigError, match=r"train.ema must be in \[0, 1\) \(0: off\), got 1.0"):
-        objs("train.ema=1.0")
-    assert "ema" not in effective_config(config_dicts(objs()))["train"]
-    assert effective_config(config_dicts(objs("train.ema=0.9")))["train"]["ema"] == 0.9
 
 
 # -- evaluation, bits, early stopping (a small random graph) -------------------------------------------

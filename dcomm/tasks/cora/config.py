@@ -65,16 +65,8 @@ class CoraTrainConfig:
     log_every: int
     threads: int
     checkpoint_every: int
-    ema: float = 0.0
-
-    @staticmethod
-    def irrelevant_keys(values: Mapping[str, Any]) -> set[str]:
-        """Without averaging (``ema = 0``) the key changes nothing, as before it existed."""
-        return {"ema"} if not values.get("ema", 0.0) else set()
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.ema < 1.0:
-            raise ValueError(f"train.ema must be in [0, 1) (0: off), got {self.ema}")
         if self.epochs < 1:
             raise ValueError(f"train.epochs must be an integer >= 1, got {self.epochs}")
         if not self.lr > 0:

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any, Iterator, Mapping, Optional
+from typing import Any, Mapping, Optional
 
 import torch
 import torch.nn.functional as F
-from torch.optim.swa_utils import get_ema_multi_avg_fn
 
 from dcomm.channels import Channel, build_channel
 from dcomm.data import load_planetoid
@@ -141,9 +139,6 @@ class CoraTask(Task):
     One iteration is one epoch: a training step, then an evaluation. The selected model is the one
     of best validation accuracy among epochs trained at the full penalty weight (after
     ``loss.delay + loss.ramp``); early stopping (``train.patience``) counts only those epochs too.
-    With ``train.ema = b > 0`` the evaluated (and selected) model has the exponential moving average
-    of the parameters, :math:`\bar\theta \leftarrow b \bar\theta + (1 - b) \theta` after every step
-    (Polyak averaging), and training goes on from the live parameters.
     """
 
     fields = ["epoch", "loss", "task_loss", "penalty", "rate", "train_acc", "val_loss", "val_acc", "test_acc"]
@@ -159,7 +154,6 @@ class CoraTask(Task):
         self.best: dict[str, Any] = {"val_acc": -1.0, "epoch": 0}
         self.stopper = EarlyStopping(self.train_cfg.patience)
         self.stopped = False
-        self.ema = [p.detach().clone() for p in model.parameters()] if self.train_cfg.ema else None
 
     @classmethod
     def from_config(cls, objs: Objects, seed: int) -> "CoraTask":
@@ -195,38 +189,17 @@ class CoraTask(Task):
         epoch, progress = self.epoch, self.epoch - 1
         loss, task_loss, penalty, rate = train_epoch(self.model, self.opt, self.data, self.loss_cfg.weight(progress),
                                                      self.loss_cfg.rate_weight(progress))
-        if self.ema is not None:
-            get_ema_multi_avg_fn(self.train_cfg.ema)(self.ema, [p.detach() for p in self.model.parameters()], None)
+        ev = evaluate(self.model, self.data, self.channel)
+        # Model selection and early stopping count only epochs trained at the full lambda
+        # (after loss.delay + loss.ramp), so a delayed penalty cannot select an unpenalized model.
         full = self.loss_cfg.full(progress)
-        with self.averaged():
-            ev = evaluate(self.model, self.data, self.channel)
-            # Model selection and early stopping count only epochs trained at the full lambda
-            # (after loss.delay + loss.ramp), so a delayed penalty cannot select an unpenalized model.
-            if full and ev.val_acc > self.best["val_acc"]:
-                self.best = {"epoch": epoch, "val_acc": ev.val_acc, "test_acc": ev.test_acc,
-                             "state": {k: v.clone() for k, v in self.model.state_dict().items()}}
+        if full and ev.val_acc > self.best["val_acc"]:
+            self.best = {"epoch": epoch, "val_acc": ev.val_acc, "test_acc": ev.test_acc,
+                         "state": {k: v.clone() for k, v in self.model.state_dict().items()}}
         if full and self.stopper.stop(ev):
             self.stopped = True
         return dict(epoch=epoch, loss=loss, task_loss=task_loss, penalty=penalty, rate=rate, train_acc=ev.train_acc,
                     val_loss=ev.loss, val_acc=ev.val_acc, test_acc=ev.test_acc)
-
-    @contextmanager
-    def averaged(self) -> Iterator[None]:
-        """The model with the averaged parameters inside the block (``train.ema``), the live ones after."""
-        if self.ema is None:
-            yield
-            return
-        params = list(self.model.parameters())
-        live = [p.detach().clone() for p in params]
-        with torch.no_grad():
-            for p, e in zip(params, self.ema):
-                p.copy_(e)
-        try:
-            yield
-        finally:
-            with torch.no_grad():
-                for p, v in zip(params, live):
-                    p.copy_(v)
 
     def postfix(self) -> dict[str, float]:
         return {"best": self.best["val_acc"]}
@@ -250,7 +223,7 @@ class CoraTask(Task):
     def state_dict(self) -> dict[str, Any]:
         return {"epoch": self.epoch, "model": self.model.state_dict(), "optimizer": self.opt.state_dict(),
                 "best": self.best, "stopper": (self.stopper.wait, self.stopper.best_acc, self.stopper.best_loss),
-                "channel": self.channel.get_state(), **({"ema": self.ema} if self.ema is not None else {})}
+                "channel": self.channel.get_state()}
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         self.model.load_state_dict(state["model"])
@@ -258,8 +231,6 @@ class CoraTask(Task):
         self.best, self.epoch = state["best"], int(state["epoch"])
         self.stopper.wait, self.stopper.best_acc, self.stopper.best_loss = state["stopper"]
         self.channel.set_state(state["channel"])
-        if self.ema is not None:
-            self.ema = [e.clone() for e in state["ema"]]
 
     def model_state(self) -> dict[str, Any]:
         """The selected model (best validation epoch at the full lambda) and the channel's state."""
