@@ -288,24 +288,33 @@ def rl_table(arms: list[Arm]) -> Optional[Table]:
 
 
 VMAS_BITS = ("eval_payload_bits_per_message", "eval_wire_bits_per_message", "eval_env_comm_coded_bits_per_message")
+VMAS_RECIPE = ("train.algo", "train.env_steps", "train.lr", "train.lr_anneal")  # with env.* but env.comm
+
+
+def _recipe(arm: Arm) -> tuple:
+    """What an arm shares with the real arm it is measured against: the env (its own communication aside,
+    an arm of its own) and the training budget."""
+    return tuple(sorted((k, repr(v)) for k, v in arm.flat.items()
+                        if (k.startswith("env.") and k != "env.comm") or k in VMAS_RECIPE))
 
 
 def vmas_table(arms: list[Arm]) -> Optional[Table]:
-    """Final evaluation return of each VMAS arm per seed and its median, against the best real arm's median
-    in the same scenario (returns are negative: ``real / arm`` is 1 at real's return, above 1 better)."""
+    """Final evaluation return of each VMAS arm per seed and its median, against the median of the best
+    real arm with the same env and training budget (returns are negative: ``real / arm`` is 1 at real's
+    return, above 1 better)."""
     mine = [a for a in arms if a.task == "vmas" and a.finished]
     if not mine:
         return None
     keys = config_columns(mine)
     medians = {id(a): median_or_none([r.metrics.get("eval_return") for r in a.finished]) for a in mine}
-    best_real: dict[Any, float] = {}
+    best_real: dict[tuple, float] = {}
     for a in mine:
-        m, scenario = medians[id(a)], a.get("env.scenario")
-        if a.channel == "real" and m is not None and m > best_real.get(scenario, -math.inf):
-            best_real[scenario] = m
+        m, recipe = medians[id(a)], _recipe(a)
+        if a.channel == "real" and m is not None and m > best_real.get(recipe, -math.inf):
+            best_real[recipe] = m
     rows = []
     for a in mine:
-        med, real = medians[id(a)], best_real.get(a.get("env.scenario"))
+        med, real = medians[id(a)], best_real.get(_recipe(a))
         per_seed = {f"eval_return_seed{r.seed}": r.metrics.get("eval_return") for r in a.finished}
         ratio = real / med if real is not None and med is not None and med < 0 and real < 0 else None
         rows.append({**_arm_row(a, keys), "scenario": a.get("env.scenario"), **per_seed,
@@ -321,8 +330,8 @@ def vmas_table(arms: list[Arm]) -> Optional[Table]:
         ("wire bits/msg", lambda r: fmt_summary(r["_eval_wire_bits_per_message"], 1)),
         ("env's own symbols, coded bits/msg", lambda r: fmt_summary(r["_eval_env_comm_coded_bits_per_message"], 2))]
     caption = ("Final evaluation (one sampled episode in each of the evaluation envs, seeded apart from training): "
-               "team return per seed and its median. The ratio divides the best real arm's median (same scenario) "
-               "by this arm's: returns are negative, so 1 is real's return and below 1 worse. Bits: mean ± 95% "
+               "team return per seed and its median. The ratio divides the median of the best real arm with the same env and "
+               "training budget (env.* but env.comm, train.env_steps, lr, lr_anneal, algo) by this arm's (– where there is none). Returns are negative, so 1 is real's return and below 1 is worse. Bits: mean ± 95% "
                "t-CI over seeds; wire bits are the channel's framed stream; the env's own communication "
                "(`env.comm`) sends nothing through dcomm, and its symbols are counted apart, as one "
                "entropy-coded stream.")

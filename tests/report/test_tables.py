@@ -127,25 +127,28 @@ VMAS_RETURNS = {("real", 0): -130.0, ("real", 1): -100.0, ("real", 2): -110.0,
 
 def _vmas_values(cfg):
     ch, comm = cfg["channel"]["name"], cfg["env"]["comm"]
-    return {"eval_return": VMAS_RETURNS[ch, cfg["seed"]] + comm, "eval_payload_bits_per_message": 10.0 * cfg["seed"],
+    anneal = 50.0 if cfg["train"].get("lr_anneal") else 0.0
+    return {"eval_return": VMAS_RETURNS[ch, cfg["seed"]] + comm + anneal, "eval_payload_bits_per_message": 10.0 * cfg["seed"],
             "eval_wire_bits_per_message": 20.0, **({"eval_env_comm_coded_bits_per_message": 3.0} if comm else {})}
 
 
 def test_vmas_table_gives_each_seed_the_median_and_the_ratio_to_the_best_real_median(tmp_path):
     runs = [(["channel=real", f"seed={s}"]) for s in range(3)] + [["channel=discrete", f"seed={s}"] for s in range(3)]
     runs += [["channel=none", "seed=0"], ["channel=none", "env.comm=4", "seed=0"]]
+    runs += [["channel=real", "train.lr_anneal=true", "seed=0"]]  # another recipe: better, but not the reference
     for i, over in enumerate(runs):
         write_run(tmp_path / f"run{i}", compose(over, VMAS_BASE), over, values=_vmas_values,
                   curve=lambda cfg: [{"env_steps": 1, "mean_return": -1.0, "seconds": 1.0}])
     t = vmas_table(group(collect(tmp_path).runs))
-    rows = {(r["channel"], r.get("env.comm")): r for r in t.rows}
-    real, m16 = rows["real", None], rows["discrete", None]
+    rows = {(r["channel"], r.get("env.comm"), r.get("train.lr_anneal")): r for r in t.rows}
+    real, m16 = rows["real", None, None], rows["discrete", None, None]
+    assert rows["real", None, True]["real_median_over_median"] == 1.0
     assert [real[f"eval_return_seed{s}"] for s in range(3)] == [-130.0, -100.0, -110.0]
     assert real["median_eval_return"] == -110.0 and real["real_median_over_median"] == 1.0
     assert m16["median_eval_return"] == -120.0 and m16["real_median_over_median"] == pytest.approx(110 / 120)
-    assert rows["none", 4]["real_median_over_median"] == pytest.approx(110 / 133.5)
-    assert rows["none", 4]["eval_env_comm_coded_bits_per_message_mean"] == 3.0
-    assert math.isnan(rows["none", None]["eval_env_comm_coded_bits_per_message_mean"])
+    assert rows["none", 4, None]["real_median_over_median"] == pytest.approx(110 / 133.5)
+    assert rows["none", 4, None]["eval_env_comm_coded_bits_per_message_mean"] == 3.0
+    assert math.isnan(rows["none", None, None]["eval_env_comm_coded_bits_per_message_mean"])
     assert m16["eval_payload_bits_per_message_mean"] == 10.0
     md = t.to_markdown()
     assert "| M=16 | 3 | s0: -120.0; s1: -125.0; s2: -90.0 | -120.0 | 0.917 |" in md
