@@ -20,4 +20,5 @@ train:                  # PPO for the VMAS tasks (why: docs/design.md, "VMAS wit
   entropy_coeff: 0.0
   normalize_advantage: true
   env_steps: 6000000
+  lr_anneal: true          # the learning rate decays linearly to 0 at env_steps (docs/design.md)
   eval_every: 204800

@@ -102,7 +102,7 @@ def test_an_annealed_update_at_half_way_is_the_constant_update_at_half_the_rate(
 
 
 def test_a_constant_rate_and_whole_batch_steps_are_not_part_of_the_effective_config(compose):
-    plain = effective_config(config_dicts(compose("task=vmas")))["train"]
+    plain = effective_config(config_dicts(compose("task=vmas", "train.lr_anneal=false")))["train"]
     assert "lr_anneal" not in plain and "minibatch_size" not in plain
     tuned = effective_config(config_dicts(compose("task=vmas", "train.lr_anneal=true", "train.minibatch_size=512")))
     assert tuned["train"]["lr_anneal"] is True and tuned["train"]["minibatch_size"] == 512
