@@ -330,10 +330,11 @@ def vmas_table(arms: list[Arm]) -> Optional[Table]:
         ("wire bits/msg", lambda r: fmt_summary(r["_eval_wire_bits_per_message"], 1)),
         ("env's own symbols, coded bits/msg", lambda r: fmt_summary(r["_eval_env_comm_coded_bits_per_message"], 2))]
     caption = ("Final evaluation (one sampled episode in each of the evaluation envs, seeded apart from training): "
-               "team return per seed and its median. The ratio divides the median of the best real arm with the same env and "
-               "training budget (env.* but env.comm, train.env_steps, lr, lr_anneal, algo) by this arm's (– where there is none). Returns are negative, so 1 is real's return and below 1 is worse. Bits: mean ± 95% "
-               "t-CI over seeds; wire bits are the channel's framed stream; the env's own communication "
-               "(`env.comm`) sends nothing through dcomm, and its symbols are counted apart, as one "
+               "team return per seed and its median. The ratio divides the median of the best real arm with the "
+               "same env and training budget (env.* but env.comm, train.env_steps, lr, lr_anneal, algo) by this "
+               "arm's (– where there is none). Returns are negative, so 1 is real's return and below 1 is worse. "
+               "Bits: mean ± 95% t-CI over seeds; wire bits are the channel's framed stream; the env's own "
+               "communication (`env.comm`) sends nothing through dcomm, and its symbols are counted apart, as one "
                "entropy-coded stream.")
     return Table("vmas_returns", "vmas: final return per seed and median, against real", caption, rows, md)
 
