@@ -317,12 +317,13 @@ def vmas_table(arms: list[Arm]) -> Optional[Table]:
         med, real = medians[id(a)], best_real.get(_recipe(a))
         per_seed = {f"eval_return_seed{r.seed}": r.metrics.get("eval_return") for r in a.finished}
         ratio = real / med if real is not None and med is not None and med < 0 and real < 0 else None
+        cells = [f"s{r.seed}: {v:.1f}" for r in a.finished if (v := r.metrics.get("eval_return")) is not None]
         rows.append({**_arm_row(a, keys), "scenario": a.get("env.scenario"), **per_seed,
-                     "median_eval_return": med, "real_median_over_median": ratio, **_summaries(a, VMAS_BITS)})
+                     "median_eval_return": med, "real_median_over_median": ratio, **_summaries(a, VMAS_BITS),
+                     "_cells": cells})
     md: list[tuple[str, Callable[[dict[str, Any]], str]]] = [
         ("arm", lambda r: r["arm"]), ("n", lambda r: str(r["n"])),
-        ("eval return per seed", lambda r: "; ".join(f"s{k[len('eval_return_seed'):]}: {v:.1f}" for k, v in r.items()
-                                                     if k.startswith("eval_return_seed") and v is not None)),
+        ("eval return per seed", lambda r: "; ".join(r["_cells"])),
         ("median", lambda r: "–" if r["median_eval_return"] is None else f"{r['median_eval_return']:.1f}"),
         ("real's median / median", lambda r: "–" if r["real_median_over_median"] is None
          else f"{r['real_median_over_median']:.3f}"),
