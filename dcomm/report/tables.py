@@ -289,6 +289,22 @@ def rl_table(arms: list[Arm]) -> Optional[Table]:
 
 VMAS_BITS = ("eval_payload_bits_per_message", "eval_wire_bits_per_message", "eval_env_comm_coded_bits_per_message")
 VMAS_RECIPE = ("train.algo", "train.env_steps", "train.lr", "train.lr_anneal")  # with env.* but env.comm
+VMAS_TARGET = 0.95  # issue 12: a channel "reaches" real at this fraction of real's median return
+VMAS_MIN_SEEDS = 3
+
+
+def cheapest_reaching(rows: list[dict[str, Any]], target: float = VMAS_TARGET,
+                      min_seeds: int = VMAS_MIN_SEEDS) -> dict[Any, dict[str, Any]]:
+    """Per scenario, the row with the fewest mean wire bits per message among those with at least
+    ``min_seeds`` seeds whose ratio to real's median is at least ``target``."""
+    best: dict[Any, dict[str, Any]] = {}
+    for r in rows:
+        ratio, wire = r["real_median_over_median"], r.get("eval_wire_bits_per_message_mean")
+        if ratio is None or ratio < target or r["n"] < min_seeds or wire is None or math.isnan(wire):
+            continue
+        if r["scenario"] not in best or wire < best[r["scenario"]]["eval_wire_bits_per_message_mean"]:
+            best[r["scenario"]] = r
+    return best
 
 
 def _recipe(arm: Arm) -> tuple:
@@ -337,6 +353,10 @@ def vmas_table(arms: list[Arm]) -> Optional[Table]:
                "Bits: mean ± 95% t-CI over seeds; wire bits are the channel's framed stream; the env's own "
                "communication (`env.comm`) sends nothing through dcomm, and its symbols are counted apart, as one "
                "entropy-coded stream.")
+    for scenario, r in cheapest_reaching(rows).items():
+        caption += (f" Fewest wire bits per message at >= {VMAS_TARGET:g} of real with {VMAS_MIN_SEEDS} or more "
+                    f"seeds, {scenario}: {r['arm']}, {r['eval_wire_bits_per_message_mean']:.1f} "
+                    f"(ratio {r['real_median_over_median']:.3f}).")
     return Table("vmas_returns", "vmas: final return per seed and median, against real", caption, rows, md)
 
 

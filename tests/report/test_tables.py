@@ -13,7 +13,7 @@ from scipy import stats
 from dcomm import reference
 from dcomm.report.arms import group
 from dcomm.report.collect import collect
-from dcomm.report.tables import metrics_table, vmas_table
+from dcomm.report.tables import cheapest_reaching, metrics_table, vmas_table
 
 from report_synth import CORA_BASE, compose, read_csv, write_run
 
@@ -152,3 +152,18 @@ def test_vmas_table_gives_each_seed_the_median_and_the_ratio_to_the_best_real_me
     assert m16["eval_payload_bits_per_message_mean"] == 10.0
     md = t.to_markdown()
     assert "| M=16 | 3 | s0: -120.0; s1: -125.0; s2: -90.0 | -120.0 | 0.917 |" in md
+    # M=16 is below 0.95 of real and the other real arm has one seed: real's own arm is the cheapest that reaches it
+    assert "seeds, simple_reference: real train.lr_anneal=–, 20.0 (ratio 1.000)." in t.caption
+
+
+def test_cheapest_reaching_takes_the_fewest_wire_bits_per_scenario_among_arms_at_the_target_with_enough_seeds():
+    def row(arm, scenario, ratio, wire, n=3):
+        return {"arm": arm, "scenario": scenario, "real_median_over_median": ratio, "n": n,
+                "eval_wire_bits_per_message_mean": wire}
+    rows = [row("real", "a", 1.0, 320.0), row("lam0.01", "a", 0.94, 10.0), row("lam0.003", "a", 0.95, 30.0),
+            row("lam0.1", "a", 1.2, 5.0, n=2), row("none", "a", None, 0.0), row("nan", "a", 1.0, math.nan),
+            row("real", "b", 1.0, 320.0), row("m16", "b", 1.01, 60.0)]
+    best = cheapest_reaching(rows)
+    assert {k: r["arm"] for k, r in best.items()} == {"a": "lam0.003", "b": "m16"}
+    assert cheapest_reaching(rows, target=0.9)["a"]["arm"] == "lam0.01"
+    assert cheapest_reaching(rows, min_seeds=2)["a"]["arm"] == "lam0.1"
