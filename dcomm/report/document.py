@@ -22,6 +22,7 @@ from dcomm.report.figures import Figure, fig5, fig_curves, fig_rl, palette, spli
 from dcomm.report.provenance import markdown as provenance_md
 from dcomm.report.provenance import provenance
 from dcomm.report.fault_figures import SCORES, fig_robustness, robustness_table
+from dcomm.report.vmas_figures import fig_vmas_bits
 from dcomm.report.tables import Table, metrics_table, rl_table, split_cora, table2, table3, vmas_table
 
 log = logging.getLogger(__name__)
@@ -219,6 +220,8 @@ def build_report(col: Collection, out: Path, title: Optional[str] = None) -> Pat
         elif task == "vmas":
             t = vmas_table(arms)
             tables += [t] if t is not None else []
+            f = fig_vmas_bits(t, out, styles)
+            figures += [f] if f is not None else []
         if task in SCORES:
             t = robustness_table(arms, task)
             tables += [t] if t is not None else []

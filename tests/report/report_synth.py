@@ -76,6 +76,10 @@ ARMS: dict[str, dict[str, Any]] = {
 }
 
 
+VMAS_BASE = {**CORA_BASE, "task": {"name": "vmas"}, "env": {"name": "vmas", "scenario": "simple_reference", "comm": 0},
+             "model": {"name": "mlpcomm", "message_size": 10}, "train": {"name": "a2c", "threads": 1}}
+
+
 def channel_label(channel: dict[str, Any]) -> str:
     """What each channel calls itself (``metrics.json`` ``channel_label``)."""
     name = channel.get("name")

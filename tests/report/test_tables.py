@@ -15,7 +15,7 @@ from dcomm.report.arms import group
 from dcomm.report.collect import collect
 from dcomm.report.tables import cheapest_reaching, metrics_table, vmas_table
 
-from report_synth import CORA_BASE, compose, read_csv, write_run
+from report_synth import VMAS_BASE, compose, read_csv, write_run
 
 
 def _metrics(sweep: Path) -> list[dict]:
@@ -119,8 +119,6 @@ def test_any_task_gets_every_numeric_metric_but_timings(sweeps):
     assert row["n"] == 3 and row["model.width"] == 32 and "seed_mean" not in row
 
 
-VMAS_BASE = {**CORA_BASE, "task": {"name": "vmas"}, "env": {"name": "vmas", "scenario": "simple_reference", "comm": 0},
-             "model": {"name": "mlpcomm", "message_size": 10}, "train": {"name": "a2c", "threads": 1}}
 VMAS_RETURNS = {("real", 0): -130.0, ("real", 1): -100.0, ("real", 2): -110.0,
                 ("discrete", 0): -120.0, ("discrete", 1): -125.0, ("discrete", 2): -90.0, ("none", 0): -137.5}
 
