@@ -25,12 +25,13 @@ def panels(table: Table) -> list[tuple[str, list[Row]]]:
     by: dict[tuple, list[Row]] = {}
     for r in table.rows:
         by.setdefault(r["_recipe"], []).append(r)
+    shown = [k for k in VMAS_RECIPE if k != "train.algo" and any(k in r["_arm"].flat for r in table.rows)]
     out = []
     for rows in by.values():
         if any(r["channel"] == "real" and r["median_eval_return"] is not None for r in rows):
             a = rows[0]["_arm"]
             parts = [str(a.get("env.scenario"))]
-            parts += [f"{k.split('.')[-1]}={a.get(k)}" for k in VMAS_RECIPE if k in a.flat and k != "train.algo"]
+            parts += [f"{k.split('.')[-1]}={a.get(k) if k in a.flat else '–'}" for k in shown]
             out.append((", ".join(parts), rows))
     return out
 
@@ -56,6 +57,7 @@ def fig_vmas_bits(table: Optional[Table], out: Path, styles: Optional[dict] = No
     styles = styles or palette([r["_arm"] for _, rows in drawn for r in rows])
     fig, grid = plt.subplots(1, len(drawn), figsize=(5.6 * len(drawn), 6.2), squeeze=False)
     for ax, (title, rows) in zip(grid[0], drawn):
+        penalised = any(r["_arm"].lam for r in rows)
         for r in rows:
             a, wire, med = r["_arm"], r.get(f"{WIRE}_mean"), r["median_eval_return"]
             if med is None or wire is None or wire != wire:
@@ -68,6 +70,9 @@ def fig_vmas_bits(table: Optional[Table], out: Path, styles: Optional[dict] = No
             ax.plot(*zip(*_seeds(r)), ".", color=st.color, alpha=0.35, ms=4)
             ax.plot([wire], [med], "*" if real else st.marker, color=st.color, ms=12 if real else 7,
                     mec=st.color if real else "white", mew=0.5, ls="", label=_label_n(a))
+            if penalised and not real and a.lam is not None:  # arms of one channel differ by λ: say which
+                ax.annotate(f"λ={a.lam:g}", (wire, med), textcoords="offset points", xytext=(5, 5), fontsize=7,
+                            color=st.color)
         ax.axhline(target_line(rows), color="0.25", ls=":", lw=1.1, label=f"{VMAS_TARGET:g} of real's median")
         best = next(iter(cheapest_reaching(rows).values()), None)
         if best is not None:

@@ -41,7 +41,7 @@ def test_a_panel_per_recipe_with_a_real_arm_and_the_target_line_at_real_over_095
     got = panels(table)
     assert len(got) == 2  # 1000 and 500 env steps of simple_reference; speaker_listener has no real arm
     (title, rows), (short_title, short) = sorted(got, key=lambda p: -len(p[1]))
-    assert title == "simple_reference" and short_title == "simple_reference, env_steps=500"
+    assert title == "simple_reference, env_steps=–" and short_title == "simple_reference, env_steps=500"
     assert target_line(rows) == pytest.approx(-110.0 / 0.95)
     assert target_line(short) == pytest.approx(-120.0 / 0.95)
 
