@@ -336,7 +336,8 @@ def vmas_table(arms: list[Arm]) -> Optional[Table]:
         cells = [f"s{r.seed}: {v:.1f}" for r in a.finished if (v := r.metrics.get("eval_return")) is not None]
         rows.append({**_arm_row(a, keys), "scenario": a.get("env.scenario"), **per_seed,
                      "median_eval_return": med, "real_median_over_median": ratio, **_summaries(a, VMAS_BITS),
-                     "_cells": cells, "_arm": a, "_recipe": _recipe(a)})
+                     "_cells": cells, "_arm": a, "_recipe": _recipe(a),
+                     "_real_median": real})
     md: list[tuple[str, Callable[[dict[str, Any]], str]]] = [
         ("arm", lambda r: r["arm"]), ("n", lambda r: str(r["n"])),
         ("eval return per seed", lambda r: "; ".join(r["_cells"])),

@@ -28,7 +28,7 @@ def panels(table: Table) -> list[tuple[str, list[Row]]]:
     shown = [k for k in VMAS_RECIPE if k != "train.algo" and any(k in r["_arm"].flat for r in table.rows)]
     out = []
     for rows in by.values():
-        if any(r["channel"] == "real" and r["median_eval_return"] is not None for r in rows):
+        if rows[0]["_real_median"] is not None:  # one recipe, one real median: the table's
             a = rows[0]["_arm"]
             parts = [str(a.get("env.scenario"))]
             parts += [f"{k.split('.')[-1]}={a.get(k) if k in a.flat else '–'}" for k in shown]
@@ -37,8 +37,9 @@ def panels(table: Table) -> list[tuple[str, list[Row]]]:
 
 
 def target_line(rows: list[Row]) -> float:
-    """The return at ``VMAS_TARGET`` of the best real median (negative returns: real / target)."""
-    real = max(r["median_eval_return"] for r in rows if r["channel"] == "real" and r["median_eval_return"] is not None)
+    """The return at ``VMAS_TARGET`` of the real median the table measured these rows against (negative
+    returns: real / target)."""
+    real = rows[0]["_real_median"]
     return real / VMAS_TARGET if real < 0 else real * VMAS_TARGET
 
 
