@@ -114,8 +114,8 @@ def test_every_named_arm_composes_and_validates():
     assert (wide["model"].heads, wide["model"].hidden, wide["model"].out_heads) == (16, 8, 8)
     assert (wide["channel"].name, wide["channel"].levels, wide["loss"].lam) == ("discrete", 2, 0.0)
     best = to_objects(_configs("arm=wire_best")[0])
-    assert (best["channel"].levels, best["model"].hidden, best["model"].prior, best["model"].rate_prior) == (
-        4, 4, "side", "dithered")
+    assert (best["channel"].levels, best["model"].hidden, best["model"].receiver_offset, best["model"].prior,
+            best["model"].rate_prior) == (4, 4, 0.5, "side", "dithered")
     assert (best["loss"].lam, best["loss"].rate, best["loss"].delay, best["loss"].ramp) == (0.0, 0.15, 100, 100)
     # the grid arm is the explicit command it names, nothing more
     explicit = "task=gridnav channel=discrete channel.levels=16 channel.dither=none model.message_from=goal"
@@ -372,7 +372,8 @@ def test_cora_wire_jobs():
     assert [_cora(o) for o in arms.values()] == [("real", None, 8, 8, 1, 0.0, 0, 0),
                                                  ("discrete", 4, 4, 8, 1, 0.0, 100, 100),
                                                  ("discrete", 4, 4, 8, 1, 0.0, 100, 100)]
-    assert [(o["model"].prior, o["loss"].rate) for o in list(arms.values())[1:]] == [("side", 0.15), ("side", 0.1)]
+    assert [(o["model"].prior, o["loss"].rate, o["model"].receiver_offset) for o in list(arms.values())[1:]] == [
+        ("side", 0.15, 0.5), ("side", 0.15, 0.0)]
 
 
 def test_grid_channels_jobs():

@@ -1,8 +1,9 @@
 # @package _global_
 # The best configuration found for entropy-coded wire bits per edge near the real channel's test
-# accuracy (5 seeds of each candidate: docs/results/cora_wire): discrete M=4, 4 features per head,
-# the rate term at 0.15 after 100 epochs, ramped in over 100, trained against the dither-conditioned
-# prior and coded under the side prior (each link given its receiver's own z: docs/design.md).
+# accuracy (docs/results/cora_wire): discrete M=4, 4 features per head, a centred receiver (offset 0.5:
+# the GAT learns from the first epochs, where offset 0 stays near chance for dozens), the rate term at
+# 0.15 after 100 epochs, ramped in over 100, trained against the dither-conditioned prior and coded
+# under the side prior (each link given its receiver's own z: docs/design.md).
 # Run: dcomm task=cora arm=wire_best seed=S      (experiment=cora_wire sweeps it over 5 seeds)
 defaults:
   - override /channel: discrete
@@ -11,6 +12,7 @@ channel:
   levels: 4
 model:
   hidden: 4
+  receiver_offset: 0.5
   prior: side
   rate_prior: dithered
 loss:

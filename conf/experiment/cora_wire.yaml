@@ -1,6 +1,6 @@
 # @package _global_
-# Entropy-coded wire bits on Cora: arm=wire_best (M=4, rate 0.15, side-coded), a variant beside it (rate
-# 0.1), against the real channel; 5 seeds each.
+# Entropy-coded wire bits on Cora: arm=wire_best (M=4, centred receiver, rate 0.15, side-coded), the
+# earlier wire_best beside it (receiver offset 0), against the real channel; 5 seeds each.
 # Run: dcomm experiment=cora_wire
 defaults:
   - override /hydra/sweeper: dcomm
@@ -13,6 +13,6 @@ hydra:
     arms:
       - channel=real
       - arm=wire_best
-      - arm=wire_best loss.rate=0.1
+      - arm=wire_best model.receiver_offset=0
     params:
       seed: range(5)
