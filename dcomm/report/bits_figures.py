@@ -18,7 +18,7 @@ import numpy as np  # noqa: E402
 from dcomm import reference  # noqa: E402
 from dcomm.report.arms import Arm, series_key  # noqa: E402
 from dcomm.report.collect import Sweep  # noqa: E402
-from dcomm.report.figures import DPI, MIN_BAND, Figure, _label_n, palette  # noqa: E402
+from dcomm.report.figures import DPI, MIN_BAND, Figure, _label_n, legend_below, palette  # noqa: E402
 from dcomm.report.stats import pareto_mask  # noqa: E402
 from dcomm.report.tables import BASELINES, THESIS2_CHANNEL, THESIS_HIDDEN  # noqa: E402
 
@@ -115,14 +115,8 @@ def fig6(arms: Sequence[Arm], sweeps: Sequence[Sweep], out: Path, with_thesis: b
         axes[2].set_ylabel("validation accuracy")
         axes[2].set_title("thesis Table 3 (for comparison)", fontsize=10)
         axes[2].grid(alpha=0.3, which="both")
-    handles: dict = {}
-    for ax in axes:
-        for h, lab in zip(*ax.get_legend_handles_labels()):
-            handles.setdefault(lab, h)
-    fig.legend(list(handles.values()), list(handles.keys()), loc="lower center", ncol=3, fontsize=8, frameon=False)
     fig.suptitle("Cora: accuracy against bits per edge", fontsize=11)
-    rows = math.ceil(len(handles) / 3)
-    fig.tight_layout(rect=(0, 0.04 + 0.045 * rows, 1, 1))
+    legend_below(fig, axes, 3)
     path = out / "fig6_acc_vs_bits.png"
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
@@ -189,15 +183,8 @@ def fig_accounting(arms: Sequence[Arm], out: Path, styles: Optional[dict] = None
     axes[0].set_ylabel("test accuracy")
     for ax in axes:
         _log_x(ax)
-    handles: dict = {}
-    for ax in axes:
-        for h, lab in zip(*ax.get_legend_handles_labels()):
-            handles.setdefault(lab, h)
-    ncol = max(1, min(4, len(handles)))
-    fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=ncol, fontsize=8, frameon=False)
     fig.suptitle("Cora: test accuracy against bits per edge, by accounting", fontsize=11)
-    rows = math.ceil(len(handles) / ncol)
-    fig.tight_layout(rect=(0, 0.04 + 0.045 * rows, 1, 1))
+    legend_below(fig, axes, 4)
     path = out / "fig7_acc_vs_accounting.png"
     fig.savefig(path, dpi=DPI)
     plt.close(fig)

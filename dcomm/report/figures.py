@@ -126,6 +126,32 @@ def _label_n(arm: Arm) -> str:
     return f"{arm.label} (n={n}{f'+{u} unfinished' if u else ''})"
 
 
+def legend_below(fig, axes: Sequence, max_cols: int, fontsize: float = 8) -> None:
+    """One legend of the ``axes``' labelled artists under the panels, then the layout: as many columns
+    (up to ``max_cols``) as the figure's width holds, and the figure made taller by the legend's
+    height, so that long labels are neither cut at the sides nor drawn over the panels."""
+    handles: dict = {}
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(lab, h)
+    if not handles:
+        fig.tight_layout()
+        return
+    renderer = fig.canvas.get_renderer()
+    room = 0.98 * fig.get_figwidth() * fig.dpi
+    for ncol in range(max(1, min(max_cols, len(handles))), 0, -1):
+        legend = fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=ncol,
+                            fontsize=fontsize, frameon=False)
+        box = legend.get_window_extent(renderer)
+        if box.width <= room or ncol == 1:
+            break
+        legend.remove()
+    width, height = fig.get_size_inches()
+    extra = box.height / fig.dpi + 0.1
+    fig.set_size_inches(width, height + extra)
+    fig.tight_layout(rect=(0, extra / (height + extra), 1, 1))
+
+
 def curves(arms: Sequence[Arm], x: str, panels: Sequence[tuple[str, str]], path: Path, title: str,
            xlabel: str, styles: Optional[dict] = None, ncols: int = 3) -> Optional[Path]:
     """One panel per ``(column, ylabel)`` of train.csv against ``x`` (``ncols`` to a row), one band per arm."""
@@ -149,15 +175,8 @@ def curves(arms: Sequence[Arm], x: str, panels: Sequence[tuple[str, str]], path:
         ax.grid(alpha=0.3)
         if x == "env_steps":
             ax.xaxis.set_major_formatter(FuncFormatter(_steps_label))
-    handles: dict = {}
-    for ax in axes[:len(panels)]:
-        for h, lab in zip(*ax.get_legend_handles_labels()):
-            handles.setdefault(lab, h)
-    ncol = max(1, min(5 if len(handles) <= 5 else 4, len(handles)))
-    fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=ncol, fontsize=8, frameon=False)
     fig.suptitle(title, fontsize=11)
-    rows = math.ceil(len(handles) / ncol)
-    fig.tight_layout(rect=(0, (0.04 + 0.045 * rows) / nrows, 1, 1))
+    legend_below(fig, axes[:len(panels)], 5 if len(arms) <= 5 else 4)
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path

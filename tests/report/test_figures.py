@@ -1,4 +1,5 @@
-"""dcomm.report.figures: a hue per channel, shades within one, the Optuna front drawn, the generic curves."""
+"""dcomm.report.figures: a hue per channel, shades within one, the Optuna front drawn, the generic curves, legends
+that fit."""
 
 from __future__ import annotations
 
@@ -6,10 +7,12 @@ import colorsys
 import itertools
 import json
 
+import matplotlib.pyplot as plt
 import numpy as np
+import pytest
 
 from dcomm.report.arms import Arm
-from dcomm.report.figures import CHANNEL_COLORS, channel_colors, palette
+from dcomm.report.figures import CHANNEL_COLORS, channel_colors, legend_below, palette
 
 from report_synth import assert_png
 
@@ -77,3 +80,20 @@ def test_figures_of_the_known_tasks(reports):
             assert_png(reports[name] / f)
             assert f"]({f})" in text
     assert not (reports["grid"] / "fig3_rl_channels.png").exists()  # only the discrete channel: no channel figure
+
+
+@pytest.mark.parametrize("chars, cols", [(12, 4), (95, 2)])
+def test_the_legend_takes_the_columns_the_width_holds_and_sits_under_the_panels(chars, cols):
+    fig, axes = plt.subplots(1, 4, figsize=(18.4, 4.8))
+    for i in range(11):  # fig7 of the cora_wire page: 11 entries, labels of up to 95 characters
+        for ax in axes:
+            ax.plot([0, 1], [i, i + 1], label=f"arm {i:2d} " + "x" * (chars - 7))
+    legend_below(fig, axes, 4)
+    fig.canvas.draw()
+    (legend,), renderer = fig.legends, fig.canvas.get_renderer()
+    box, page = legend.get_window_extent(renderer), fig.bbox
+    assert legend._ncols == cols and len(legend.get_texts()) == 11
+    assert page.x0 <= box.x0 and box.x1 <= page.x1 and page.y0 <= box.y0  # nothing cut at the sides
+    assert box.y1 < min(ax.get_tightbbox(renderer).y0 for ax in axes)  # under the panels, tick labels included
+    assert fig.get_figheight() > 4.8  # the figure grew by the legend, the panels kept their height
+    plt.close(fig)
