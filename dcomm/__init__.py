@@ -12,8 +12,9 @@ from dcomm.channels import (
     Transmission,
     build_channel,
 )
-from dcomm.coding import code_length, codeword, decode_stream, encode_stream, payload_bits, wire_bits_of
-from dcomm.penalty import expected_code_length, length_penalty
+from dcomm.bits.symbol_code import code_length, codeword, payload_bits
+from dcomm.bits.framed import decode_stream, encode_stream, wire_bits_of
+from dcomm.bits.length_bound import expected_code_length, length_penalty
 
 __version__ = "0.1.0"
 __all__ = [

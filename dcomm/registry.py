@@ -130,7 +130,7 @@ TASKS: Registry[Any] = registry("task")
 LOGGERS: Registry[Any] = registry("logger")
 
 # Modules whose import registers the built-in components.
-BUILTIN = ("dcomm.channels", "dcomm.faults", "dcomm.tracking", "dcomm.tasks.cora", "dcomm.tasks.gridnav", "dcomm.tasks.vmas")
+BUILTIN = ("dcomm.channels", "dcomm.losses", "dcomm.link.faults", "dcomm.tracking", "dcomm.tasks.cora", "dcomm.tasks.gridnav", "dcomm.tasks.vmas")
 _loaded: set[str] = set()
 
 

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from dcomm.rl import GridNavConfig
-from dcomm.rl.agents import CommModelConfig
+from dcomm.tasks.gridnav.env import GridNavConfig
+from dcomm.tasks.gridnav.agents import CommModelConfig
 
 SIZE = 5
 

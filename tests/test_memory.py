@@ -40,7 +40,8 @@ ENV_SCRIPT = """
 import json, resource, torch
 from dcomm.memory import keep_freed_memory
 outcome = keep_freed_memory()
-from dcomm.rl import GROUP, GridNavEnv
+from dcomm.rl.keys import GROUP
+from dcomm.tasks.gridnav.env import GridNavEnv
 torch.set_num_threads(1)
 env = GridNavEnv(size=10, max_steps=50, num_envs=1024, seed=0)
 td = env.reset()

@@ -92,7 +92,7 @@ def test_a_taken_name_cannot_be_registered_again():
     class OtherLoss:
         name: str = "length"
 
-    with pytest.raises(ValueError, match=r"^loss 'length' is registered already \(by dcomm.penalty.LengthLossConfig\)$"):
+    with pytest.raises(ValueError, match=r"^loss 'length' is registered already \(by dcomm.losses.LengthLossConfig\)$"):
         register_config("loss", "length")(OtherLoss)
     # the same pair again (a module imported twice) is no error and changes nothing
     CHANNELS.register("discrete", DiscreteChannelConfig)(DiscreteChannel)

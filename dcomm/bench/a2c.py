@@ -5,7 +5,7 @@ seed: the same actor and critic modules, the same ``N x T`` batch and the same A
 the critic's values, ``-(advantage * log p)`` over both agents' actions and messages, the critic's
 squared error, the action-entropy bonus, Adam). ``torchrl`` is the task's own loop: its
 :class:`~torchrl.collectors.Collector` over :class:`~dcomm.rl.GridNavEnv`, then
-:func:`dcomm.rl.train.update` (TensorDicts, specs, ``GAE``, ``A2CLoss``). ``plain`` steps the grid
+:func:`dcomm.rl.onpolicy.update` (TensorDicts, specs, ``GAE``, ``A2CLoss``). ``plain`` steps the grid
 with :func:`~dcomm.rl.step_plain` / :func:`~dcomm.rl.observe_plain` on raw tensors, calls the same
 modules directly, and computes GAE and the loss by hand. The ratio is what TorchRL's machinery costs
 a training run.
@@ -23,7 +23,7 @@ from torch.distributions import Categorical
 
 from dcomm.bench import compose_objects
 from dcomm.memory import describe, keep_freed_memory
-from dcomm.rl.dynamics import observe_plain, step_plain
+from dcomm.tasks.gridnav.dynamics import observe_plain, step_plain
 
 
 class PlainA2C:
@@ -107,7 +107,7 @@ class PlainA2C:
 
 
 class TorchRLA2C:
-    """The task's own loop: Collector batches and :func:`dcomm.rl.train.update`."""
+    """The task's own loop: Collector batches and :func:`dcomm.rl.onpolicy.update`."""
 
     def __init__(self, objs: dict[str, Any], seed: int = 0) -> None:
         from dcomm.tasks.gridnav import GridNavTask

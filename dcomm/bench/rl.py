@@ -25,7 +25,9 @@ import torch
 from dcomm.bench import compose_objects
 from dcomm.channels import build_channel
 from dcomm.memory import describe, keep_freed_memory
-from dcomm.rl import GROUP, GridNavConfig, GridNavEnv, manhattan, observe_plain, step_plain
+from dcomm.rl.keys import GROUP
+from dcomm.tasks.gridnav.env import GridNavConfig, GridNavEnv
+from dcomm.tasks.gridnav.dynamics import manhattan, observe_plain, step_plain
 
 FIRST_BATCHES = 3  # training batches run before timing (warm-up)
 
@@ -109,7 +111,7 @@ def training_seconds(objs: dict, batches: int, seed: int = 0) -> dict[str, float
     """Seconds spent collecting and updating over ``batches`` batches, after a warm-up."""
     from torchrl.collectors import Collector
 
-    from dcomm.rl.agents import FreshNoise
+    from dcomm.rl.policy import FreshNoise
     from dcomm.tasks.gridnav import build, update
 
     torch.manual_seed(seed)

@@ -19,8 +19,9 @@ import torch
 from torch import Tensor, nn
 
 from dcomm.channels.noise import SharedNoise
-from dcomm.coding import code_length, decode_body, decode_stream, encode_bodies, encode_stream
-from dcomm.entropy import AnsCoder, EntropyCoder, stream_bits
+from dcomm.bits.symbol_code import code_length
+from dcomm.bits.framed import decode_body, decode_stream, encode_bodies, encode_stream
+from dcomm.bits.ans import AnsCoder, EntropyCoder, stream_bits
 
 InputKind = Literal["real", "unit", "logit"]
 
@@ -71,9 +72,9 @@ class Channel(nn.Module, ABC):
       :meth:`penalty` (differentiable, for ``loss.lam``).
     * **entropy coding** (channels with an alphabet): :meth:`symbol_probs` (the distribution of
       the sent symbol), :meth:`rate` (differentiable expected ``-log2 p(k)`` under a prior, for
-      ``loss.rate``), :meth:`symbol_counts` (to fit a :class:`~dcomm.priors.SymbolPrior`), and
+      ``loss.rate``), :meth:`symbol_counts` (to fit a :class:`~dcomm.bits.priors.SymbolPrior`), and
       :meth:`entropy_compress` / :meth:`entropy_decompress` / :meth:`coded_bits` (a whole batch
-      of messages as one stream of the channel's :class:`~dcomm.entropy.EntropyCoder`).
+      of messages as one stream of the channel's :class:`~dcomm.bits.ans.EntropyCoder`).
     * **state**: :meth:`get_state` / :meth:`set_state` (shared-noise stream positions, for
       checkpoints), :meth:`replay` (a fixed draw of the channel's randomness, for evaluations).
     * :meth:`label`: a short human name for tables and figures.
@@ -150,7 +151,7 @@ class Channel(nn.Module, ABC):
 
     def compress_message(self, sent: Tensor) -> bytes:
         """One message's bytes without any stream header, for a frame that carries its own framing
-        (:mod:`dcomm.frames`); :meth:`compress` by default."""
+        (:mod:`dcomm.link.frames`); :meth:`compress` by default."""
         return self.compress(sent)
 
     def compress_messages(self, sent: Tensor) -> list[bytes]:
@@ -190,7 +191,7 @@ class Channel(nn.Module, ABC):
     def quantizer_step(self) -> Optional[float]:
         """The step ``d`` of a subtractively dithered uniform quantizer on ``[0, 1]`` (the symbol of
         ``z`` under dither ``eps`` is the cell of width ``d`` around ``(k - eps) d`` that holds ``z``),
-        or None: what :class:`~dcomm.priors.DitherPrior` needs."""
+        or None: what :class:`~dcomm.bits.priors.DitherPrior` needs."""
         return None
 
     @property
@@ -221,7 +222,7 @@ class Channel(nn.Module, ABC):
 
     def entropy_compress(self, sent: Tensor, table: Tensor) -> bytes:
         """One stream for the symbols ``sent`` ``(..., *element_shape)`` under the prior's ``table``
-        (:meth:`~dcomm.priors.Prior.tables`: ``(n, M)`` or ``(count, n, M)``, ``n = prod(element_shape)``)."""
+        (:meth:`~dcomm.bits.priors.Prior.tables`: ``(n, M)`` or ``(count, n, M)``, ``n = prod(element_shape)``)."""
         n = table.shape[-2]
         return self.coder.encode(sent.detach().reshape(-1, n).cpu().numpy(), table.detach().cpu().double().numpy())
 
@@ -266,7 +267,7 @@ class Channel(nn.Module, ABC):
 class SymbolChannel(Channel):
     """A channel that sends integer symbols in ``0..levels-1`` (``self.levels``) with the thesis's
     variable-length code: payload bits ``floor(log2(k + 1))`` per element, and on the wire the
-    Elias-gamma stream of :func:`dcomm.coding.encode_stream` (header, count and CRC32 included)."""
+    Elias-gamma stream of :func:`dcomm.bits.framed.encode_stream` (header, count and CRC32 included)."""
 
     levels: int
 
@@ -284,7 +285,7 @@ class SymbolChannel(Channel):
         return k
 
     def compress_message(self, sent: Tensor) -> bytes:
-        """The message's Elias-gamma codes, zero padded to bytes (:func:`dcomm.coding.encode_body`)."""
+        """The message's Elias-gamma codes, zero padded to bytes (:func:`dcomm.bits.framed.encode_body`)."""
         return self.compress_messages(sent.reshape(1, -1))[0]
 
     def compress_messages(self, sent: Tensor) -> list[bytes]:

@@ -11,7 +11,7 @@ from torch import Tensor
 
 from dcomm.channels.base import SymbolChannel, Transmission, check_unit_interval, straight_through
 from dcomm.channels.noise import SharedNoise
-from dcomm.penalty import expected_code_length, length_penalty
+from dcomm.bits.length_bound import expected_code_length, length_penalty
 from dcomm.registry import CHANNELS
 
 DitherMode = Literal["shared", "none"]

@@ -9,7 +9,7 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from dcomm.channels.base import SymbolChannel, Transmission, straight_through
-from dcomm.coding import code_length
+from dcomm.bits.symbol_code import code_length
 from dcomm.registry import CHANNELS
 
 

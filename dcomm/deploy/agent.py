@@ -2,7 +2,7 @@
 
 :class:`AgentEnd` splits a communicating policy's step into its two ends. :meth:`~AgentEnd.speak`
 computes the agent's message from its own observation, sends it through the channel with the
-dither of its link, and returns one frame (:mod:`dcomm.frames`) per env slot for each receiver,
+dither of its link, and returns one frame (:mod:`dcomm.link.frames`) per env slot for each receiver,
 after that link's faults. :meth:`~AgentEnd.act` rebuilds what it received from those bytes and
 the seed alone (the dither of each sender's link is drawn again, never sent), and samples the
 action. Everything random an agent draws comes from streams keyed by the run's seed: the dither
@@ -14,7 +14,7 @@ seed gives the same episodes whether the agents share a process (``dcomm-eval``)
 
 The policy is any module with ``speak(obs, index) -> (h, a)``, ``act(h, received, index) -> logits``
 (agent ``index``'s own tensors) and a :class:`~dcomm.rl.comm.Communication` at ``.comm``
-(:class:`~dcomm.rl.agents.CommPolicy`, :class:`~dcomm.tasks.vmas.agents.MlpCommPolicy`).
+(:class:`~dcomm.tasks.gridnav.agents.CommPolicy`, :class:`~dcomm.tasks.vmas.agents.MlpCommPolicy`).
 """
 
 from __future__ import annotations
@@ -28,8 +28,8 @@ from torch import Tensor
 from torch.distributions import Categorical
 
 from dcomm.channels.noise import SharedNoise
-from dcomm.faults import FaultConfig, LinkFaults, link_seed
-from dcomm.frames import body_bytes, pack_many, unpack
+from dcomm.link.faults import FaultConfig, LinkFaults, link_seed
+from dcomm.link.frames import body_bytes, pack_many, unpack
 from dcomm.rl.comm import Communication
 
 DITHER, FAULTS, AGENT = 1, 2, 3  # stream kinds of link_seed

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Optional, Sequence
 
 from dcomm.checkpoint import CheckpointError
-from dcomm.faults import FaultConfig
+from dcomm.link.faults import FaultConfig
 from dcomm.io import write_json
 
 

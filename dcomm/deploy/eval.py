@@ -14,7 +14,7 @@ import torch
 
 from dcomm.deploy.agent import AgentEnd, LinkStats
 from dcomm.deploy.world import Run, play
-from dcomm.faults import FaultConfig
+from dcomm.link.faults import FaultConfig
 
 
 def summarize(run: Run, seed: int, faults: FaultConfig, greedy: bool, result: dict[str, Any],

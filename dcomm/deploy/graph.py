@@ -3,7 +3,7 @@
 Every partition holds the model, the graph's edges (the shared topology), the shared seed, and the
 features of its own nodes only (METIS parts of the graph, or contiguous blocks of node ids). Per GAT layer it computes the
 messages of its nodes' out-links, sends those on cut links to the partitions that own the
-receivers (one frame per link, :mod:`dcomm.frames`, in link order), and runs the layer with the
+receivers (one frame per link, :mod:`dcomm.link.frames`, in link order), and runs the layer with the
 values it rebuilt from the frames it got in place of the links it could not compute
 (:attr:`~dcomm.gnn.conv.ChannelGATConv.link_values`). The channel's noise is the one the run's
 evaluations use (the replay draw of ``EVAL_SEED``), captured once per layer
@@ -27,8 +27,8 @@ from torch import Tensor
 from torch_geometric.utils import remove_self_loops
 
 from dcomm.checkpoint import MODEL_FILE, load_checkpoint
-from dcomm.faults import FaultConfig, link_seed
-from dcomm.frames import body_bytes, pack_many, unpack
+from dcomm.link.faults import FaultConfig, link_seed
+from dcomm.link.frames import body_bytes, pack_many, unpack
 
 
 @dataclass

@@ -21,7 +21,7 @@ from dcomm.deploy.agent import AgentEnd, LinkStats
 from dcomm.deploy.eval import summarize
 from dcomm.deploy.transport import LINK_HEADER, TRANSPORT, World, Worker
 from dcomm.deploy.world import Run, load_run, play
-from dcomm.faults import FaultConfig
+from dcomm.link.faults import FaultConfig
 
 
 def _expand(parts: list[bytes], active: list[bool]) -> list[bytes]:

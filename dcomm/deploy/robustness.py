@@ -24,7 +24,7 @@ from dcomm.checkpoint import CheckpointError
 from dcomm.deploy.eval import evaluate
 from dcomm.deploy.graph import evaluate_faults
 from dcomm.deploy.world import DeployError, load_run, refuse_hold
-from dcomm.faults import FaultConfig
+from dcomm.link.faults import FaultConfig
 from dcomm.io import write_json
 
 FILE = "robustness.json"

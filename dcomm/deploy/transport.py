@@ -7,7 +7,7 @@ Sockets (all bound to ``127.0.0.1``, ports picked by the OS):
   of inboxes, then answers the world's commands (:class:`World`, :class:`Worker`);
 * each worker binds a PULL inbox and connects a PUSH to the inbox of every worker it sends to.
   Per step and link it sends one multipart message: a 6-byte part ``sender u16 | step u32``, then
-  one part per message, the frame of :mod:`dcomm.frames` (empty when the frame was erased; the grid
+  one part per message, the frame of :mod:`dcomm.link.frames` (empty when the frame was erased; the grid
   sends none for a finished env slot). ZeroMQ keeps every part's boundaries: the time slot a frame owns.
 
 Byte counts (:meth:`Worker.send`): ``socket_bytes`` is every byte handed to the PUSH sockets (frames

@@ -60,7 +60,7 @@ class Run:
             from dcomm.tasks.vmas.task import make_env
 
             return make_env(cfg, seed)
-        from dcomm.rl.env import GridNavEnv
+        from dcomm.tasks.gridnav.env import GridNavEnv
 
         return GridNavEnv.from_config(cfg, seed=seed)
 
@@ -109,7 +109,7 @@ def load_run(path: str | Path):
     state = load_checkpoint(model_file, task)
     torch.manual_seed(0)  # the modules' initial values are overwritten by the state below
     if task == "vmas":
-        from dcomm.rl.train import make_loss
+        from dcomm.rl.onpolicy import make_loss
         from dcomm.tasks.vmas.task import build_agents, make_env
 
         channel = build_channel(objs["channel"])
@@ -133,13 +133,13 @@ def play(env, step: Step, agents: int) -> dict[str, Any]:
     action taken in an active slot, in order), ``step_ms`` (the time of each ``step`` call) and, on
     the grid, ``oracle_return`` (the mean return of shortest paths from the same starts).
     """
-    from dcomm.rl.env import GROUP
+    from dcomm.rl.keys import GROUP
 
     td = env.reset()
     n = env.batch_size[0]
     best = None
     if hasattr(env, "goal"):  # the grid: the return of shortest paths from these starts
-        from dcomm.rl.dynamics import oracle_return
+        from dcomm.tasks.gridnav.dynamics import oracle_return
 
         best = oracle_return(env.loc, env.goal, env.weights).double()
     ret, length = torch.zeros(n, dtype=torch.float64), torch.zeros(n, dtype=torch.long)

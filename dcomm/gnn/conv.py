@@ -11,10 +11,10 @@ from torch import Tensor
 from torch_geometric.nn import GATConv
 
 from dcomm.channels import Channel, Transmission
-from dcomm.codec import Codec
-from dcomm.faults import FaultConfig, LinkFaults, torch_uniform
-from dcomm.frames import arrives
-from dcomm.priors import Prior
+from dcomm.channels.transceiver import Transceiver
+from dcomm.link.faults import FaultConfig, LinkFaults, torch_uniform
+from dcomm.link.frames import arrives
+from dcomm.bits.priors import Prior
 
 DitherScope = Literal["edge", "node"]
 
@@ -81,7 +81,7 @@ class ChannelGATConv(GATConv):
             a_s^\top \hat x_{j\to i} + a_t^\top x_i)\big), \qquad
         h'_i = \textstyle\sum_{j \in \mathcal N(i) \cup \{i\}} \alpha_{ij}\, \hat x_{j\to i}.
 
-    The sender and receiver ends are a :class:`~dcomm.codec.Codec` (for bounded channels
+    The sender and receiver ends are a :class:`~dcomm.channels.transceiver.Transceiver` (for bounded channels
     :math:`z = \sigma(g_s x_j + g_b b)`, the channel's input made from ``z``, and
     :math:`g_r (\hat z - o)` at the receiver). A self-loop is not a link: a node reads its own
     message without the channel and it costs no bits; in a bipartite graph (``x`` a pair) every
@@ -103,7 +103,7 @@ class ChannelGATConv(GATConv):
             prior_contexts, rate_prior: the codec's parameters (the codec holds a prior over each
             ``heads x out_channels`` message; a ``"side"`` prior codes each link given the receiver's
             own sender output, which needs the graph's self-loops: not bipartite).
-        faults: bit flips and erasures on every link's frame (:mod:`dcomm.faults`); a link whose frame
+        faults: bit flips and erasures on every link's frame (:mod:`dcomm.link.faults`); a link whose frame
             arrives changed is erased and its receiver reads zeros.
 
     Shapes: ``x`` ``(N, in_channels)``, ``edge_index`` ``(2, E)`` ->
@@ -141,7 +141,7 @@ class ChannelGATConv(GATConv):
         super().__init__(in_channels, out_channels, heads=heads, **kwargs)
         self.channel = channel
         self.dither = dither
-        self.codec = Codec(channel, sender_gain=sender_gain, bias_shape=(heads, out_channels), bias_gain=bias_gain,
+        self.codec = Transceiver(channel, sender_gain=sender_gain, bias_shape=(heads, out_channels), bias_gain=bias_gain,
                            bias_init=bias_init, receiver_gain=receiver_gain, receiver_offset=receiver_offset,
                            prior_shape=(heads, out_channels), prior=prior, prior_decay=prior_decay,
                            prior_contexts=prior_contexts, rate_prior=rate_prior)

@@ -9,9 +9,9 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from dcomm.channels import Channel
-from dcomm.faults import FaultConfig
+from dcomm.link.faults import FaultConfig
 from dcomm.gnn.conv import ChannelGATConv, EdgeMessages
-from dcomm.priors import PRIOR_KINDS
+from dcomm.bits.priors import PRIOR_KINDS
 from dcomm.registry import register_config
 
 

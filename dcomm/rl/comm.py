@@ -1,7 +1,7 @@
 r"""A TorchRL communication component: each agent's message crosses a dcomm channel to its receivers.
 
 A policy writes a message head ``a`` per agent to ``(group, "message")`` ``(..., A, width)``;
-:class:`Communication` turns it into the channel's input with its :class:`~dcomm.codec.Codec`
+:class:`Communication` turns it into the channel's input with its :class:`~dcomm.channels.transceiver.Transceiver`
 (``u = encode(a)``), sends it through any registered channel, decodes what arrives and routes it by
 a :class:`Topology`, so that receiver ``i`` reads
 
@@ -35,21 +35,12 @@ from tensordict.nn import TensorDictModuleBase
 from torch import Tensor
 
 from dcomm.channels import Channel
-from dcomm.codec import Codec
-from dcomm.faults import FaultConfig, LinkFaults, torch_uniform
-from dcomm.frames import arrives
+from dcomm.channels.transceiver import Transceiver
+from dcomm.link.faults import FaultConfig, LinkFaults, torch_uniform
+from dcomm.link.frames import arrives
+from dcomm.rl.keys import REPLAYED, group_keys
 
 TOPOLOGIES: Final[tuple[str, ...]] = ("pairs", "all", "graph")
-
-
-REPLAYED: Final[tuple[str, ...]] = ("msg_noise", "msg_intact")  # drawn at collection, replayed by the loss
-
-
-def group_keys(group: str) -> dict[str, tuple[str, str]]:
-    """The component's keys in ``group``: message, received, msg_noise, msg_intact, msg_symbols,
-    msg_log_prob, msg_bits."""
-    names = ("message", "received", "msg_noise", "msg_intact", "msg_symbols", "msg_log_prob", "msg_bits")
-    return {name: (group, name) for name in names}
 
 
 class Topology:
@@ -138,7 +129,7 @@ class Communication(TensorDictModuleBase):
         channel: any registered dcomm channel.
         n: message elements per agent (a channel that imposes its own length overrides it).
         topology: who hears whom.
-        codec: the sender and receiver ends (default: ``Codec(channel)``).
+        codec: the sender and receiver ends (default: ``Transceiver(channel)``).
         group: the TensorDict group the keys live in.
 
     Reads ``(group, "message")`` ``(..., A, sender_width)`` and, when present,
@@ -149,10 +140,10 @@ class Communication(TensorDictModuleBase):
     ``channel.penalty(u)``) and :attr:`last_symbols` the symbols (``None`` for real values).
     """
 
-    def __init__(self, channel: Channel, n: int, topology: Topology, *, codec: Optional[Codec] = None,
+    def __init__(self, channel: Channel, n: int, topology: Topology, *, codec: Optional[Transceiver] = None,
                  group: str = "agents", faults: Optional[FaultConfig] = None) -> None:
         super().__init__()
-        self.codec = codec if codec is not None else Codec(channel)
+        self.codec = codec if codec is not None else Transceiver(channel)
         self.topology = topology
         self.n = int(channel.fixed_length or n)
         self.keys = group_keys(group)
@@ -186,7 +177,7 @@ class Communication(TensorDictModuleBase):
     def intact(self, sent: Tensor) -> Tensor:
         """Which messages reach their receivers: ``(..., A, k)`` bool, for ``sent`` ``(..., A, n)``.
 
-        Each message is packed into its frame (:func:`dcomm.frames.pack_many`) and every link's copy
+        Each message is packed into its frame (:func:`dcomm.link.frames.pack_many`) and every link's copy
         goes through :attr:`faults` with torch's generator as the source of randomness (so a
         checkpoint keeps it). A frame that arrives unchanged is intact; any other is erased, and its
         receiver reads zeros. (At execution a frame whose corruption the CRC-16 misses is read as

@@ -21,7 +21,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from dcomm.channels import Channel, build_channel
-from dcomm.codec import Codec
+from dcomm.channels.transceiver import Transceiver
 from dcomm.registry import TASKS, add_config_dir, register_config
 from dcomm.tasks.base import Objects, Task
 
@@ -72,7 +72,7 @@ class Relay(nn.Module):
         super().__init__()
         self.channel = channel
         n = channel.fixed_length or cfg.message_size
-        self.codec = Codec(channel, sender_gain=cfg.sender_gain, receiver_gain=cfg.receiver_gain,
+        self.codec = Transceiver(channel, sender_gain=cfg.sender_gain, receiver_gain=cfg.receiver_gain,
                            receiver_offset=cfg.receiver_offset, logits="raw")
         self.sender = nn.Embedding(items, self.codec.sender_width(n))
         self.receiver = nn.Linear(n, items)

@@ -93,10 +93,10 @@ def test_env_bench_loops_carry_their_envs_over_between_rounds():
 def test_the_plain_a2c_loop_makes_the_torchrl_update():
     """The baseline of ``python -m dcomm.bench.a2c`` trains the same model the same way: from the same
     initial weights and one collected batch, its hand-written GAE and A2C loss move every parameter
-    exactly as :func:`dcomm.rl.train.update` does."""
+    exactly as :func:`dcomm.rl.onpolicy.update` does."""
     from dcomm.bench import compose_objects
     from dcomm.bench.a2c import PlainA2C, TorchRLA2C
-    from dcomm.rl.train import update
+    from dcomm.rl.onpolicy import update
 
     objs = compose_objects(["task=gridnav", "env.size=4", "env.num_envs=8", "env.max_steps=3",
                             "train.steps_per_update=4", "model.message_size=3", "model.hidden=16",

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from dcomm.channels import Channel, SymbolChannel, Transmission, check_unit_interval, straight_through
-from dcomm.coding import decode_stream, encode_stream
+from dcomm.bits.framed import decode_stream, encode_stream
 
 
 @dataclass
@@ -53,7 +53,7 @@ def test_symbol_channel_wire_and_payload():
     t = ch(z)
     assert ch.alphabet_size == 9
     data = ch.compress(t.sent)
-    assert data == encode_stream(t.symbols, 9)  # the Elias-gamma stream of dcomm.coding
+    assert data == encode_stream(t.symbols, 9)  # the Elias-gamma stream of dcomm.bits.framed
     assert torch.equal(ch.decompress(data, 24), t.symbols.reshape(-1))
     assert ch.wire_bits(t.sent) == 8 * len(data)
     # payload: floor(log2(k + 1)) bits per element

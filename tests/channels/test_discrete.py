@@ -15,7 +15,7 @@ from scipy.stats import kstest
 
 from dcomm.channels import DiscreteChannel, SharedNoise
 from dcomm.channels.discrete import REPLAY_STEP, DiscreteChannelConfig
-from dcomm.coding import decode_stream, encode_stream
+from dcomm.bits.framed import decode_stream, encode_stream
 
 LEVELS = (2, 4, 8, 16)
 FIXED_Z = (0.0, 0.013, 0.5, 0.77, 1.0)

@@ -266,7 +266,7 @@ def test_entropy_coded_round_trip_is_checked_and_near_the_rate(name):
     ch = make(name)
     if ch.alphabet_size is None:
         return
-    from dcomm.entropy import HEADER_BITS, information_bits
+    from dcomm.bits.ans import HEADER_BITS, information_bits
 
     torch.manual_seed(1)
     table = torch.softmax(torch.randn(N, ch.alphabet_size) * 2, -1)

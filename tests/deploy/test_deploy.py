@@ -19,9 +19,9 @@ from dcomm.deploy.eval import evaluate
 from dcomm.deploy.grid import deploy
 from dcomm.deploy.transport import LINK_HEADER
 from dcomm.deploy.world import load_run
-from dcomm.faults import FaultConfig
-from dcomm.frames import OVERHEAD_BYTES
-from dcomm.rl.agents import MSG_NOISE, RECEIVED
+from dcomm.link.faults import FaultConfig
+from dcomm.link.frames import OVERHEAD_BYTES
+from dcomm.rl.keys import MSG_NOISE, RECEIVED
 
 from deploy_runs import trained  # noqa: F401  (the module-scoped tiny runs)
 

@@ -12,7 +12,7 @@ import pytest
 from dcomm.deploy.cli import deploy_main, eval_main
 from dcomm.deploy.graph import deploy_graph, evaluate_graph, owners
 from dcomm.deploy.world import load_run
-from dcomm.frames import OVERHEAD_BYTES
+from dcomm.link.frames import OVERHEAD_BYTES
 
 from deploy_runs import trained_cora  # noqa: F401  (the module-scoped short Cora runs)
 
@@ -77,7 +77,7 @@ def test_cora_options_are_one_line_errors(trained_cora, tmp_path, capsys):  # no
 
 def test_faults_on_every_link_are_seeded_and_a_perfect_link_is_the_run_itself(trained_cora):  # noqa: F811
     from dcomm.deploy.graph import evaluate_faults
-    from dcomm.faults import FaultConfig
+    from dcomm.link.faults import FaultConfig
 
     path = trained_cora("channel=discrete", "channel.levels=4")
     run, metrics = load_run(path), json.loads((path / "metrics.json").read_text())

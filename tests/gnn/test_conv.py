@@ -251,7 +251,7 @@ def test_bipartite_silent_channel_cuts_every_edge():
 # -- faults on the links ------------------------------------------------------------------------------
 @pytest.mark.parametrize("channel", [DiscreteChannel(8, dither="none"), RealChannel()], ids=["discrete", "real"])
 def test_an_erased_link_reads_as_zeros_and_a_perfect_one_changes_nothing(graph, channel):
-    from dcomm.faults import FaultConfig
+    from dcomm.link.faults import FaultConfig
 
     x, ei = graph
     links = ei.shape[1]
@@ -267,7 +267,7 @@ def test_an_erased_link_reads_as_zeros_and_a_perfect_one_changes_nothing(graph, 
 
 
 def test_nothing_crosses_an_erased_link_and_half_the_links_are_erased_at_rate_half(graph):
-    from dcomm.faults import FaultConfig
+    from dcomm.link.faults import FaultConfig
 
     x, ei = graph
     conv = _conv(DiscreteChannel(8), faults=FaultConfig(erase=1.0)).eval()

@@ -8,10 +8,11 @@ import torch
 from tensordict import TensorDict
 
 from dcomm.channels import CHANNELS
-from dcomm.codec import Codec
-from dcomm.faults import FaultConfig
-from dcomm.frames import pack_many
-from dcomm.rl.comm import Communication, Topology, group_keys
+from dcomm.channels.transceiver import Transceiver
+from dcomm.link.faults import FaultConfig
+from dcomm.link.frames import pack_many
+from dcomm.rl.comm import Communication, Topology
+from dcomm.rl.keys import group_keys
 
 N = 5
 K = group_keys("agents")
@@ -62,7 +63,7 @@ def test_route_concatenates_each_receivers_senders_and_zeros_a_missing_one():
 @pytest.mark.parametrize("name", CHANNELS.names())
 def test_receivers_read_the_decoded_messages_of_their_senders(name):
     ch = channel(name)
-    comm = Communication(ch, N, Topology.all(3), codec=Codec(ch, receiver_gain=2.0, receiver_offset=0.5))
+    comm = Communication(ch, N, Topology.all(3), codec=Transceiver(ch, receiver_gain=2.0, receiver_offset=0.5))
     td = comm(message(comm, agents=3))
     u = comm.last_sender_input
     assert torch.equal(u, comm.codec.encode(td[K["message"]])[0])

@@ -13,7 +13,7 @@ import torch
 import torch.nn.functional as F
 
 from dcomm.channels import DiscreteChannel, build_channel
-from dcomm import entropy
+from dcomm.bits import ans as entropy
 from dcomm.channels.discrete import DiscreteChannelConfig
 from dcomm.channels.real import RealChannelConfig
 from dcomm.checkpoint import MODEL_FILE, load_checkpoint

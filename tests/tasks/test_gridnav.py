@@ -16,13 +16,15 @@ import dcomm.tasks.gridnav.task as task_module
 from dcomm.channels import CHANNELS, DiscreteChannel, build_channel
 from dcomm.channels.discrete import DiscreteChannelConfig
 from dcomm.channels.real import NoneChannelConfig, RealChannelConfig
-from dcomm.coding import encode_stream
+from dcomm.bits.framed import encode_stream
 from dcomm.config import ConfigError
-from dcomm.entropy import HEADER_BITS as ENTROPY_HEADER_BITS
-from dcomm.msgcode import HEADER_BITS, MessageCodebook
-from dcomm.penalty import LengthLossConfig
-from dcomm.rl import GridNavEnv
-from dcomm.rl.agents import MSG_NOISE, FreshNoise, make_agents, message_length
+from dcomm.bits.ans import HEADER_BITS as ENTROPY_HEADER_BITS
+from dcomm.bits.huffman import HEADER_BITS, MessageCodebook
+from dcomm.losses import LengthLossConfig
+from dcomm.tasks.gridnav.env import GridNavEnv
+from dcomm.tasks.gridnav.agents import make_agents, message_length
+from dcomm.rl.keys import MSG_NOISE
+from dcomm.rl.policy import FreshNoise
 from dcomm.runner import run
 from dcomm.tasks.gridnav import (FIELDS, A2CTrainConfig, GridNavTask, GridNavTaskConfig, build, entropy_bits, evaluate, update,
                                  vocabulary_bits, wire_bits)

@@ -14,10 +14,10 @@ from torchrl.envs.utils import check_env_specs
 import dcomm.tasks.vmas.task as vmas_task
 from dcomm.channels import CHANNELS
 from dcomm.checkpoint import CHECKPOINT, load_checkpoint
-from dcomm.coding import encode_stream
-from dcomm.entropy import HEADER_BITS
-from dcomm.rl.agents import LOGITS, OBS
-from dcomm.rl.train import passes
+from dcomm.bits.framed import encode_stream
+from dcomm.bits.ans import HEADER_BITS
+from dcomm.rl.keys import LOGITS, OBS
+from dcomm.rl.onpolicy import passes
 from dcomm.runner import run
 from dcomm.tasks.vmas import MlpCommModelConfig, VmasConfig, make_env
 from dcomm.tasks.vmas.task import env_comm_bits

@@ -33,7 +33,7 @@ class CoraTaskConfig:
         """Cross-group rules: a delayed penalty must reach its full weight before the last epoch; the
         rate term and the dithered prior need a channel that can carry them."""
         from dcomm.channels import build_channel
-        from dcomm.priors import build_prior
+        from dcomm.bits.priors import build_prior
 
         model, loss, cfg = objs.get("model"), objs.get("loss"), objs.get("channel")
         faults = objs.get("faults")

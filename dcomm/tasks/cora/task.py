@@ -10,9 +10,9 @@ import torch.nn.functional as F
 
 from dcomm.channels import Channel, build_channel
 from dcomm.data import load_planetoid
-from dcomm.entropy import information_bits
+from dcomm.bits.ans import information_bits
 from dcomm.gnn import ChannelGAT
-from dcomm.msgcode import MessageCodebook
+from dcomm.bits.huffman import MessageCodebook
 from dcomm.registry import TASKS
 from dcomm.tasks.base import Objects, Task
 from dcomm.tasks.cora.config import CoraTaskConfig
@@ -68,7 +68,7 @@ def measure_bits(model: ChannelGAT, data, channel: Channel) -> dict[str, float]:
       thesis's code, which is not uniquely decodable;
     * ``wire_bits_per_edge``: the channel's Elias-gamma stream (:meth:`Channel.wire_bits`);
     * ``huffman_bits_per_edge``: each layer's messages as whole words of a Huffman code fitted on
-      another draw of the channel's noise (:class:`~dcomm.msgcode.MessageCodebook`);
+      another draw of the channel's noise (:class:`~dcomm.bits.huffman.MessageCodebook`);
     * ``entropy_bits_per_edge``: each layer's messages as one stream of the channel's entropy coder,
       header included, under the model's prior fitted to these messages' sender outputs (``z``, never
       the symbols: the same for every draw of the dither), beside ``rate_bits_per_edge`` (that

@@ -10,12 +10,13 @@ from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from dcomm.channels import Channel
-from dcomm.entropy import stream_bits
-from dcomm.msgcode import MessageCodebook
-from dcomm.priors import fit_table
-from dcomm.rl.agents import MSG_BITS, REPLAYED_KEYS
-from dcomm.rl.dynamics import oracle_return
-from dcomm.rl.env import GROUP, GridNavEnv
+from dcomm.bits.ans import stream_bits
+from dcomm.bits.huffman import MessageCodebook
+from dcomm.bits.priors import fit_table
+from dcomm.rl.keys import MSG_BITS, REPLAYED_KEYS
+from dcomm.tasks.gridnav.dynamics import oracle_return
+from dcomm.tasks.gridnav.env import GridNavEnv
+from dcomm.rl.keys import GROUP
 
 
 class EpisodeStats:
@@ -120,7 +121,7 @@ def wire_bits(channel: Channel, fit: torch.Tensor, test: torch.Tensor, fit_previ
               test_previous: Optional[torch.Tensor] = None) -> dict[str, float]:
     """Wire bits per message on ``test`` messages ``(messages, n)``: the channel's own element-framed
     stream (:meth:`Channel.wire_bits`), and the whole-message Huffman code fitted on ``fit`` (held-out
-    episodes) of :class:`dcomm.msgcode.MessageCodebook` over the channel's alphabet; both really
+    episodes) of :class:`dcomm.bits.huffman.MessageCodebook` over the channel's alphabet; both really
     encoded and decoded. With the predecessors given, also ``wire_bits_per_message_memory``: the code
     with a repeat codeword (the receiver holds the sender's previous message).
     """

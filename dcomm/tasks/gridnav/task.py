@@ -21,11 +21,12 @@ from torchrl.envs.utils import ExplorationType
 
 from dcomm.channels import Channel, build_channel
 from dcomm.registry import TASKS
-from dcomm.rl.agents import make_agents
-from dcomm.rl.env import GridNavEnv
-from dcomm.rl.train import OnPolicyTask, make_loss, update
+from dcomm.tasks.gridnav.agents import make_agents
+from dcomm.tasks.gridnav.env import GridNavEnv
+from dcomm.rl.onpolicy import OnPolicyTask, make_loss, update
 from dcomm.tasks.base import Objects
-from dcomm.tasks.gridnav.config import A2CTrainConfig, GridNavTaskConfig
+from dcomm.rl.onpolicy import A2CTrainConfig
+from dcomm.tasks.gridnav.config import GridNavTaskConfig
 from dcomm.tasks.gridnav.evaluation import EpisodeStats, entropy_bits, evaluate, wire_bits
 
 EVAL_SEED_OFFSET = 10_000  # final evaluation episodes come from env seed (seed + offset)

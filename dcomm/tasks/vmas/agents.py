@@ -20,12 +20,13 @@ from torch import Tensor, nn
 from torchrl.modules import MultiAgentMLP, ProbabilisticActor
 
 from dcomm.channels import Channel
-from dcomm.codec import Codec
-from dcomm.faults import FaultConfig
-from dcomm.rl.agents import LOGITS, MESSAGE, MSG_LOG_PROB, OBS, RECEIVED, MessageCategorical
+from dcomm.channels.transceiver import Transceiver
+from dcomm.link.faults import FaultConfig
+from dcomm.rl.keys import LOGITS, MESSAGE, MSG_LOG_PROB, OBS, RECEIVED
+from dcomm.rl.policy import MessageCategorical
 from dcomm.rl.comm import Communication, Topology
-from dcomm.rl.env import GROUP
-from dcomm.rl.train import ACTION, VALUE
+from dcomm.rl.keys import GROUP
+from dcomm.rl.keys import ACTION, VALUE
 from dcomm.tasks.vmas.config import MlpCommModelConfig
 
 
@@ -94,7 +95,7 @@ def make_agents(obs_size: int, actions: int, agents: int, channel: Channel, cfg:
                 faults: Optional[FaultConfig] = None) -> tuple[ProbabilisticActor, MlpCommPolicy, TensorDictModule]:
     """The actor (a :class:`~torchrl.modules.ProbabilisticActor` whose log-probability includes the
     message's, for channels trained by policy gradient), its policy, and the centralised critic."""
-    codec = Codec(channel, sender_gain=cfg.sender_gain, receiver_gain=cfg.receiver_gain,
+    codec = Transceiver(channel, sender_gain=cfg.sender_gain, receiver_gain=cfg.receiver_gain,
                   receiver_offset=cfg.receiver_offset, logits="raw")
     comm = Communication(channel, cfg.message_size, topology, codec=codec, group=GROUP, faults=faults)
     policy = MlpCommPolicy(obs_size, actions, agents, comm, cfg.hidden, share)

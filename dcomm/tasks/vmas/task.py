@@ -2,7 +2,7 @@
 
 TorchRL end to end: :class:`~torchrl.envs.libs.vmas.VmasEnv` over a dcomm scenario
 (:mod:`dcomm.tasks.vmas.scenarios`: a goal per environment, the env's own communication off), a
-:class:`~torchrl.collectors.Collector`, and the update every RL task shares (:mod:`dcomm.rl.train`).
+:class:`~torchrl.collectors.Collector`, and the update every RL task shares (:mod:`dcomm.rl.onpolicy`).
 VMAS keeps ``done`` at the root; each batch gets it expanded into the agents' group for GAE.
 
 One iteration is one update on ``num_envs x steps_per_update`` env steps. Episodes all last
@@ -24,12 +24,14 @@ from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from dcomm.channels import Channel, build_channel
-from dcomm.entropy import stream_bits
+from dcomm.bits.ans import stream_bits
 from dcomm.registry import TASKS
-from dcomm.rl.agents import MESSAGE, MSG_BITS, FreshNoise
+from dcomm.rl.keys import MESSAGE, MSG_BITS
+from dcomm.rl.policy import FreshNoise
 from dcomm.rl.comm import Topology
-from dcomm.rl.env import GROUP
-from dcomm.rl.train import ACTION, OnPolicyTask, make_loss, update
+from dcomm.rl.keys import GROUP
+from dcomm.rl.onpolicy import OnPolicyTask, make_loss, update
+from dcomm.rl.keys import ACTION
 from dcomm.tasks.base import Objects
 from dcomm.tasks.vmas.agents import make_agents
 from dcomm.tasks.vmas.config import VmasConfig, VmasTaskConfig

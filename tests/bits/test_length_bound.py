@@ -10,8 +10,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dcomm.channels import DiscreteChannel
-from dcomm.coding import code_length
-from dcomm.penalty import LengthLossConfig, expected_code_length, length_penalty, max_code_length
+from dcomm.bits.symbol_code import code_length
+from dcomm.bits.length_bound import expected_code_length, length_penalty, max_code_length
+from dcomm.losses import LengthLossConfig
 
 LEVELS = (2, 4, 8, 16, 32)
 Z_POINTS = (0.0, 0.013, 0.2, 2.5 / 7, 0.5, 0.77, 0.9, 1.0)

@@ -1,10 +1,10 @@
-"""The plain-torch grid dynamics (``dcomm.rl.dynamics``): step, observations, oracle return."""
+"""The plain-torch grid dynamics (``dcomm.tasks.gridnav.dynamics``): step, observations, oracle return."""
 
 from __future__ import annotations
 
 import torch
 
-from dcomm.rl import ACTIONS, NUM_ACTIONS, RewardWeights, manhattan, observe_plain, oracle_return, step_plain
+from dcomm.tasks.gridnav.dynamics import ACTIONS, NUM_ACTIONS, RewardWeights, manhattan, observe_plain, oracle_return, step_plain
 
 STAY, UP, DOWN, LEFT, RIGHT = (ACTIONS[a] for a in ("stay", "up", "down", "left", "right"))
 

@@ -1,4 +1,4 @@
-"""The sender/receiver codec (``dcomm.codec.Codec``) against its formulas, for each channel input kind:
+"""The sender/receiver codec (``dcomm.channels.transceiver.Transceiver``) against its formulas, for each channel input kind:
 
     bounded channels:   z = sigmoid(g_s a + g_b b),  u = channel.unit_to_input(z),  r(zhat) = g_r (zhat - o)
     real-valued:        u = a, read as is
@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from dcomm.channels import BernoulliChannel, DiscreteChannel, GumbelChannel, NoneChannel, RealChannel
-from dcomm.codec import Codec
+from dcomm.channels.transceiver import Transceiver
 
 N = 5
 
@@ -21,7 +21,7 @@ def pre(width: int, seed: int = 0) -> torch.Tensor:
 
 
 def test_unit_channel_encode_is_the_gained_sigmoid_with_bias():
-    codec = Codec(DiscreteChannel(16), sender_gain=10.0, bias_shape=(2, N), bias_gain=20.0, bias_init=-3.0)
+    codec = Transceiver(DiscreteChannel(16), sender_gain=10.0, bias_shape=(2, N), bias_gain=20.0, bias_init=-3.0)
     assert codec.sender_width(N) == N and not codec.raw
     # the stored bias is bias_init / bias_gain, so that g_b b starts at bias_init
     assert torch.equal(codec.bias.data, torch.full((2, N), -3.0 / 20.0))
@@ -36,7 +36,7 @@ def test_unit_channel_encode_is_the_gained_sigmoid_with_bias():
 
 
 def test_unit_channel_encode_gradient_is_the_sigmoid_slope():
-    codec = Codec(DiscreteChannel(4), sender_gain=2.5)
+    codec = Transceiver(DiscreteChannel(4), sender_gain=2.5)
     a = pre(N).requires_grad_()
     u, _ = codec.encode(a)
     u.sum().backward()
@@ -46,7 +46,7 @@ def test_unit_channel_encode_gradient_is_the_sigmoid_slope():
 
 @pytest.mark.parametrize("gain, offset", [(1.0, 0.0), (4.0, 0.5), (2.0, 0.25)])
 def test_bounded_decode_centres_and_scales(gain, offset):
-    codec = Codec(DiscreteChannel(8), receiver_gain=gain, receiver_offset=offset)
+    codec = Transceiver(DiscreteChannel(8), receiver_gain=gain, receiver_offset=offset)
     v = torch.rand(9, N)
     out = codec.decode(v)
     assert torch.equal(out, gain * (v - offset))
@@ -56,7 +56,7 @@ def test_bounded_decode_centres_and_scales(gain, offset):
 
 def test_gumbel_from_unit_logits_peak_at_z():
     ch = GumbelChannel(6)
-    codec = Codec(ch, sender_gain=1.0)  # logits="from_unit": one pre-activation per element
+    codec = Transceiver(ch, sender_gain=1.0)  # logits="from_unit": one pre-activation per element
     assert codec.sender_width(N) == N and not codec.raw
     a = pre(N)
     u, own = codec.encode(a)
@@ -67,14 +67,14 @@ def test_gumbel_from_unit_logits_peak_at_z():
     grid = torch.linspace(0, 1, 6)
     torch.testing.assert_close(u.view(7, 2, N, 6), -0.5 * ((z.unsqueeze(-1) - grid) * 5) ** 2)
     # the receiver reads the level value with the bounded decode
-    codec_r = Codec(ch, receiver_gain=4.0, receiver_offset=0.5)
+    codec_r = Transceiver(ch, receiver_gain=4.0, receiver_offset=0.5)
     v = ch(u).value
     assert torch.equal(codec_r.decode(v), 4.0 * (v - 0.5))
 
 
 @pytest.mark.parametrize("channel, width", [(GumbelChannel(6), N * 6), (BernoulliChannel(N), N)])
 def test_raw_logits_pass_through(channel, width):
-    codec = Codec(channel, sender_gain=3.0, bias_shape=(2, width), bias_init=1.0, logits="raw")
+    codec = Transceiver(channel, sender_gain=3.0, bias_shape=(2, width), bias_init=1.0, logits="raw")
     assert codec.raw and codec.sender_width(N) == channel.input_size(N) == width
     a = pre(width)
     u, own = codec.encode(a)
@@ -85,7 +85,7 @@ def test_raw_logits_pass_through(channel, width):
 
 @pytest.mark.parametrize("channel", [RealChannel(), NoneChannel()])
 def test_real_valued_channels_ignore_the_codec_parameters(channel):
-    codec = Codec(channel, sender_gain=10.0, bias_shape=(2, N), bias_gain=20.0, bias_init=2.0,
+    codec = Transceiver(channel, sender_gain=10.0, bias_shape=(2, N), bias_gain=20.0, bias_init=2.0,
                   receiver_gain=4.0, receiver_offset=0.5)
     assert codec.raw and codec.sender_width(N) == N
     a = pre(N)
@@ -97,19 +97,19 @@ def test_real_valued_channels_ignore_the_codec_parameters(channel):
 
 def test_raw_and_from_unit_differ_only_for_logit_channels():
     for ch in (DiscreteChannel(4), RealChannel()):
-        assert Codec(ch, logits="raw").raw == Codec(ch).raw == (ch.input_kind == "real")
+        assert Transceiver(ch, logits="raw").raw == Transceiver(ch).raw == (ch.input_kind == "real")
     g = GumbelChannel(4)
-    assert Codec(g, logits="raw").raw and not Codec(g).raw
-    assert Codec(g, logits="raw").sender_width(3) == 12 and Codec(g).sender_width(3) == 3
+    assert Transceiver(g, logits="raw").raw and not Transceiver(g).raw
+    assert Transceiver(g, logits="raw").sender_width(3) == 12 and Transceiver(g).sender_width(3) == 3
 
 
 def test_bad_logits_mode_raises():
     with pytest.raises(ValueError, match="logits must be 'from_unit' or 'raw', got 'soft'"):
-        Codec(GumbelChannel(4), logits="soft")  # type: ignore[arg-type]
+        Transceiver(GumbelChannel(4), logits="soft")  # type: ignore[arg-type]
 
 
 def test_without_bias_shape_there_is_no_parameter():
-    codec = Codec(DiscreteChannel(4), sender_gain=2.0)
+    codec = Transceiver(DiscreteChannel(4), sender_gain=2.0)
     assert codec.bias is None and list(codec.parameters()) == []
     a = pre(N)
     torch.testing.assert_close(codec.encode(a)[0], torch.sigmoid(2.0 * a))

@@ -1,4 +1,4 @@
-"""The shared RL update (``dcomm.rl.train``): the message-entropy bonus that makes RCL a fair baseline,
+"""The shared RL update (``dcomm.rl.onpolicy``): the message-entropy bonus that makes RCL a fair baseline,
 its config rules, and that at 0 it leaves the effective config as it was."""
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ from tensordict import TensorDict
 
 from dcomm.channels import CHANNELS, BernoulliChannel, DiscreteChannel
 from dcomm.config import ConfigError, effective_config
-from dcomm.rl.agents import make_agents
-from dcomm.rl.train import passes, annealed_lr, make_loss, message_entropy
+from dcomm.tasks.gridnav.agents import make_agents
+from dcomm.rl.onpolicy import passes, annealed_lr, make_loss, message_entropy
 from dcomm.runner import config_dicts
 from dcomm.tasks.gridnav import GridNavTask
 

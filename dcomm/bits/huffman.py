@@ -1,7 +1,7 @@
 """A uniquely decodable code over whole messages: a Huffman codebook agreed in advance.
 
-The thesis's accounting (:func:`dcomm.coding.payload_bits`) treats message boundaries as free;
-:func:`dcomm.coding.encode_stream` frames every element (``2 L + 1`` bits each), which costs at
+The thesis's accounting (:func:`dcomm.bits.symbol_code.payload_bits`) treats message boundaries as free;
+:func:`dcomm.bits.framed.encode_stream` frames every element (``2 L + 1`` bits each), which costs at
 least one bit per element. When a trained sender maps each observation to one of a few messages,
 a code over *whole* messages is far shorter: :class:`MessageCodebook` fits a Huffman code to the
 message frequencies seen on held-out episodes (sender and receiver agree on it before

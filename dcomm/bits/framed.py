@@ -1,14 +1,8 @@
-"""The variable-length code of the thesis and a framed byte stream that carries it.
+"""The framed stream: the thesis code of :mod:`dcomm.bits.symbol_code` in bytes that a receiver can split.
 
-Integer message ``m = k + 1 >= 1`` maps to the binary digits of ``m`` without the leading one::
-
-    1 -> ''   2 -> '0'   3 -> '1'   4 -> '00'   5 -> '01'   6 -> '10'   7 -> '11'   8 -> '000'
-
-so ``code_length(m) = floor(log2 m)``: small values are cheap. The code is not uniquely decodable
-('0' '1' and '01' collide), so a real stream needs framing. :func:`encode_stream` frames each
-codeword with a unary length prefix (``L`` zeros then a one, ``L`` = codeword length): that is the
-Elias-gamma code of ``m``, ``2 L + 1`` wire bits per element. *Payload bits* (the thesis's
-accounting) are the sum of ``L``; *wire bits* are what the bytes really take.
+:func:`encode_stream` frames each codeword with a unary length prefix (``L`` zeros then a one, ``L`` =
+codeword length): that is the Elias-gamma code of ``m = k + 1``, ``2 L + 1`` bits per element.
+*Framed bits* are what the bytes really take, header and padding included.
 
 Stream layout (big-endian)::
 
@@ -18,6 +12,7 @@ The header is 19 bytes (:data:`HEADER_BITS` = 152 bits). The CRC32 covers the fi
 fields and the body, so a flipped bit anywhere is caught. ``levels`` must lie in ``2 .. 2**32 - 1``
 (an alphabet of one symbol carries no information; the field is a u32).
 """
+
 
 from __future__ import annotations
 
@@ -29,41 +24,14 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from dcomm.bits.symbol_code import payload_bits
+
 MAGIC = b"DC"
 VERSION = 2  # 2: the CRC also covers magic, version, levels and count
 _HEADER = struct.Struct(">2sBIQI")
 _PREFIX = struct.Struct(">2sBIQ")  # the header fields the CRC covers
 HEADER_BITS = _HEADER.size * 8
 MAX_LEVELS = 2**32 - 1  # the largest level count the u32 header field holds
-
-
-def code_length(m: Tensor) -> Tensor:
-    """``floor(log2 m)`` for integer ``m >= 1`` (int64 tensor of the same shape)."""
-    m = torch.as_tensor(m)
-    if m.dtype.is_floating_point:
-        raise TypeError("code_length expects integer messages m = k + 1")
-    if m.numel() and m.min() < 1:
-        raise ValueError("messages m must be >= 1 (m = k + 1)")
-    return torch.floor(torch.log2(m.double())).long()
-
-
-def codeword(m: int) -> str:
-    """The codeword of one message ``m >= 1`` as a string of '0'/'1'."""
-    if int(m) < 1:
-        raise ValueError(f"message must be >= 1, got {m}")
-    return bin(int(m))[3:]
-
-
-def message_of(word: str) -> int:
-    """Inverse of :func:`codeword`."""
-    if any(c not in "01" for c in word):
-        raise ValueError(f"not a codeword: {word!r}")
-    return int("1" + word, 2)
-
-
-def payload_bits(k: Tensor) -> int:
-    """Thesis accounting: total codeword length of symbols ``k`` (``m = k + 1``)."""
-    return int(code_length(torch.as_tensor(k).long() + 1).sum())
 
 
 def wire_bits_of(k: Tensor) -> int:

@@ -1,4 +1,4 @@
-"""dcomm.entropy: the ANS stream (exact round trip, framing and checks, rate within a fraction of a
+"""dcomm.bits.ans: the ANS stream (exact round trip, framing and checks, rate within a fraction of a
 percent of the information content), with shared and per-message tables."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from dcomm.entropy import HEADER_BITS, AnsCoder, information_bits
+from dcomm.bits.ans import HEADER_BITS, AnsCoder, information_bits
 
 
 def _stream(count=20000, n=5, levels=16, seed=0):

@@ -1,4 +1,4 @@
-r"""Priors that both ends of a channel share, to entropy-code its symbols (:mod:`dcomm.entropy`).
+r"""Priors that both ends of a channel share, to entropy-code its symbols (:mod:`dcomm.bits.ans`).
 
 A prior is fitted, not stepped: after each training batch :meth:`Prior.update` moves it towards
 the batch's statistics (an exponential moving average, ``decay``), which is the minimiser of the

@@ -1,4 +1,4 @@
-"""Per-message frames (``dcomm.frames``) on every registered channel: the receiver rebuilds the sender's
+"""Per-message frames (``dcomm.link.frames``) on every registered channel: the receiver rebuilds the sender's
 value bit for bit from the bytes and the link's noise; every single-bit error is caught; slots date late frames."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ import torch
 
 from dcomm.channels import CHANNELS
 from dcomm.channels.noise import SharedNoise
-from dcomm.coding import encode_bodies, encode_body
-from dcomm.frames import OVERHEAD_BYTES, body_bytes, crc16, pack, pack_many, unpack
+from dcomm.bits.framed import encode_bodies, encode_body
+from dcomm.link.frames import OVERHEAD_BYTES, body_bytes, crc16, pack, pack_many, unpack
 
 N = 6
 

@@ -2,7 +2,7 @@
 
 :class:`FaultConfig` (config group ``faults``, and the ``--flip/--erase/--delay`` options of
 ``dcomm-eval`` and ``dcomm-deploy``) names the faults; :class:`LinkFaults` applies them to the
-frames (:mod:`dcomm.frames`) one link carries in one time slot:
+frames (:mod:`dcomm.link.frames`) one link carries in one time slot:
 
 * **bit flips**: each bit of a frame flips independently, ``0 -> 1`` with probability ``p01`` and
   ``1 -> 0`` with ``p10`` (``flip = p`` sets both: the binary symmetric channel; Freed et al.'s
@@ -11,7 +11,7 @@ frames (:mod:`dcomm.frames`) one link carries in one time slot:
 * **delay**: every frame arrives ``delay`` slots late (nothing arrives in the first ``delay``
   slots); the receiver decodes it with the dither of the slot it was sent in.
 
-What the receiver does with a frame the faults broke is :func:`dcomm.frames.unpack`'s rule: a
+What the receiver does with a frame the faults broke is :func:`dcomm.link.frames.unpack`'s rule: a
 missing or failed frame is erased and reads as zeros; at execution, ``hold`` (``--hold``) makes an RL
 receiver read the sender's last intact message instead (zeros until one arrived).
 """

@@ -26,7 +26,7 @@ from torch import Tensor
 from dcomm.channels import Channel
 
 if TYPE_CHECKING:
-    from dcomm.faults import LinkFaults
+    from dcomm.link.faults import LinkFaults
 
 HEADER_BYTES: Final = 1  # the slot
 CHECK_BYTES: Final = 2  # the CRC-16
@@ -54,7 +54,7 @@ def pack_many(channel: Channel, step: int, sent: Tensor) -> list[bytes]:
 
 def arrives(channel: Channel, sent: Tensor, faults: "LinkFaults") -> Tensor:
     """Which of the messages ``sent`` ``(R, n)`` reach the receiver intact, ``(R,)`` bool: each is packed
-    into its frame and put through ``faults`` (:meth:`~dcomm.faults.LinkFaults.corrupt`); a frame that
+    into its frame and put through ``faults`` (:meth:`~dcomm.link.faults.LinkFaults.corrupt`); a frame that
     arrives changed counts as erased, as its check would say (training does not keep the rare
     corruption a CRC-16 misses)."""
     frames = pack_many(channel, 0, sent.detach().reshape(sent.shape[0], -1))

@@ -13,9 +13,11 @@ import torch
 from omegaconf import OmegaConf
 from torchrl.envs.utils import check_env_specs, step_mdp
 
-from dcomm.rl import ACTIONS, GridNavConfig, GridNavEnv, RewardWeights, observe_plain, step_plain
+from dcomm.tasks.gridnav.env import GridNavConfig, GridNavEnv
 
-YAML = Path(__file__).resolve().parents[2] / "conf" / "env" / "gridnav.yaml"
+from dcomm.tasks.gridnav.dynamics import ACTIONS, RewardWeights, observe_plain, step_plain
+
+YAML = Path(__file__).resolve().parents[3] / "conf" / "env" / "gridnav.yaml"
 STAY, UP, DOWN, LEFT, RIGHT = (ACTIONS[a] for a in ("stay", "up", "down", "left", "right"))
 
 
@@ -121,9 +123,9 @@ def test_from_config_equals_the_keyword_env():
 
 def test_docstring_example_runs():
     """The ``Examples:`` block of the class docstring, run as a doctest."""
-    import dcomm.rl.env
+    import dcomm.tasks.gridnav.env
 
-    tests = [t for t in doctest.DocTestFinder().find(GridNavEnv, module=dcomm.rl.env, globs={}) if t.examples]
+    tests = [t for t in doctest.DocTestFinder().find(GridNavEnv, module=dcomm.tasks.gridnav.env, globs={}) if t.examples]
     assert [t.name for t in tests] == ["GridNavEnv"]
     runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
     for t in tests:

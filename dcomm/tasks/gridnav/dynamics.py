@@ -1,6 +1,6 @@
 """Plain-torch dynamics of two-robot grid navigation: step, observations, oracle return.
 
-These functions hold the whole task; :class:`~dcomm.rl.env.GridNavEnv` wraps them in TorchRL and
+These functions hold the whole task; :class:`~dcomm.tasks.gridnav.env.GridNavEnv` wraps them in TorchRL and
 ``python -m dcomm.bench.rl`` times them bare, as the baseline of the wrapper's overhead.
 
 Grid conventions: a cell is ``(row, col)``, both in ``[0, G)``; ``row`` grows downwards.

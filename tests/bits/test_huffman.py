@@ -10,7 +10,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dcomm.msgcode import HEADER_BITS, MessageCodebook, canonical_codes, huffman_lengths
+from dcomm.bits.huffman import HEADER_BITS, MessageCodebook, canonical_codes, huffman_lengths
 
 
 def test_huffman_lengths_known_case_and_kraft_equality():
@@ -99,7 +99,7 @@ def _episodes(g: torch.Generator, vocab: torch.Tensor, episodes: int, steps: int
 
 
 def test_repeat_codeword_round_trips_and_costs_its_length():
-    from dcomm.msgcode import REPEAT
+    from dcomm.bits.huffman import REPEAT
 
     g = torch.Generator().manual_seed(5)
     vocab = torch.randint(0, 4, (50, 6), generator=g)

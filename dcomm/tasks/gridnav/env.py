@@ -3,7 +3,7 @@
 Each of two robots must reach its own goal cell on a ``G x G`` grid, but a robot never sees its
 own goal: it sees its own location and the *other* robot's goal, so the team only does well if
 the robots tell each other where to go. The dynamics live in the plain-torch functions of
-:mod:`dcomm.rl.dynamics` (its docstring has the grid conventions and the reward);
+:mod:`dcomm.tasks.gridnav.dynamics` (its docstring has the grid conventions and the reward);
 :class:`GridNavEnv` wraps them in TorchRL's :class:`~torchrl.envs.EnvBase` (``batch_size [N]``,
 one group ``"agents"`` of 2 agents).
 """
@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Final
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -21,9 +20,9 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from dcomm.registry import register_config
-from dcomm.rl.dynamics import NUM_ACTIONS, NUM_AGENTS, RewardWeights, manhattan, observe_plain, step_plain
+from dcomm.rl.keys import GROUP
+from dcomm.tasks.gridnav.dynamics import NUM_ACTIONS, NUM_AGENTS, RewardWeights, manhattan, observe_plain, step_plain
 
-GROUP: Final = "agents"
 
 
 @register_config("env", "gridnav")
@@ -74,7 +73,7 @@ class GridNavEnv(EnvBase):
             fresh one. Default: ``None``.
 
     The defaults are those of ``conf/env/gridnav.yaml``; the weights are those of
-    :func:`~dcomm.rl.dynamics.step_plain` (all finite and >= 0). The values are checked by
+    :func:`~dcomm.tasks.gridnav.dynamics.step_plain` (all finite and >= 0). The values are checked by
     :class:`GridNavConfig` (a bad one raises its ``ValueError``, e.g. ``env.size must be an integer
     >= 2, got 1``) and kept as ``env.cfg``; :meth:`from_config` builds the env of a config.
 

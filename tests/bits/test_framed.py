@@ -12,18 +12,8 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dcomm.coding import (
-    HEADER_BITS,
-    MAGIC,
-    VERSION,
-    code_length,
-    codeword,
-    decode_stream,
-    encode_stream,
-    message_of,
-    payload_bits,
-    wire_bits_of,
-)
+from dcomm.bits.symbol_code import code_length, codeword, message_of, payload_bits
+from dcomm.bits.framed import HEADER_BITS, MAGIC, VERSION, decode_stream, encode_stream, wire_bits_of
 
 HEADER = struct.Struct(">2sBIQI")
 PREFIX = struct.Struct(">2sBIQ")

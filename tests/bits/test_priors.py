@@ -1,4 +1,4 @@
-"""dcomm.priors: the factorized prior (its update rule, the rate's minimiser) and the dither-conditioned
+"""dcomm.bits.priors: the factorized prior (its update rule, the rate's minimiser) and the dither-conditioned
 prior (a constant element is free wherever it sits, tables are distributions that match the rate,
 the coded stream tracks the rate), the side prior (one such density per bucket of the receiver's own
 value: one bucket is the dithered prior, an informative context lowers the rate), and build_prior's rules."""
@@ -9,8 +9,8 @@ import pytest
 import torch
 
 from dcomm.channels import DiscreteChannel, GumbelChannel, RealChannel
-from dcomm.entropy import information_bits, stream_bits
-from dcomm.priors import DitherPrior, SideDitherPrior, SymbolPrior, build_prior
+from dcomm.bits.ans import information_bits, stream_bits
+from dcomm.bits.priors import DitherPrior, SideDitherPrior, SymbolPrior, build_prior
 
 
 def test_prior_update_is_the_smoothed_frequency_then_an_average():

@@ -1,4 +1,4 @@
-"""Communicating agents on the grid task (``dcomm.rl.agents``): where gradients go, the codec between
+"""Communicating agents on the grid task (``dcomm.tasks.gridnav.agents``): where gradients go, the codec between
 the heads and the channel, exact replay of the channel noise, RCL's message log-probability.
 (One TorchRL update end to end and the learning test are in tests/tasks/test_gridnav.py.)"""
 
@@ -10,9 +10,10 @@ import torch
 
 from dcomm.channels import BernoulliChannel, DiscreteChannel, GumbelChannel, NoneChannel, RealChannel
 from dcomm.channels.noise import SharedNoise
-from dcomm.rl import GridNavEnv
-from dcomm.rl.agents import (LOGITS, MSG_BITS, MSG_LOG_PROB, MSG_NOISE, OBS, FreshNoise,
-                             make_agents, message_length)
+from dcomm.tasks.gridnav.env import GridNavEnv
+from dcomm.tasks.gridnav.agents import make_agents, message_length
+from dcomm.rl.keys import LOGITS, MSG_BITS, MSG_LOG_PROB, MSG_NOISE, OBS
+from dcomm.rl.policy import FreshNoise
 
 from grid_configs import SIZE, env_cfg, model_cfg
 

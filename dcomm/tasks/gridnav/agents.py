@@ -2,7 +2,7 @@
 
 Both robots run the same :class:`CommPolicy` (shared parameters). For robot ``i`` the encoder reads
 its ``(2, G, G)`` observation and emits features ``h_i`` and sender pre-activations ``a_i``; the
-:class:`~dcomm.codec.Codec` turns them into the channel's input (``sigmoid(sender_gain * a_i)`` for
+:class:`~dcomm.channels.transceiver.Transceiver` turns them into the channel's input (``sigmoid(sender_gain * a_i)`` for
 ``input_kind == "unit"``, the raw head for logit and real-valued channels). The channel turns it
 into the message value ``m_i`` that robot ``1 - i`` receives (the :class:`~dcomm.rl.comm.Communication`
 component, topology ``pairs``: encode, channel, decode, route), and the
@@ -15,16 +15,7 @@ feed-forward set-up). With ``message_from="goal"`` the sender head reads a separ
 plane 1 alone (the other robot's goal), so ``u_i`` cannot depend on robot ``i``'s own cell; the
 action head still reads ``h_i`` from both planes.
 
-Replay: whatever randomness the channel used (the dither ``eps`` of the discrete channel, the bits
-of the Bernoulli channel, the Gumbel noise) is written to ``("agents", "msg_noise")`` at collection
-time. When that key is present the channel is fed the stored noise (``channel(u, eps=...)``), so the
-loss recomputes the message value bit for bit; :class:`FreshNoise` wraps the actor for the
-collector and drops a stale key (carried over by TorchRL's ``step_mdp``) before each step.
-
-Channels without a gradient (RCL): the message log-probability ``log p(b_i | o_i)`` is written to
-``("agents", "msg_log_prob")`` and added to the action log-probability by
-:class:`MessageCategorical`, so TorchRL's policy-gradient losses train the sender with the same
-advantage as the action (REINFORCE on the joint ``(action, message)``).
+The replay of the channel's noise and RCL's message log-probability: :mod:`dcomm.rl.policy`.
 """
 
 from __future__ import annotations
@@ -37,28 +28,17 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from torch import Tensor, nn
-from torch.distributions import Categorical
 from torchrl.modules import ProbabilisticActor
 
 from dcomm.channels import Channel
-from dcomm.codec import Codec
-from dcomm.faults import FaultConfig
+from dcomm.channels.transceiver import Transceiver
+from dcomm.link.faults import FaultConfig
 from dcomm.registry import register_config
-from dcomm.rl.dynamics import NUM_ACTIONS
-from dcomm.rl.comm import REPLAYED, Communication, Topology, group_keys
-from dcomm.rl.env import GROUP
-from dcomm.rl.train import ACTION, VALUE
+from dcomm.tasks.gridnav.dynamics import NUM_ACTIONS
+from dcomm.rl.comm import Communication, Topology
+from dcomm.rl.keys import ACTION, GROUP, LOGITS, MESSAGE, MSG_LOG_PROB, OBS, RECEIVED, VALUE
+from dcomm.rl.policy import MessageCategorical
 
-OBS: Final = (GROUP, "observation")
-LOGITS: Final = (GROUP, "logits")
-_COMM = group_keys(GROUP)
-MESSAGE: Final = _COMM["message"]
-RECEIVED: Final = _COMM["received"]
-MSG_LOG_PROB: Final = _COMM["msg_log_prob"]
-MSG_NOISE: Final = _COMM["msg_noise"]
-MSG_BITS: Final = _COMM["msg_bits"]
-MSG_SYMBOLS: Final = _COMM["msg_symbols"]
-REPLAYED_KEYS: Final = tuple(_COMM[name] for name in REPLAYED)
 
 MESSAGE_FROM: Final[tuple[str, ...]] = ("observation", "goal")  # the values of model.message_from
 
@@ -116,27 +96,6 @@ def _encoder(c_in: int, size: int, cfg: CommModelConfig) -> nn.Sequential:
                          nn.ReLU())
 
 
-class MessageCategorical(Categorical):
-    """Categorical over actions whose ``log_prob`` adds the message log-probability (RCL).
-
-    ``msg_log_prob`` (``(...)``, the batch shape) is constant in the action, so sampling, the mode
-    and the entropy are those of the action distribution; only the score function gains the
-    message term. For channels with a differentiable (or no) message it is zero.
-    """
-
-    def __init__(self, logits: Tensor, msg_log_prob: Tensor | None = None, validate_args: bool | None = None):
-        super().__init__(logits=logits, validate_args=validate_args)
-        self.msg_log_prob = msg_log_prob
-
-    def log_prob(self, value: Tensor) -> Tensor:
-        lp = super().log_prob(value)
-        return lp if self.msg_log_prob is None else lp + self.msg_log_prob
-
-    @property
-    def deterministic_sample(self) -> Tensor:
-        return self.mode
-
-
 class CommPolicy(TensorDictModuleBase):
     """Encoder and sender head, the :class:`~dcomm.rl.comm.Communication` component, and the action
     head, shared by both robots.
@@ -151,7 +110,7 @@ class CommPolicy(TensorDictModuleBase):
     def __init__(self, size: int, channel: Channel, cfg: CommModelConfig, faults: Optional[FaultConfig] = None) -> None:
         super().__init__()
         self.size = size
-        codec = Codec(channel, sender_gain=cfg.sender_gain, receiver_gain=cfg.receiver_gain,
+        codec = Transceiver(channel, sender_gain=cfg.sender_gain, receiver_gain=cfg.receiver_gain,
                       receiver_offset=cfg.receiver_offset, logits="raw")
         self.comm = Communication(channel, message_length(channel, cfg), Topology.pairs(2), codec=codec, group=GROUP,
                                   faults=faults)
@@ -173,7 +132,7 @@ class CommPolicy(TensorDictModuleBase):
         return self.comm.channel
 
     @property
-    def codec(self) -> Codec:
+    def codec(self) -> Transceiver:
         return self.comm.codec
 
     @property
@@ -185,7 +144,7 @@ class CommPolicy(TensorDictModuleBase):
         return self.comm.last_symbols
 
     def sender_input(self, features: Tensor) -> Tensor:
-        """``u``: the channel's input for the sender head's output (see :class:`~dcomm.codec.Codec`)."""
+        """``u``: the channel's input for the sender head's output (see :class:`~dcomm.channels.transceiver.Transceiver`)."""
         return self.codec.encode(self.sender(features))[0]
 
     def speak(self, obs: Tensor, index: Optional[int] = None) -> tuple[Tensor, Tensor]:
@@ -209,21 +168,6 @@ class CommPolicy(TensorDictModuleBase):
         self.comm(tensordict)
         tensordict.set(LOGITS, self.act(h, tensordict.get(RECEIVED)))
         return tensordict
-
-
-class FreshNoise(TensorDictModuleBase):
-    """The collector's view of the actor: drops any stored ``msg_noise`` and ``msg_intact`` (the
-    channel's and the faults' draws) so each step draws anew."""
-
-    def __init__(self, actor: TensorDictModuleBase) -> None:
-        super().__init__()
-        self.actor = actor
-        self.in_keys = [k for k in actor.in_keys if k not in REPLAYED_KEYS]
-        self.out_keys = list(actor.out_keys)
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        tensordict = tensordict.exclude(*REPLAYED_KEYS)
-        return self.actor(tensordict)
 
 
 class Critic(nn.Module):

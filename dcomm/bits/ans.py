@@ -1,7 +1,7 @@
 r"""Entropy-coded message streams: the coder behind an interface.
 
 A sender and a receiver that share a prior :math:`p(k)` for each message element (a
-:class:`~dcomm.priors.Prior`) can send symbols ``k`` in about :math:`\sum -\log_2 p(k)` bits, the
+:class:`~dcomm.bits.priors.Prior`) can send symbols ``k`` in about :math:`\sum -\log_2 p(k)` bits, the
 *rate*, instead of the Elias-gamma framing's :math:`2L+1` bits per element.
 :class:`EntropyCoder` is the interface of the coder, and :class:`AnsCoder` implements it with `constriction <https://bamler-lab.github.io/constriction/>`_'s
 asymmetric numeral systems (ANS) coder, which codes a whole batch of messages as one stream.

@@ -9,7 +9,9 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import step_mdp
 
-from dcomm.rl import GridNavEnv, observe_plain
+from dcomm.tasks.gridnav.env import GridNavEnv
+
+from dcomm.tasks.gridnav.dynamics import observe_plain
 
 
 def make_env(seed: int = 0, n: int = 16) -> GridNavEnv:

@@ -26,12 +26,12 @@ import torch
 from torch import Tensor, nn
 
 from dcomm.channels import Channel
-from dcomm.priors import Prior, build_prior
+from dcomm.bits.priors import Prior, build_prior
 
 LogitMode = Literal["from_unit", "raw"]
 
 
-class Codec(nn.Module):
+class Transceiver(nn.Module):
     """Sender and receiver ends of one channel.
 
     Args:
@@ -43,8 +43,8 @@ class Codec(nn.Module):
         logits: how a ``"logit"`` channel is fed: ``"from_unit"`` (``channel.unit_to_input(z)``,
             one pre-activation per element) or ``"raw"`` (the pre-activations are the logits).
         prior_shape: the message's element shape; with it, and a channel that sends symbols, the
-            codec holds the :class:`~dcomm.priors.Prior` both ends code with (:attr:`prior`).
-        prior, prior_decay, prior_contexts: the prior's kind (:data:`~dcomm.priors.PRIOR_KINDS`), its
+            codec holds the :class:`~dcomm.bits.priors.Prior` both ends code with (:attr:`prior`).
+        prior, prior_decay, prior_contexts: the prior's kind (:data:`~dcomm.bits.priors.PRIOR_KINDS`), its
             ``decay`` and, for ``"side"``, its number of contexts.
         rate_prior: the kind of a second prior that the rate term trains against instead (None: the
             coder's own, :attr:`prior`); fitted alongside it, never used to code.

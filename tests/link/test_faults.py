@@ -1,4 +1,4 @@
-"""Link faults (``dcomm.faults``): the config's one-line errors, flip and erasure rates, delay, seeding,
+"""Link faults (``dcomm.link.faults``): the config's one-line errors, flip and erasure rates, delay, seeding,
 and randomized fault injection over 10,000 streams: no crash, and no desync past the corrupted message."""
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ import torch
 
 from dcomm.channels import CHANNELS
 from dcomm.config import effective_config
-from dcomm.faults import FaultConfig, LinkFaults, link_seed
-from dcomm.frames import pack_many, unpack
+from dcomm.link.faults import FaultConfig, LinkFaults, link_seed
+from dcomm.link.frames import pack_many, unpack
 
 
 @pytest.mark.parametrize("kwargs, message", [
