@@ -4,7 +4,7 @@ Both sides train ``dcomm task=gridnav`` (the YAML defaults plus ``--override`` k
 seed: the same actor and critic modules, the same ``N x T`` batch and the same A2C update (GAE on
 the critic's values, ``-(advantage * log p)`` over both agents' actions and messages, the critic's
 squared error, the action-entropy bonus, Adam). ``torchrl`` is the task's own loop: its
-:class:`~torchrl.collectors.Collector` over :class:`~dcomm.rl.GridNavEnv`, then
+:class:`~torchrl.collectors.Collector` over :class:`~dcomm.tasks.gridnav.env.GridNavEnv`, then
 :func:`dcomm.rl.onpolicy.update` (TensorDicts, specs, ``GAE``, ``A2CLoss``). ``plain`` steps the grid
 with :func:`~dcomm.rl.step_plain` / :func:`~dcomm.rl.observe_plain` on raw tensors, calls the same
 modules directly, and computes GAE and the loss by hand. The ratio is what TorchRL's machinery costs

@@ -1,5 +1,5 @@
 """Schemas of the grid task's groups: ``conf/task/gridnav.yaml`` and ``conf/train/a2c.yaml`` (the env's,
-:class:`~dcomm.rl.GridNavConfig`, sits beside the env, registered there)."""
+:class:`~dcomm.tasks.gridnav.env.GridNavConfig`, sits beside the env, registered there)."""
 
 from __future__ import annotations
 

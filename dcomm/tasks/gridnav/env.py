@@ -101,7 +101,7 @@ class GridNavEnv(EnvBase):
     transform: do not add one.
 
     Examples:
-        >>> from dcomm.rl import GridNavEnv
+        >>> from dcomm.tasks.gridnav.env import GridNavEnv
         >>> env = GridNavEnv(num_envs=8)
         >>> td = env.rollout(10, break_when_any_done=False)  # done envs start new episodes
         >>> print(td)

@@ -1,6 +1,6 @@
 """Grid navigation: two robots that must tell each other where their goals are, trained with A2C.
 
-TorchRL end to end: :class:`~dcomm.rl.GridNavEnv` (``num_envs`` batched episodes), a
+TorchRL end to end: :class:`~dcomm.tasks.gridnav.env.GridNavEnv` (``num_envs`` batched episodes), a
 :class:`~torchrl.collectors.Collector`, :class:`~torchrl.objectives.value.GAE` and
 :class:`~torchrl.objectives.A2CLoss` (or :class:`~torchrl.objectives.ClipPPOLoss`), plus the
 length penalty ``lam * mean(channel.penalty(u))`` over steps, agents and message elements.
@@ -49,7 +49,7 @@ def build(objs: Objects, seed: int):
 
 @TASKS.register("gridnav", GridNavTaskConfig)
 class GridNavTask(OnPolicyTask):
-    """Two communicating robots on a grid (:class:`~dcomm.rl.GridNavEnv`), A2C or PPO.
+    """Two communicating robots on a grid (:class:`~dcomm.tasks.gridnav.env.GridNavEnv`), A2C or PPO.
 
     ``steps_to_target``: the first evaluation point at which the mean episode length is at most
     ``task.target_ratio`` x the oracle length, held at two points in a row (counted only once every
