@@ -56,6 +56,16 @@ class Task(ABC):
     summary_keys: ClassVar[tuple[str, ...]] = ()
     registry_name: ClassVar[str] = ""
 
+    #: how a trained run executes apart, as the dotted path of the task's execution module (e.g.
+    #: ``"dcomm.tasks.cora.deploy"``), whose ``load(path, objs)`` returns a
+    #: :class:`dcomm.deploy.base.Trained`; None: it does not (dcomm-eval, dcomm-deploy and
+    #: dcomm-robustness refuse it in one line). A path, not a class, so training never imports deploy.
+    execution: ClassVar[Optional[str]] = None
+    #: the task's report sections, as the dotted path of a module with
+    #: ``sections(arms, ctx) -> (tables, figures)`` (:mod:`dcomm.report.sections`); None: the generic
+    #: metrics table and training curves only. A path, so training never imports report.
+    report: ClassVar[Optional[str]] = None
+
     #: the channel the task's messages cross, if any (its label goes into metrics.json)
     channel: Optional[Any] = None
     #: the run's training seconds so far, resumed sessions included (set by the runner)
