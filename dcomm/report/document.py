@@ -17,16 +17,13 @@ from typing import Any, Optional
 
 from dcomm.report.arms import Arm, group, key_rank
 from dcomm.report.collect import Collection, Run, age, public_overrides, public_value
-from dcomm.report.bits_figures import fig6, fig_accounting
-from dcomm.report.figures import Figure, fig5, fig_curves, fig_rl, palette, split_rl
+from dcomm.report.figures import Figure, palette
 from dcomm.report.provenance import markdown as provenance_md
 from dcomm.report.provenance import provenance
-from dcomm.report.fault_figures import SCORES, fig_robustness, robustness_table
-from dcomm.report.vmas_figures import fig_vmas_bits
-from dcomm.report.tables import Table, metrics_table, rl_table, split_cora, table2, table3, vmas_table
+from dcomm.report.sections import Context, task_sections
+from dcomm.report.tables import Table
 
 log = logging.getLogger(__name__)
-KNOWN_TASKS = ("cora", "gridnav")  # tasks with their own tables and figures; any other gets the generic ones
 RUN_FIELDS = ("val_acc", "test_acc", "expected_bits_per_edge", "payload_bits_per_edge", "wire_bits_per_edge",
               "huffman_bits_per_edge", "entropy_bits_per_edge", "rate_bits_per_edge", "prior_bits", "best_epoch",
               "epochs_run", "env_steps", "steps_to_target", "eval_success_rate", "eval_len_over_oracle",
@@ -200,40 +197,11 @@ def build_report(col: Collection, out: Path, title: Optional[str] = None) -> Pat
     tables: list[Table] = []
     figures: list[Figure] = []
     all_metrics: list[Table] = []
-    for task in _tasks(arms):
-        if task == "cora":
-            t2_arms, t3_arms = split_cora(arms)
-            tables += [t for t in (table2(t2_arms), table3(t3_arms)) if t is not None]
-            lam0 = [a for a in arms if a.task == "cora" and not a.lam]
-            figures += [f for f in (fig5(lam0, out, styles), fig6(arms, col.sweeps, out, bool(t3_arms), styles),
-                                    fig_accounting(arms, out, styles)) if f is not None]
-        elif task == "gridnav":
-            t = rl_table(arms)
-            tables += [t] if t is not None else []
-            fig3_arms, fig4_arms = split_rl(arms)
-            if fig3_arms:
-                figures.append(fig_rl(fig3_arms, out, "fig3_rl_channels", "Fig. 3: grid task by channel", styles))
-            if fig4_arms:
-                figures.append(fig_rl(fig4_arms, out, "fig4_rl_capacity",
-                                      "Fig. 4: grid task by capacity (levels x message length)", styles))
-            figures = [f for f in figures if f is not None]
-        elif task == "vmas":
-            t = vmas_table(arms)
-            tables += [t] if t is not None else []
-            f = fig_vmas_bits(t, out, styles)
-            figures += [f] if f is not None else []
-        if task in SCORES:
-            t = robustness_table(arms, task)
-            tables += [t] if t is not None else []
-            f = fig_robustness(arms, task, out, styles)
-            figures += [f] if f is not None else []
-        generic = metrics_table(task, arms)
-        if generic is not None:
-            (tables if task not in KNOWN_TASKS else all_metrics).append(generic)
-        if task not in KNOWN_TASKS:
-            f = fig_curves(task, arms, out, styles)
-            if f is not None:
-                figures.append(f)
+    for task in _tasks(arms):  # each task's own sections (dcomm.report.sections), or the generic ones
+        got = task_sections(task, arms, Context(task, out, styles, col.sweeps))
+        tables += got.tables
+        figures += got.figures
+        all_metrics += got.all_metrics
     for t in tables + all_metrics:
         t.write_csv(out / f"{t.name}.csv")
         log.info("wrote %s", out / f"{t.name}.csv")
@@ -272,4 +240,4 @@ def build_report(col: Collection, out: Path, title: Optional[str] = None) -> Pat
     return path
 
 
-__all__ = ["KNOWN_TASKS", "build_report", "completeness"]
+__all__ = ["build_report", "completeness"]

@@ -1,5 +1,6 @@
 """Scores against channel faults: the ``robustness.json`` of each run (``dcomm-robustness``), as a table and
-a figure per task (:data:`SCORES`: grid, VMAS, Cora) with a panel per fault kind, one line per arm (mean over its seeds, 95% t interval)."""
+a figure per task with a panel per fault kind, one line per arm (mean over its seeds, 95% t interval). What
+is scored comes from the task's report module (``ROBUSTNESS``, see :mod:`dcomm.report.sections`)."""
 
 from __future__ import annotations
 
@@ -23,11 +24,7 @@ log = logging.getLogger(__name__)
 FILE = "robustness.json"
 RECEIVERS = ((FILE, ""), ("robustness_hold.json", ", receiver holds"))  # dcomm-robustness, and with --hold
 KINDS = (("flip", "bit flip rate p (both directions)"), ("erase", "erasure rate"))
-SCORES = {"gridnav": ("return_over_oracle", "return / oracle return"), "vmas": ("mean_return", "mean team return"),
-          "cora": ("test_acc", "test accuracy")}
-WHAT = {"gridnav": "the same evaluation episodes at every rate; team return over the shortest paths' return",
-        "vmas": "the same evaluation episodes at every rate; team return per episode",
-        "cora": "faults on every link of both layers, under the evaluations' dither; test accuracy"}
+Robustness = tuple[str, str, str]  # a task's ROBUSTNESS: (score key, axis label, what was measured)
 
 
 def read(run_path: Path, file: str = FILE) -> Optional[list[dict[str, Any]]]:
@@ -61,9 +58,9 @@ def _lines(arms: Sequence[Arm]) -> list[tuple[Arm, str, str]]:
     return [(a, file, suffix) for file, suffix in RECEIVERS for a in measured(arms, file)]
 
 
-def robustness_table(arms: Sequence[Arm], task: str) -> Optional[Table]:
-    """The task's score (:data:`SCORES`) and the erased fraction per arm, fault kind and rate."""
-    key, name = SCORES[task]
+def robustness_table(arms: Sequence[Arm], task: str, score: Robustness) -> Optional[Table]:
+    """The task's ``score`` and the erased fraction per arm, fault kind and rate."""
+    key, name, what = score
     rows = []
     for arm, file, suffix in _lines([a for a in arms if a.task == task]):
         for (kind, rate), got in sorted(_series(arm, file).items()):
@@ -76,17 +73,16 @@ def robustness_table(arms: Sequence[Arm], task: str) -> Optional[Table]:
           ("seeds", lambda r: str(r["seeds"])),
           (name, lambda r: f"{r[key]:.3f}" + (f" ± {r[key + '_ci95']:.3f}" if r["seeds"] > 1 else "")),
           ("messages erased", lambda r: f"{r['erased_fraction']:.1%}")]
-    what = WHAT[task]
     return Table(f"robustness_{task}", f"{task}: {name} against channel faults at execution",
                  f"`dcomm-robustness` ({what}), mean ± 95% t interval over seeds, and the fraction of messages a "
                  "receiver read as erased (a frame that fails its CRC-16 or is lost reads as zeros; with \"receiver holds\" "
                  "(`--hold`) as the sender's last intact message).", rows, md)
 
 
-def fig_robustness(arms: Sequence[Arm], task: str, out: Path, styles: Optional[dict[str, Style]] = None
-                   ) -> Optional[Figure]:
-    """A panel per fault kind: the task's score against the rate, a line per arm."""
-    key, name = SCORES[task]
+def fig_robustness(arms: Sequence[Arm], task: str, score: Robustness, out: Path,
+                   styles: Optional[dict[str, Style]] = None) -> Optional[Figure]:
+    """A panel per fault kind: the task's ``score`` against the rate, a line per arm."""
+    key, name, _ = score
     lines = _lines([a for a in arms if a.task == task])
     if not lines:
         return None
@@ -125,4 +121,4 @@ def fig_robustness(arms: Sequence[Arm], task: str, out: Path, styles: Optional[d
                   "(dotted) read an erased message as the sender's last intact one (`dcomm-robustness --hold`).")
 
 
-__all__ = ["FILE", "RECEIVERS", "fig_robustness", "measured", "read", "robustness_table"]
+__all__ = ["FILE", "RECEIVERS", "Robustness", "fig_robustness", "measured", "read", "robustness_table"]

@@ -1,6 +1,7 @@
-"""The report's figures (matplotlib, Agg): thesis Fig. 5 for Cora, Figs. 3 and 4 for the grid task, and for
-any other task its train.csv curves (Cora's accuracy against bits, Figs. 6 and 7: :mod:`dcomm.report.bits_figures`). Every channel has its own hue
-in every figure; the series of one channel are shades of it (and differ in line style and marker)."""
+"""The report's generic figure parts (matplotlib, Agg): the figure record, one style per arm, curve bands,
+the legend under the panels, a plain-number log axis, and any task's train.csv curves. Every channel has its
+own hue in every figure; the series of one channel are shades of it (and differ in line style and marker).
+A task's own figures live in its report module (:mod:`dcomm.report.sections`)."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.colors import to_rgb  # noqa: E402
-from matplotlib.ticker import FuncFormatter, MaxNLocator  # noqa: E402
+from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter  # noqa: E402
 import numpy as np  # noqa: E402
 
 from dcomm.report.arms import Arm, series_key  # noqa: E402
@@ -121,7 +122,8 @@ def _draw(ax, b: Band, full: int, color, label: str, ls: str = "-") -> None:
         ax.fill_between(b.x, b.lo, b.hi, where=ok, color=color, alpha=0.18, lw=0)
 
 
-def _label_n(arm: Arm) -> str:
+def label_n(arm: Arm) -> str:
+    """The arm's label and its seed count, for a legend."""
     n, u = len(arm.finished), len(arm.unfinished)
     return f"{arm.label} (n={n}{f'+{u} unfinished' if u else ''})"
 
@@ -169,7 +171,7 @@ def curves(arms: Sequence[Arm], x: str, panels: Sequence[tuple[str, str]], path:
         for arm, style in zip(arms, _styles(arms, styles)):
             series = arm.series(col, x)
             if series:
-                _draw(ax, band(series), len(series), style.color, _label_n(arm), style.linestyle)
+                _draw(ax, band(series), len(series), style.color, label_n(arm), style.linestyle)
         ax.set_xlabel(xlabel)
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
@@ -180,40 +182,6 @@ def curves(arms: Sequence[Arm], x: str, panels: Sequence[tuple[str, str]], path:
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path
-
-
-def fig5(arms: Sequence[Arm], out: Path, styles: Optional[dict] = None) -> Optional[Figure]:
-    """Thesis Fig. 5: training loss and validation accuracy against epoch, one band per arm."""
-    path = curves(arms, "epoch", [("loss", "training loss"), ("val_acc", "validation accuracy")],
-                  out / "fig5_cora_curves.png", "Cora: training loss and validation accuracy by M", "epoch", styles)
-    if path is None:
-        return None
-    return Figure(path, "Fig. 5: training curves by M (λ = 0)",
-                  "Training loss (the optimized objective; cross-entropy at λ = 0, with dropout) and validation "
-                  f"accuracy (eval mode, fixed dither draw) per epoch. {RAGGED_NOTE}")
-
-
-def fig_rl(arms: Sequence[Arm], out: Path, name: str, title: str, styles: Optional[dict] = None
-           ) -> Optional[Figure]:
-    """Thesis Figs. 3/4: mean episode length and return against env steps, one band per arm."""
-    path = curves(arms, "env_steps", [("mean_length", "mean episode length"), ("mean_return", "mean team return")],
-                  out / f"{name}.png", title, "env steps", styles)
-    if path is None:
-        return None
-    return Figure(path, title, "Training episodes that ended between evaluation points (train.csv), by env steps; "
-                  "a window in which no episode of a run ended (NaN) leaves that run out of the mean there. "
-                  + RAGGED_NOTE.replace("epochs under early stopping", "points when unfinished"))
-
-
-def split_rl(arms: Sequence[Arm]) -> tuple[list[Arm], list[Arm]]:
-    """(Fig. 3 arms: channel types, Fig. 4 arms: capacity = levels x message length)."""
-    grid = [a for a in arms if a.task == "gridnav"]
-    discrete = [a for a in grid if a.channel == "discrete"]
-    capacity = [a for a in grid if a.channel in ("discrete", "real")]
-    fig4 = capacity if len({(a.get("channel.levels"), a.get("model.message_size")) for a in discrete}) >= 2 else []
-    other = any(a.channel not in ("discrete", "real") for a in grid)
-    fig3 = grid if (other or not fig4) else []
-    return fig3, fig4
 
 
 MAX_PANELS = 12
@@ -246,3 +214,22 @@ def fig_curves(task: str, arms: Sequence[Arm], out: Path, styles: Optional[dict]
     if len(cols) > len(shown):
         caption += f" Not drawn ({len(cols) - len(shown)} more columns): {', '.join(list(cols)[len(shown):])}."
     return Figure(path, f"{task}: training curves", caption)
+
+
+def bits_text(v: float) -> str:
+    """A bit count as a label: whole numbers from 100 up, else 3 significant digits."""
+    return f"{v:.0f}" if v >= 100 else f"{v:.3g}"
+
+
+def log_x(ax) -> None:
+    """Log x with plain-number labels, as many as the range has room for (call after plotting)."""
+    ax.set_xscale("log")
+    lo, hi = ax.get_xlim()
+    decades = math.log10(hi / lo) if lo > 0 and hi > lo else 3.0
+    if decades < 0.5:  # a narrow range: evenly spaced plain ticks read better than sparse log ones
+        ax.xaxis.set_major_locator(MaxNLocator(5))
+    else:
+        subs = (1.0, 1.5, 2.0, 3.0, 5.0, 7.0) if decades < 1.2 else ((1.0, 2.0, 5.0) if decades < 3.5 else (1.0,))
+        ax.xaxis.set_major_locator(LogLocator(base=10, subs=subs))
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.xaxis.set_minor_formatter(NullFormatter())

@@ -1,4 +1,5 @@
-"""The robustness table and figure (``dcomm.report.fault_figures``) from runs' ``robustness.json``."""
+"""The robustness table and figure (``dcomm.report.fault_figures``) from runs' ``robustness.json``, scored as the
+task's report module says (``ROBUSTNESS``)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from dcomm.report.arms import group
 from dcomm.report.collect import collect
 from dcomm.report.document import build_report
 from dcomm.report.fault_figures import FILE, RECEIVERS, robustness_table
+from dcomm.report.sections import robustness
 
 from report_synth import GRID_BASE, assert_png, write_sweep
 
@@ -26,7 +28,7 @@ def test_robustness_rows_average_seeds_and_the_report_draws_them(tmp_path):
     for i, run in enumerate(runs):
         (run / FILE).write_text(json.dumps({"seed": 0, "episodes": 8, "rows": _rows(0.9 + 0.02 * (i % 2))}))
     col = collect(tmp_path / "sweep")
-    table = robustness_table(group(col.runs), "gridnav")
+    table = robustness_table(group(col.runs), "gridnav", robustness("gridnav"))
     assert len(table.rows) == 2 * 5
     first = next(r for r in table.rows if r["fault"] == "erase" and r["rate"] == 0.5)
     assert first["seeds"] == 2 and abs(first["return_over_oracle"] - 0.91 * 0.5) < 1e-12
@@ -41,7 +43,7 @@ def test_robustness_rows_average_seeds_and_the_report_draws_them(tmp_path):
 def test_runs_without_robustness_add_nothing(tmp_path):
     write_sweep(tmp_path / "sweep", {"grid_arm": "g_m16", "seed": "0"}, base=GRID_BASE)
     col = collect(tmp_path / "sweep")
-    assert robustness_table(group(col.runs), "gridnav") is None
+    assert robustness_table(group(col.runs), "gridnav", robustness("gridnav")) is None
     assert "fig_robustness" not in build_report(col, tmp_path / "out").read_text()
 
 
@@ -51,7 +53,7 @@ def test_a_holding_receivers_series_is_its_own_line_of_the_same_arm(tmp_path):
     assert dict(RECEIVERS)["robustness_hold.json"] == ", receiver holds"  # dcomm-robustness --hold writes it
     (run / "robustness_hold.json").write_text(json.dumps({"seed": 0, "episodes": 8, "hold": True, "rows": _rows(0.95)}))
     col = collect(tmp_path / "sweep")
-    table = robustness_table(group(col.runs), "gridnav")
+    table = robustness_table(group(col.runs), "gridnav", robustness("gridnav"))
     labels = sorted({r["arm"] for r in table.rows})
     assert len(labels) == 2 and labels[1] == labels[0] + ", receiver holds"
     held = next(r for r in table.rows if r["arm"] == labels[1] and r["fault"] == "erase" and r["rate"] == 0.5)

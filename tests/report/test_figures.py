@@ -1,5 +1,5 @@
-"""dcomm.report.figures: a hue per channel, shades within one, the Optuna front drawn, the generic curves, legends
-that fit."""
+"""dcomm.report.figures: a hue per channel, shades within one, legends that fit (the tasks'
+own figures: tests/tasks/)."""
 
 from __future__ import annotations
 
@@ -13,8 +13,6 @@ import pytest
 
 from dcomm.report.arms import Arm
 from dcomm.report.figures import CHANNEL_COLORS, channel_colors, legend_below, palette
-
-from report_synth import assert_png
 
 MIN_RGB_DISTANCE = 0.3  # Euclidean, RGB in [0, 1]: real blue and M=16 red are 0.8 apart
 
@@ -63,23 +61,6 @@ def test_unknown_channels_get_further_distinct_colours():
     for c in list(colors.values())[:4]:  # the first few new ones stay clear of the known channels' hues
         assert min(_dist(c, k) for k in known) >= MIN_RGB_DISTANCE
     assert min(_dist(a, b) for a, b in itertools.combinations(colors.values(), 2)) > 0.05
-
-
-def test_optuna_report_draws_the_front(reports):
-    out = reports["optuna"]
-    text = (out / "report.md").read_text()
-    assert "Optuna Pareto front (val_acc vs expected_bits_per_edge), optimization_results.yaml" in text
-    assert_png(out / "fig6_acc_vs_bits.png")
-
-
-def test_figures_of_the_known_tasks(reports):
-    for name, files in (("cora", ("fig5_cora_curves.png", "fig6_acc_vs_bits.png")),
-                        ("grid", ("fig4_rl_capacity.png",)), ("grid_single", ("fig3_rl_channels.png",))):
-        text = (reports[name] / "report.md").read_text()
-        for f in files:
-            assert_png(reports[name] / f)
-            assert f"]({f})" in text
-    assert not (reports["grid"] / "fig3_rl_channels.png").exists()  # only the discrete channel: no channel figure
 
 
 @pytest.mark.parametrize("chars, cols", [(12, 4), (95, 2)])

@@ -1,4 +1,4 @@
-"""dcomm.report.bits_figures: the Pareto fronts of Optuna sweeps (Fig. 6); Fig. 7's panels: test_accounting.py."""
+"""dcomm.tasks.cora.bits_figures: the Pareto fronts of Optuna sweeps (Fig. 6); Fig. 7's panels: test_accounting.py."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import shutil
 
 import yaml
 
-from dcomm.report.bits_figures import pareto_fronts
+from dcomm.tasks.cora.bits_figures import pareto_fronts
 from dcomm.report.collect import collect
 
 

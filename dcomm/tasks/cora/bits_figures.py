@@ -1,10 +1,9 @@
 """The report's figures of accuracy against bits for Cora: thesis Fig. 6 (accuracy against bits per edge,
 one curve per M across λ, with the thesis's points and any Optuna Pareto front) and Fig. 7 (one panel per
-bits accounting). Styles and the figure record come from :mod:`dcomm.report.figures`."""
+bits accounting). Styles, the figure record and the log axis come from :mod:`dcomm.report.figures`."""
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Optional, Sequence
 
@@ -12,15 +11,14 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter  # noqa: E402
 import numpy as np  # noqa: E402
 
 from dcomm import reference  # noqa: E402
 from dcomm.report.arms import Arm, series_key  # noqa: E402
 from dcomm.report.collect import Sweep  # noqa: E402
-from dcomm.report.figures import DPI, MIN_BAND, Figure, _label_n, legend_below, palette  # noqa: E402
+from dcomm.report.figures import DPI, MIN_BAND, Figure, bits_text, label_n, legend_below, log_x, palette  # noqa: E402
 from dcomm.report.stats import pareto_mask  # noqa: E402
-from dcomm.report.tables import BASELINES, THESIS2_CHANNEL, THESIS_HIDDEN  # noqa: E402
+from dcomm.tasks.cora.report_tables import BASELINES, THESIS2_CHANNEL, THESIS_HIDDEN  # noqa: E402
 
 
 def pareto_fronts(sweeps: Sequence[Sweep]) -> tuple[list[tuple[str, str, np.ndarray, str]], list[str]]:
@@ -97,7 +95,7 @@ def fig6(arms: Sequence[Arm], sweeps: Sequence[Sweep], out: Path, with_thesis: b
                 ax.step(pts[:, 0], pts[:, 1], where="post", color="k", lw=1.0, ls="--")
                 ax.plot(pts[:, 0], pts[:, 1], "kD", ms=4, label=f"Optuna Pareto front ({source.split(' (')[0]})")
         ax.margins(x=0.08)  # room for the λ labels at the ends
-        _log_x(ax)
+        log_x(ax)
         ax.set_xlabel(f"{xkey.replace('_', ' ')} (log scale)")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3, which="both")
@@ -110,7 +108,7 @@ def fig6(arms: Sequence[Arm], sweeps: Sequence[Sweep], out: Path, with_thesis: b
             if a.channel == THESIS2_CHANNEL and a.get("model.hidden", THESIS_HIDDEN) == THESIS_HIDDEN:
                 thesis_m.setdefault(a.get("channel.levels"), styles[a.key].color)
         _thesis_points(axes[2], list(thesis_m), list(thesis_m.values()))
-        _log_x(axes[2])
+        log_x(axes[2])
         axes[2].set_xlabel("thesis bits per edge (its own accounting, log scale)")
         axes[2].set_ylabel("validation accuracy")
         axes[2].set_title("thesis Table 3 (for comparison)", fontsize=10)
@@ -141,10 +139,6 @@ REAL_BITS = "wire_bits_per_edge"  # where the real-valued baselines sit in every
 REAL_MARGIN = 0.01  # the accuracy line: the best real arm's mean test accuracy less one point
 
 
-def _bits_text(v: float) -> str:
-    return f"{v:.0f}" if v >= 100 else f"{v:.3g}"
-
-
 def fig_accounting(arms: Sequence[Arm], out: Path, styles: Optional[dict] = None) -> Optional[Figure]:
     """Test accuracy against bits per edge (log x), a panel per accounting; None without entropy-coded runs."""
     cora = [a for a in arms if a.task == "cora" and a.summary("test_acc").n]
@@ -166,7 +160,7 @@ def fig_accounting(arms: Sequence[Arm], out: Path, styles: Optional[dict] = None
             st, real = styles[a.key], a.channel in BASELINES
             _point(ax, a, xkey, "test_acc", sx, sy, st.color, "*" if real else st.marker, 12 if real else 6.5)
             ax.plot([], [], "*" if real else st.marker, color=st.color, ms=10 if real else 6,
-                    label=f"{_label_n(a)}{', 32-bit' if real else ''}")
+                    label=f"{label_n(a)}{', 32-bit' if real else ''}")
             drawn.append((a, sx.mean, sy.mean))
         if line is not None:
             ax.axhline(line, color="0.25", ls=":", lw=1.1, label="real − 1 point")
@@ -174,7 +168,7 @@ def fig_accounting(arms: Sequence[Arm], out: Path, styles: Optional[dict] = None
             if ok:
                 a, x, y = min(ok, key=lambda d: d[1])
                 ax.plot([x], [y], "o", ms=14, mfc="none", mec="k", mew=1.0)
-                ax.annotate(f"{a.label}\n{_bits_text(x)} bits", (x, y), textcoords="offset points", xytext=(9, -22),
+                ax.annotate(f"{a.label}\n{bits_text(x)} bits", (x, y), textcoords="offset points", xytext=(9, -22),
                             fontsize=7, arrowprops={"arrowstyle": "-", "color": "0.3", "lw": 0.6})
         ax.set_title(name, fontsize=10)
         ax.margins(x=0.12)  # room for the label
@@ -182,7 +176,7 @@ def fig_accounting(arms: Sequence[Arm], out: Path, styles: Optional[dict] = None
         ax.grid(alpha=0.3, which="both")
     axes[0].set_ylabel("test accuracy")
     for ax in axes:
-        _log_x(ax)
+        log_x(ax)
     fig.suptitle("Cora: test accuracy against bits per edge, by accounting", fontsize=11)
     legend_below(fig, axes, 4)
     path = out / "fig7_acc_vs_accounting.png"
@@ -203,20 +197,6 @@ def fig_accounting(arms: Sequence[Arm], out: Path, styles: Optional[dict] = None
                     "(\"real − 1 point\"); the ringed, labelled arm in each panel is the one with the fewest mean "
                     "bits per edge among those at or above it.")
     return Figure(path, "Fig. 7: accuracy against bits per edge, by accounting", caption)
-
-
-def _log_x(ax) -> None:
-    """Log x with plain-number labels, as many as the range has room for (call after plotting)."""
-    ax.set_xscale("log")
-    lo, hi = ax.get_xlim()
-    decades = math.log10(hi / lo) if lo > 0 and hi > lo else 3.0
-    if decades < 0.5:  # a narrow range: evenly spaced plain ticks read better than sparse log ones
-        ax.xaxis.set_major_locator(MaxNLocator(5))
-    else:
-        subs = (1.0, 1.5, 2.0, 3.0, 5.0, 7.0) if decades < 1.2 else ((1.0, 2.0, 5.0) if decades < 3.5 else (1.0,))
-        ax.xaxis.set_major_locator(LogLocator(base=10, subs=subs))
-    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-    ax.xaxis.set_minor_formatter(NullFormatter())
 
 
 def _point(ax, arm: Arm, xkey: str, ykey: str, sx, sy, color, marker: str, ms: float) -> None:

@@ -13,7 +13,7 @@ from matplotlib.axes import Axes
 from dcomm.report.arms import group
 from dcomm.report.collect import collect
 from dcomm.report.document import build_report
-from dcomm.report.bits_figures import ACCOUNTINGS, fig_accounting
+from dcomm.tasks.cora.bits_figures import ACCOUNTINGS, fig_accounting
 
 from report_synth import assert_png, cora_values, read_csv, write_sweep
 
