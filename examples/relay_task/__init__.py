@@ -89,6 +89,7 @@ class RelayTask(Task):
     step_key = "step"
     unit = "step"
     summary_keys = ("accuracy", "payload_bits_per_message", "wire_bits_per_message")
+    report = "relay_task.report"  # dcomm-report: its table and figure (relay_task/report.py)
 
     def __init__(self, objs: Objects, channel: Channel, model: Relay) -> None:
         self.cfg, self.train, self.loss_cfg = objs["task"], objs["train"], objs["loss"]

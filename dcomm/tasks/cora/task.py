@@ -141,6 +141,7 @@ class CoraTask(Task):
     ``loss.delay + loss.ramp``); early stopping (``train.patience``) counts only those epochs too.
     """
 
+    report = "dcomm.tasks.cora.report"
     fields = ["epoch", "loss", "task_loss", "penalty", "rate", "train_acc", "val_loss", "val_acc", "test_acc"]
     step_key = "epoch"
     unit = "epoch"

@@ -56,6 +56,7 @@ class GridNavTask(OnPolicyTask):
     env has had time for a full episode). ``task.stop_at_target`` ends training there.
     """
 
+    report = "dcomm.tasks.gridnav.report"
     fields = FIELDS
     summary_keys = ("env_steps", "steps_to_target", "eval_success_rate", "eval_len_over_oracle",
                     "eval_return_over_oracle", "eval_payload_bits_per_message", "eval_wire_bits_per_message",

@@ -161,6 +161,7 @@ def evaluate(env, actor, policy, exploration: ExplorationType = ExplorationType.
 class VmasTask(OnPolicyTask):
     """A VMAS scenario (``env.scenario``) with every message between agents on a dcomm channel."""
 
+    report = "dcomm.tasks.vmas.report"
     fields = FIELDS
     summary_keys = ("env_steps", "eval_return", "eval_payload_bits_per_message", "eval_wire_bits_per_message")
 
