@@ -1,39 +1,26 @@
-"""dcomm: learning discrete, bandwidth-limited communication by backpropagation."""
+"""dcomm: learning discrete, bandwidth-limited communication by backpropagation.
 
-from dcomm.channels import (
-    CHANNELS,
-    BernoulliChannel,
-    Channel,
-    DiscreteChannel,
-    GumbelChannel,
-    NoneChannel,
-    RealChannel,
-    SharedNoise,
-    Transmission,
-    build_channel,
-)
-from dcomm.bits.symbol_code import code_length, codeword, payload_bits
-from dcomm.bits.framed import decode_stream, encode_stream, wire_bits_of
-from dcomm.bits.length_bound import expected_code_length, length_penalty
+The names below are imported on first use (PEP 562), so ``import dcomm.<module>`` stays light: a
+command checks its arguments before torch is imported.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
 
 __version__ = "0.1.0"
-__all__ = [
-    "CHANNELS",
-    "BernoulliChannel",
-    "Channel",
-    "DiscreteChannel",
-    "GumbelChannel",
-    "NoneChannel",
-    "RealChannel",
-    "SharedNoise",
-    "Transmission",
-    "build_channel",
-    "code_length",
-    "codeword",
-    "decode_stream",
-    "encode_stream",
-    "expected_code_length",
-    "length_penalty",
-    "payload_bits",
-    "wire_bits_of",
-]
+_HOME = {
+    **dict.fromkeys(("CHANNELS", "BernoulliChannel", "Channel", "DiscreteChannel", "GumbelChannel", "NoneChannel",
+                     "RealChannel", "SharedNoise", "Transmission", "build_channel"), "dcomm.channels"),
+    **dict.fromkeys(("code_length", "codeword", "payload_bits"), "dcomm.bits.symbol_code"),
+    **dict.fromkeys(("decode_stream", "encode_stream", "wire_bits_of"), "dcomm.bits.framed"),
+    **dict.fromkeys(("expected_code_length", "length_penalty"), "dcomm.bits.length_bound"),
+}
+__all__ = sorted(_HOME)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _HOME:
+        return getattr(importlib.import_module(_HOME[name]), name)
+    raise AttributeError(f"module 'dcomm' has no attribute {name!r}")

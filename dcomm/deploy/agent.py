@@ -48,7 +48,7 @@ class LinkStats:
     """What one agent sent and received."""
 
     messages: int = 0  # messages sent (one per active env slot and step, counted once per sender)
-    wire_bits: int = 0  # bits of their message codes (frame bodies)
+    frame_bits: int = 0  # bits of their message codes (frame bodies: no slot byte, no check)
     frames: int = 0  # frames put on links (a message goes to each of its receivers)
     frame_bytes: int = 0  # bytes of those frames (slot and check included)
     received: int = 0  # frames expected from senders in active env slots
@@ -107,7 +107,7 @@ class AgentEnd:
         frames = [next(packed) if a else b"" for a in active.tolist()]
         sizes = [len(f) for f in frames if f]
         self.stats.messages += len(sizes)
-        self.stats.wire_bits += 8 * sum(body_bytes(f) for f in frames if f)
+        self.stats.frame_bits += 8 * sum(body_bytes(f) for f in frames if f)
         self.stats.frames += len(sizes) * len(self.receivers)
         self.stats.frame_bytes += sum(sizes) * len(self.receivers)
         return {r: self.faults[r](frames) for r in self.receivers}

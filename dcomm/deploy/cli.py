@@ -1,10 +1,9 @@
-"""``dcomm-eval`` and ``dcomm-deploy``: evaluate a trained run in one process, or one process per agent
-(grid) or graph partition (Cora).
+"""``dcomm-eval`` and ``dcomm-deploy``: evaluate a trained run in one process, or with every end
+(agent, graph partition) in its own process.
 
-Grid runs: both write ``{"episodes": [{"return", "length"}, ...], "wire_bits", "processes", ...}`` to
-``--out``; the same ``--seed`` gives the same episodes, actions and wire bits in both. Cora runs:
-``val_acc``, ``test_acc``, ``predictions_sha256``, ``cut_links`` and the wire bits on them; the
-predictions are the same for every number of partitions.
+Which ends a run has, and which options apply to it, is its task's business
+(:class:`dcomm.deploy.base.Trained`); an option that does not apply is refused in one line. Arguments
+are checked before anything heavy is imported.
 """
 
 from __future__ import annotations
@@ -14,84 +13,92 @@ import sys
 from pathlib import Path
 from typing import Optional, Sequence
 
-from dcomm.checkpoint import CheckpointError
-from dcomm.link.faults import FaultConfig
 from dcomm.io import write_json
+
+
+def _at_least(low: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
+        return value
+    return parse
+
+
+def _rate(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a rate, got {text!r}") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must lie in [0, 1], got {value}")
+    return value
 
 
 def _parser(prog: str, what: str) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=prog, description=what)
     p.add_argument("run_dir", type=Path, help="a finished run's directory (run_info.json, model.pt)")
-    p.add_argument("--episodes", type=int, default=100, help="episodes, run side by side (default 100)")
-    p.add_argument("--seed", type=int, default=0, help="env seed and the agents' shared seed (default 0)")
+    p.add_argument("--episodes", type=_at_least(1), default=100, help="episodes, run side by side (default 100)")
+    p.add_argument("--seed", type=_at_least(0), default=0, help="env seed and the agents' shared seed (default 0)")
     p.add_argument("--out", type=Path, required=True, help="the JSON file to write")
     p.add_argument("--greedy", action="store_true", help="most likely actions instead of sampled ones")
     faults = p.add_argument_group("channel faults on every link (default: none)")
-    faults.add_argument("--flip", type=float, default=0.0, help="bit flip rate, both directions")
-    faults.add_argument("--flip-01", type=float, default=0.0, help="0 -> 1 flip rate (asymmetric)")
-    faults.add_argument("--flip-10", type=float, default=0.0, help="1 -> 0 flip rate (asymmetric)")
-    faults.add_argument("--erase", type=float, default=0.0, help="rate of lost frames")
-    faults.add_argument("--delay", type=int, default=0, help="slots every frame arrives late")
+    faults.add_argument("--flip", type=_rate, default=0.0, help="bit flip rate, both directions")
+    faults.add_argument("--flip-01", type=_rate, default=0.0, help="0 -> 1 flip rate (asymmetric)")
+    faults.add_argument("--flip-10", type=_rate, default=0.0, help="1 -> 0 flip rate (asymmetric)")
+    faults.add_argument("--erase", type=_rate, default=0.0, help="rate of lost frames")
+    faults.add_argument("--delay", type=_at_least(0), default=0, help="slots every frame arrives late")
     faults.add_argument("--hold", action="store_true",
-                        help="RL runs: a receiver reads an erased message as the sender's last intact one (default: zeros)")
-    p.add_argument("--partitions", type=int, default=None,
-                   help="Cora runs: graph partitions, one per process (default: 1 for eval, 2 for deploy)")
+                        help="team runs: a receiver reads an erased message as the sender's last intact one (default: zeros)")
+    p.add_argument("--partitions", type=_at_least(1), default=None,
+                   help="graph runs: partitions, one per process (default: 1 for eval, 2 for deploy)")
     p.add_argument("--partitioner", choices=("metis", "blocks"), default="metis",
-                   help="Cora runs: METIS parts (few cut links, default) or contiguous blocks of node ids")
+                   help="graph runs: METIS parts (few cut links, default) or contiguous blocks of node ids")
     return p
 
 
-def _run(args: argparse.Namespace, apart: bool) -> dict:
-    from dcomm.deploy.world import DeployError, load_run, refuse_hold
+def _options(args: argparse.Namespace, parser: argparse.ArgumentParser):
+    from dcomm.deploy.base import OPTIONS, Options
+    from dcomm.link.faults import FaultConfig
 
-    if args.episodes < 1:
-        raise DeployError(f"--episodes must be >= 1, got {args.episodes}")
-    if args.seed < 0:
-        raise DeployError(f"--seed must be >= 0, got {args.seed}")
+    given = frozenset(o for o in OPTIONS if getattr(args, o[2:].replace("-", "_")) != parser.get_default(
+        o[2:].replace("-", "_")))
     faults = FaultConfig(flip=args.flip, flip_01=args.flip_01, flip_10=args.flip_10, erase=args.erase,
                          delay=args.delay, hold=args.hold)
+    return Options(episodes=args.episodes, seed=args.seed, greedy=args.greedy, faults=faults,
+                   partitions=args.partitions, partitioner=args.partitioner, given=given)
+
+
+def _run(args: argparse.Namespace, parser: argparse.ArgumentParser, apart: bool) -> tuple[dict, str]:
+    from dcomm.deploy.base import load_run
+
+    opts = _options(args, parser)
     run = load_run(args.run_dir)
-    refuse_hold(run.task, faults.hold)
-    if run.task == "cora":
-        from dcomm.deploy.graph import deploy_graph, evaluate_faults, evaluate_graph
-
-        if faults.active:
-            if apart or args.partitions not in (None, 1) or faults.delay:
-                raise DeployError("faults on a Cora run apply to every link in one process: dcomm-eval without "
-                                  "--partitions and --delay")
-            return evaluate_faults(run, faults=faults, seed=args.seed)
-        parts = args.partitions if args.partitions is not None else (2 if apart else 1)
-        if not 1 <= parts <= run.data.num_nodes:
-            raise DeployError(f"--partitions must be in 1..{run.data.num_nodes}, got {parts}")
-        return (deploy_graph if apart else evaluate_graph)(run, partitions=parts, partitioner=args.partitioner)
-    if args.partitions is not None:
-        raise DeployError("--partitions applies to Cora runs; a grid run has one process per agent")
-    if apart and getattr(run.objs.get("env"), "comm", 0):
-        raise DeployError("this VMAS run talks through the env's own communication (env.comm), which stays inside "
-                          "the env's process: dcomm-eval measures it, dcomm-deploy has no messages to send")
-    from dcomm.deploy.eval import evaluate
-    from dcomm.deploy.grid import deploy
-
-    return (deploy if apart else evaluate)(run, episodes=args.episodes, seed=args.seed, faults=faults,
-                                           greedy=args.greedy)
+    run.check(opts, apart)
+    out = run.deploy(opts) if apart else run.evaluate(opts)
+    return out, run.summary(out)
 
 
 def _main(prog: str, what: str, apart: bool, argv: Optional[Sequence[str]]) -> int:
-    args = _parser(prog, what).parse_args(argv)
-    from dcomm.deploy.world import DeployError
+    parser = _parser(prog, what)
+    args = parser.parse_args(argv)
+    from dcomm.checkpoint import CheckpointError
+    from dcomm.deploy.base import DeployError
+    from dcomm.deploy.transport import TransportError
 
     try:
-        out = _run(args, apart)
-    except (DeployError, CheckpointError, ValueError) as exc:
+        out, line = _run(args, parser, apart)
+    except (DeployError, CheckpointError, TransportError, ValueError) as exc:
         print(f"{prog}: error: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted; every process it started is stopped", file=sys.stderr)
+        return 130
     write_json(args.out, out)
-    if out["task"] == "cora":
-        print(f"{prog}: {out['partitions']} partition(s), test accuracy {out['test_acc']:.4f}, {out['cut_links']} cut "
-              f"links, {out['wire_bits']} wire bits on them, {len(out['processes'])} process(es) -> {args.out}")
-    else:
-        print(f"{prog}: {len(out['episodes'])} episodes, mean return {out['mean_return']:.3f}, "
-              f"{out['wire_bits_per_message']:.1f} wire bits/message, {len(out['processes'])} process(es) -> {args.out}")
+    print(f"{prog}: {line} -> {args.out}")
     return 0
 
 

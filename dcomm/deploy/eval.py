@@ -13,27 +13,27 @@ import numpy as np
 import torch
 
 from dcomm.deploy.agent import AgentEnd, LinkStats
-from dcomm.deploy.world import Run, play
+from dcomm.deploy.team import TeamRun, play
 from dcomm.link.faults import FaultConfig
 
 
-def summarize(run: Run, seed: int, faults: FaultConfig, greedy: bool, result: dict[str, Any],
+def summarize(run: TeamRun, seed: int, faults: FaultConfig, greedy: bool, result: dict[str, Any],
               stats: list[LinkStats], pids: list[int]) -> dict[str, Any]:
-    """The JSON both commands write: episodes, wire bits and link counts, the action digest, pids."""
+    """The JSON both commands write: episodes, frame bits and link counts, the action digest, pids."""
     episodes = result["episodes"]
     total = {f: sum(getattr(s, f) for s in stats) for f in LinkStats.__dataclass_fields__}
     step_ms = np.asarray(result["step_ms"])
     return {
-        "run": str(run.path), "task": run.task, "channel": run.policy.channel.label(), "seed": seed,
+        "run": str(run.path), "task": run.task, "channel": run.channel.label(), "seed": seed,
         "greedy": greedy, "faults": faults.label(),
         "episodes": episodes,
         "mean_return": float(np.mean([e["return"] for e in episodes])),
         "mean_length": float(np.mean([e["length"] for e in episodes])),
         **({"return_over_oracle": float(np.mean([e["return"] for e in episodes]) / result["oracle_return"])}
            if "oracle_return" in result else {}),
-        "wire_bits": total["wire_bits"],
-        "wire_bits_per_message": total["wire_bits"] / max(total["messages"], 1),
-        "wire_bits_per_episode": total["wire_bits"] / max(len(episodes), 1),
+        "frame_bits": total["frame_bits"],
+        "frame_bits_per_message": total["frame_bits"] / max(total["messages"], 1),
+        "frame_bits_per_episode": total["frame_bits"] / max(len(episodes), 1),
         **{k: total[k] for k in ("messages", "frames", "frame_bytes", "received", "erased")},
         "actions_sha256": result["actions_sha256"],
         "steps": len(step_ms),
@@ -43,7 +43,7 @@ def summarize(run: Run, seed: int, faults: FaultConfig, greedy: bool, result: di
     }
 
 
-def evaluate(run: Run, *, episodes: int, seed: int, faults: FaultConfig | None = None,
+def evaluate(run: TeamRun, *, episodes: int, seed: int, faults: FaultConfig | None = None,
              greedy: bool = False) -> dict[str, Any]:
     """``episodes`` episodes of ``run`` from env seed ``seed``, every agent in this process."""
     faults = faults or FaultConfig()

@@ -1,16 +1,17 @@
-"""``dcomm-robustness``: a trained run's return (grid, VMAS) or accuracy (Cora) against channel faults, for ``dcomm-report``.
+"""``dcomm-robustness``: a trained run's score against channel faults, for ``dcomm-report``.
 
-For each run directory it evaluates the run (:func:`dcomm.deploy.eval.evaluate`, the same episodes
-for every setting) with no faults, at each bit flip rate, and at each erasure rate, and writes
-``<run>/robustness.json``::
+For each run directory it asks the run (:meth:`dcomm.deploy.base.Trained.robustness`: the same
+evaluation for every setting) for its score with no faults, at each bit flip rate, and at each
+erasure rate, and writes ``<run>/robustness.json``::
 
-    {"seed": S, "episodes": E, "task": T, "rows": [{"fault": "flip" | "erase", "rate": p,
-        "mean_return": ..., "return_over_oracle": ... (grid) | "test_acc": ... (Cora), "erased_fraction": ...}, ...]}
+    {"seed": S, "episodes": E, "task": T, "score": {"key", "label", "what"},
+     "rows": [{"fault": "flip" | "erase", "rate": p, <score key>: ..., "erased_fraction": ...}, ...]}
 
-(the fault-free point is in both series, at rate 0; Cora's faults hit every link of both layers, and
-``--episodes`` does not apply). With ``--hold`` (RL runs) every receiver reads an erased message as the
-sender's last intact one, and the rows go to ``<run>/robustness_hold.json`` instead. ``dcomm-report``
-draws the score against each rate, one line per arm and receiver, mean and spread over the arm's seeds.
+What the score is comes from the run's task (a team's return, or its return over the shortest
+paths' on the grid; a graph's test accuracy, where ``--episodes`` does not apply); the fault-free
+point is in both series, at rate 0. With ``--hold`` (teams) every receiver reads an erased message
+as the sender's last intact one, and the rows go to ``<run>/robustness_hold.json`` instead.
+``dcomm-report`` draws the score against each rate, one line per arm and receiver.
 """
 
 from __future__ import annotations
@@ -20,11 +21,6 @@ import sys
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
-from dcomm.checkpoint import CheckpointError
-from dcomm.deploy.eval import evaluate
-from dcomm.deploy.graph import evaluate_faults
-from dcomm.deploy.world import DeployError, load_run, refuse_hold
-from dcomm.link.faults import FaultConfig
 from dcomm.io import write_json
 
 FILE = "robustness.json"
@@ -35,30 +31,26 @@ ERASES = (0.1, 0.3, 0.5)
 
 def measure(run_dir: Path, *, episodes: int, seed: int, flips: Sequence[float] = FLIPS,
             erases: Sequence[float] = ERASES, hold: bool = False, log=None) -> dict[str, Any]:
-    """The rows of ``robustness.json`` (with ``hold``: ``robustness_hold.json``) for one run."""
+    """The rows of ``robustness.json`` (with ``hold``: ``robustness_hold.json``) for one run; the run
+    scores itself (:meth:`dcomm.deploy.base.Trained.robustness`), and ``score`` names the key."""
+    from dcomm.deploy.base import DeployError, load_run
+    from dcomm.link.faults import FaultConfig
+
     run = load_run(run_dir)
-    refuse_hold(run.task, hold)
+    if hold and "--hold" not in run.options:
+        raise DeployError(f"--hold does not apply to a task={run.task} run")
     settings = [("none", 0.0, FaultConfig(hold=hold))]
     settings += [("flip", p, FaultConfig(flip=p, hold=hold)) for p in flips]
     settings += [("erase", p, FaultConfig(erase=p, hold=hold)) for p in erases]
     rows = []
     for kind, rate, faults in settings:
-        if run.task == "cora":
-            out = evaluate_faults(run, faults=faults, seed=seed)
-            row = {"rate": rate, "test_acc": out["test_acc"], "val_acc": out["val_acc"]}
-        else:
-            out = evaluate(run, episodes=episodes, seed=seed, faults=faults)
-            row = {"rate": rate, "mean_return": out["mean_return"], "wire_bits_per_message": out["wire_bits_per_message"]}
-            if "return_over_oracle" in out:  # the grid; VMAS has no oracle
-                row["return_over_oracle"] = out["return_over_oracle"]
-        row["erased_fraction"] = out.get("erased", 0) / max(out.get("received", 0), 1)
+        row = {"rate": rate, **run.robustness(faults, episodes=episodes, seed=seed)}
         rows += [{"fault": k, **row} for k in (("flip", "erase") if kind == "none" else (kind,))]
         if log is not None:
-            score = (f"test acc {out['test_acc']:.4f}" if run.task == "cora" else
-                     f"return/oracle {out['return_over_oracle']:.3f}" if "return_over_oracle" in out else
-                     f"mean return {out['mean_return']:.2f}")
-            log(f"{run_dir}: {faults.label()}: {score}, {row['erased_fraction']:.0%} of messages erased")
-    return {"seed": seed, "episodes": episodes, "task": run.task, "hold": hold, "rows": rows}
+            log(f"{run_dir}: {faults.label()}: {run.score.label} {row[run.score.key]:.4f}, "
+                f"{row['erased_fraction']:.0%} of messages erased")
+    return {"seed": seed, "episodes": episodes, "task": run.task, "hold": hold, "rows": rows,
+            "score": {"key": run.score.key, "label": run.score.label, "what": run.score.what}}
 
 
 def _rates(text: str) -> list[float]:
@@ -85,11 +77,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.episodes < 1 or args.seed < 0:
         print("dcomm-robustness: error: --episodes must be >= 1 and --seed >= 0", file=sys.stderr)
         return 2
+    from dcomm.checkpoint import CheckpointError
+    from dcomm.deploy.base import DeployError
+    from dcomm.deploy.transport import TransportError
+
     for run_dir in args.run_dirs:
         try:
             data = measure(run_dir, episodes=args.episodes, seed=args.seed, flips=args.flips, erases=args.erases,
                            hold=args.hold, log=lambda line: print(line, flush=True))
-        except (DeployError, CheckpointError, ValueError) as exc:
+        except (DeployError, CheckpointError, TransportError, ValueError) as exc:
             print(f"dcomm-robustness: error: {str(exc).splitlines()[0]}", file=sys.stderr)
             return 2
         path = run_dir / (HOLD_FILE if args.hold else FILE)

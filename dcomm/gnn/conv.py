@@ -109,7 +109,7 @@ class ChannelGATConv(GATConv):
     Shapes: ``x`` ``(N, in_channels)``, ``edge_index`` ``(2, E)`` ->
     ``(N, heads * out_channels)`` if ``concat`` else ``(N, out_channels)``.
     After each forward, :attr:`messages` holds an :class:`EdgeMessages`. At execution
-    (:mod:`dcomm.deploy.graph`), :attr:`link_eps` fixes the links' noise and :attr:`link_values`
+    (:mod:`dcomm.tasks.cora.deploy`), :attr:`link_eps` fixes the links' noise and :attr:`link_values`
     replaces the values of links whose messages arrived as bytes.
     """
 
@@ -214,7 +214,7 @@ class ChannelGATConv(GATConv):
         eps = self.link_eps if self.link_eps is not None else self._eps(u_link.shape, src_link, u.device)
         sent = self.channel(u_link, eps)
         value = sent.value
-        if self.link_values is not None:  # links whose values arrived from elsewhere (dcomm.deploy.graph)
+        if self.link_values is not None:  # links whose values arrived from elsewhere (dcomm.tasks.cora.deploy)
             rows, received = self.link_values
             value = value.index_put((rows,), received)
         if self.faults is not None:  # an erased link reads as zeros at the receiver end

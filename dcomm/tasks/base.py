@@ -66,6 +66,10 @@ class Task(ABC):
     #: metrics table and training curves only. A path, so training never imports report.
     report: ClassVar[Optional[str]] = None
 
+    #: overrides that make a run of this task take seconds (the test over every registered task
+    #: trains, resumes, reports, evaluates and deploys one)
+    smoke: ClassVar[tuple[str, ...]] = ()
+
     #: the channel the task's messages cross, if any (its label goes into metrics.json)
     channel: Optional[Any] = None
     #: the run's training seconds so far, resumed sessions included (set by the runner)

@@ -90,6 +90,8 @@ class RelayTask(Task):
     unit = "step"
     summary_keys = ("accuracy", "payload_bits_per_message", "wire_bits_per_message")
     report = "relay_task.report"  # dcomm-report: its table and figure (relay_task/report.py)
+    smoke = ("train.steps=60", "train.eval_every=20")
+    execution = "relay_task.deploy"  # dcomm-eval / dcomm-deploy / dcomm-robustness: sender and receiver as a team
 
     def __init__(self, objs: Objects, channel: Channel, model: Relay) -> None:
         self.cfg, self.train, self.loss_cfg = objs["task"], objs["train"], objs["loss"]

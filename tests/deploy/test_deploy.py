@@ -5,6 +5,8 @@ and wire bits as one process; the commands' JSON and one-line errors."""
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 import multiprocessing
 import os
 
@@ -16,9 +18,9 @@ from composing import compose_config
 from dcomm.deploy.agent import AgentEnd
 from dcomm.deploy.cli import deploy_main, eval_main
 from dcomm.deploy.eval import evaluate
-from dcomm.deploy.grid import deploy
+from dcomm.deploy.processes import deploy
 from dcomm.deploy.transport import LINK_HEADER
-from dcomm.deploy.world import load_run
+from dcomm.deploy.base import load_run
 from dcomm.link.faults import FaultConfig
 from dcomm.link.frames import OVERHEAD_BYTES
 from dcomm.rl.keys import MSG_NOISE, RECEIVED
@@ -62,7 +64,7 @@ def test_deploy_in_processes_equals_eval_in_one(trained, overrides, faults):
     one = evaluate(r, episodes=12, seed=4, faults=faults)
     many = deploy(r, episodes=12, seed=4, faults=faults)
     assert multiprocessing.active_children() == []  # every agent process stopped
-    for key in ("episodes", "actions_sha256", "wire_bits", "messages", "frames", "erased", "received"):
+    for key in ("episodes", "actions_sha256", "frame_bits", "messages", "frames", "erased", "received"):
         assert many[key] == one[key], key
     assert one["processes"] == [os.getpid()]
     assert len(set(many["processes"])) == 2 and os.getpid() not in many["processes"]
@@ -73,7 +75,7 @@ def test_deploy_in_processes_equals_eval_in_one(trained, overrides, faults):
         assert many["socket_bytes"] == one["frame_bytes"] + LINK_HEADER.size * links
         assert many["parts"] == links + one["frames"]  # a link header, then a part per active env slot
         assert many["zmtp_header_bytes"] == 2 * many["parts"]
-        assert one["wire_bits"] == 8 * (one["frame_bytes"] - OVERHEAD_BYTES * one["frames"])
+        assert one["frame_bits"] == 8 * (one["frame_bytes"] - OVERHEAD_BYTES * one["frames"])
     else:
         assert 0 < one["erased"] < one["received"]
 
@@ -123,15 +125,16 @@ def test_eval_command_writes_its_json(trained, tmp_path, capsys):
                       "--flip", "0.01"]) == 0
     data = json.loads(out.read_text())
     assert len(data["episodes"]) == 5 and set(data["episodes"][0]) == {"return", "length"}
-    assert data["faults"] == "flip=0.01" and data["processes"] == [os.getpid()] and data["wire_bits"] > 0
+    assert data["faults"] == "flip=0.01" and data["processes"] == [os.getpid()] and data["frame_bits"] > 0
     assert "5 episodes" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("case, message", [
     ("missing", "not a finished run (needs run_info.json and model.pt)"),
     ("unknown", "unreadable config (task.name must be one of"),
-    ("flip", "faults.flip must be a probability in [0, 1], got 2.0"),
-    ("episodes", "--episodes must be >= 1, got 0"),
+    ("flip", "argument --flip: must lie in [0, 1], got 2.0"),
+    ("episodes", "argument --episodes: must be >= 1, got 0"),
+    ("partitions", "--partitions does not apply to a task=gridnav run (it takes: --episodes, --greedy,"),
 ])
 def test_bad_runs_and_options_are_one_line_errors(trained, tmp_path, capsys, case, message):
     run_dir, extra = trained("channel=discrete"), []
@@ -144,11 +147,24 @@ def test_bad_runs_and_options_are_one_line_errors(trained, tmp_path, capsys, cas
         cfg["task"]["name"] = "nope"
         (run_dir / "run_info.json").write_text(json.dumps({"config": cfg}))
         (run_dir / "model.pt").write_bytes(b"")
-    extra = {"flip": ["--flip", "2"], "episodes": ["--episodes", "0"]}.get(case, [])
-    assert eval_main([str(run_dir), "--out", str(tmp_path / "o.json"), *extra]) == 2
-    err = capsys.readouterr().err.strip()
-    assert message in err and "\n" not in err and "Traceback" not in err
+    extra = {"flip": ["--flip", "2"], "episodes": ["--episodes", "0"], "partitions": ["--partitions", "2"]}.get(case, [])
+    try:
+        code = eval_main([str(run_dir), "--out", str(tmp_path / "o.json"), *extra])
+    except SystemExit as exc:  # argparse refuses a bad value before anything is loaded
+        code = exc.code
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert message in err and "Traceback" not in err
     assert not (tmp_path / "o.json").exists()
+
+
+def test_a_bad_argument_is_refused_before_torch_is_imported(tmp_path):
+    """``dcomm-eval <run> --episodes 0`` exits 2 without importing torch (the heavy imports come after
+    the arguments are checked)."""
+    code = ("import sys\nfrom dcomm.deploy.cli import eval_main\ntry:\n    eval_main(['x', '--episodes', '0', '--out', 'o'])"
+            "\nexcept SystemExit as e:\n    assert e.code == 2\nassert 'torch' not in sys.modules, 'torch imported'\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
 
 
 @pytest.mark.parametrize("scenario", ["simple_reference", "simple_speaker_listener"])
@@ -175,7 +191,7 @@ def test_vmas_deploy_equals_eval(trained):
     r = load_run(trained("task=vmas", "env.scenario=simple_speaker_listener", "channel=discrete"))
     faults = FaultConfig(flip=0.01)
     one, many = evaluate(r, episodes=6, seed=1, faults=faults), deploy(r, episodes=6, seed=1, faults=faults)
-    for key in ("episodes", "actions_sha256", "wire_bits", "erased"):
+    for key in ("episodes", "actions_sha256", "frame_bits", "erased"):
         assert many[key] == one[key], key
     assert "return_over_oracle" not in one and len(set(many["processes"])) == r.agents
 

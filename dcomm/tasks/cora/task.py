@@ -141,7 +141,10 @@ class CoraTask(Task):
     ``loss.delay + loss.ramp``); early stopping (``train.patience``) counts only those epochs too.
     """
 
+    execution = "dcomm.tasks.cora.deploy"
     report = "dcomm.tasks.cora.report"
+    smoke = ("train.epochs=6",)
+
     fields = ["epoch", "loss", "task_loss", "penalty", "rate", "train_acc", "val_loss", "val_acc", "test_acc"]
     step_key = "epoch"
     unit = "epoch"

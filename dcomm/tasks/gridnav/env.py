@@ -205,6 +205,13 @@ class GridNavEnv(EnvBase):
 
     # -- TorchRL hooks -------------------------------------------------------------------------
 
+    def reference_return(self) -> Tensor:
+        """The return of shortest paths from the current starts, per env slot (execution scores a
+        team's return against it)."""
+        from dcomm.tasks.gridnav.dynamics import oracle_return
+
+        return oracle_return(self.loc, self.goal, self.weights)
+
     def _set_seed(self, seed: int | None) -> None:
         if seed is None:
             self._rng.seed()

@@ -56,7 +56,11 @@ class GridNavTask(OnPolicyTask):
     env has had time for a full episode). ``task.stop_at_target`` ends training there.
     """
 
+    execution = "dcomm.tasks.gridnav.deploy"
     report = "dcomm.tasks.gridnav.report"
+    smoke = ("env.size=4", "env.num_envs=8", "env.max_steps=10", "train.steps_per_update=4", "train.env_steps=128",
+             "train.eval_every=64", "model.message_size=4")
+
     fields = FIELDS
     summary_keys = ("env_steps", "steps_to_target", "eval_success_rate", "eval_len_over_oracle",
                     "eval_return_over_oracle", "eval_payload_bits_per_message", "eval_wire_bits_per_message",

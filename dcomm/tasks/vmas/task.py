@@ -161,7 +161,11 @@ def evaluate(env, actor, policy, exploration: ExplorationType = ExplorationType.
 class VmasTask(OnPolicyTask):
     """A VMAS scenario (``env.scenario``) with every message between agents on a dcomm channel."""
 
+    execution = "dcomm.tasks.vmas.deploy"
     report = "dcomm.tasks.vmas.report"
+    smoke = ("env.num_envs=8", "env.max_steps=6", "train.steps_per_update=3", "train.env_steps=72", "train.eval_every=36",
+             "model.hidden=16", "model.critic_hidden=16", "model.message_size=3")
+
     fields = FIELDS
     summary_keys = ("env_steps", "eval_return", "eval_payload_bits_per_message", "eval_wire_bits_per_message")
 

@@ -1,4 +1,4 @@
-"""Cora split into partitions (``dcomm.deploy.graph``): the predictions of every split, in one process
+"""Cora split into partitions (``dcomm.tasks.cora.deploy``): the predictions of every split, in one process
 or one process per partition over ZeroMQ, are those of the whole graph; cut-link frames are counted."""
 
 from __future__ import annotations
@@ -10,8 +10,9 @@ import os
 import pytest
 
 from dcomm.deploy.cli import deploy_main, eval_main
-from dcomm.deploy.graph import deploy_graph, evaluate_graph, owners
-from dcomm.deploy.world import load_run
+from dcomm.deploy.partitions import owners
+from dcomm.tasks.cora.deploy import deploy_graph, evaluate_graph
+from dcomm.deploy.base import load_run
 from dcomm.link.frames import OVERHEAD_BYTES
 
 from deploy_runs import trained_cora  # noqa: F401  (the module-scoped short Cora runs)
@@ -40,13 +41,13 @@ def test_every_split_predicts_what_the_whole_graph_predicts(trained_cora, overri
     run, metrics = load_run(path), json.loads((path / "metrics.json").read_text())
     one = evaluate_graph(run, partitions=1)
     assert (one["test_acc"], one["val_acc"]) == (metrics["test_acc"], metrics["val_acc"])  # the run's own evaluation
-    assert one["cut_links"] == one["wire_bits"] == 0
+    assert one["cut_links"] == one["frame_bits"] == 0
     cut = {}
     for parts, partitioner in ((2, "blocks"), (4, "metis")):
         split = evaluate_graph(run, partitions=parts, partitioner=partitioner)
         assert split["predictions_sha256"] == one["predictions_sha256"]
         assert split["frames"] == 2 * split["cut_links"]  # one frame per cut link and layer
-        assert split["wire_bits"] == 8 * (split["frame_bytes"] - OVERHEAD_BYTES * split["frames"])
+        assert split["frame_bits"] == 8 * (split["frame_bytes"] - OVERHEAD_BYTES * split["frames"])
         cut[parts, partitioner] = split["cut_links"]
     assert 0 < cut[4, "metis"] < cut[2, "blocks"] < one["links"]  # METIS cuts far fewer, even into more parts
 
@@ -57,26 +58,32 @@ def test_partitions_in_processes_equal_partitions_in_one(trained_cora):  # noqa:
     one, many = evaluate_graph(run, partitions=2, partitioner="metis"), deploy_graph(run, partitions=2,
                                                                                     partitioner="metis")
     assert multiprocessing.active_children() == []
-    for key in ("predictions_sha256", "test_acc", "cut_links", "frames", "frame_bytes", "wire_bits"):
+    for key in ("predictions_sha256", "test_acc", "cut_links", "frames", "frame_bytes", "frame_bits"):
         assert many[key] == one[key], key
     assert len(set(many["processes"])) == 2 and os.getpid() not in many["processes"]
     assert many["socket_bytes"] == many["frame_bytes"] + 6 * (many["parts"] - many["frames"])  # + link headers
 
 
 def test_cora_options_are_one_line_errors(trained_cora, tmp_path, capsys):  # noqa: F811
+    """Options a graph run cannot use are refused in one line, as a new user would try them."""
     path = str(trained_cora("channel=discrete", "channel.levels=4"))
     for argv, message in ((["--flip", "0.1"], "faults on a Cora run apply to every link in one process"),
-                          (["--partitions", "0"], "--partitions must be in 1..2708, got 0"),
-                          (["--erase", "0.1", "--hold"], "--hold applies to RL runs")):
+                          (["--partitions", "3000"], "--partitions must be in 1..2708, got 3000"),
+                          (["--greedy", "--episodes", "5"], "--episodes does not apply to a task=cora run (it takes: "
+                                                           "--flip, --flip-01, --flip-10, --erase, --partitions"),
+                          (["--erase", "0.1", "--hold"], "--hold does not apply to a task=cora run")):
         assert deploy_main([path, "--out", str(tmp_path / "o.json"), *argv]) == 2
         err = capsys.readouterr().err.strip()
         assert message in err and "\n" not in err
+    with pytest.raises(SystemExit):
+        deploy_main([path, "--out", str(tmp_path / "o.json"), "--partitions", "0"])
+    assert "argument --partitions: must be >= 1, got 0" in capsys.readouterr().err
     assert eval_main([path, "--out", str(tmp_path / "e.json"), "--partitions", "4"]) == 0
     assert json.loads((tmp_path / "e.json").read_text())["partitions"] == 4
 
 
 def test_faults_on_every_link_are_seeded_and_a_perfect_link_is_the_run_itself(trained_cora):  # noqa: F811
-    from dcomm.deploy.graph import evaluate_faults
+    from dcomm.tasks.cora.deploy import evaluate_faults
     from dcomm.link.faults import FaultConfig
 
     path = trained_cora("channel=discrete", "channel.levels=4")

@@ -1,4 +1,4 @@
-"""A grid run deployed: each agent in its own process (:class:`~dcomm.deploy.transport.Worker`), the env in the world.
+"""A team deployed: each agent in its own process (:class:`~dcomm.deploy.transport.Worker`), the env in the world.
 
 Per step the world sends each agent only its own observation and the active env slots; the agent
 speaks (:meth:`AgentEnd.speak`), sends each receiver the frames of the active slots (a finished
@@ -20,7 +20,8 @@ import torch
 from dcomm.deploy.agent import AgentEnd, LinkStats
 from dcomm.deploy.eval import summarize
 from dcomm.deploy.transport import LINK_HEADER, TRANSPORT, World, Worker
-from dcomm.deploy.world import Run, load_run, play
+from dcomm.deploy.base import load_run
+from dcomm.deploy.team import TeamRun, play
 from dcomm.link.faults import FaultConfig
 
 
@@ -66,7 +67,7 @@ def agent_main(world: str, index: int, run_dir: str, seed: int, episodes: int, f
         worker.close()
 
 
-def deploy(run: Run, *, episodes: int, seed: int, faults: FaultConfig | None = None,
+def deploy(run: TeamRun, *, episodes: int, seed: int, faults: FaultConfig | None = None,
            greedy: bool = False) -> dict[str, Any]:
     """``episodes`` episodes of ``run`` from env seed ``seed``, one process per agent."""
     faults = faults or FaultConfig()

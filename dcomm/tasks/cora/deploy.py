@@ -18,7 +18,7 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar, Mapping
 
 import numpy as np
 import torch
@@ -27,23 +27,59 @@ from torch import Tensor
 from torch_geometric.utils import remove_self_loops
 
 from dcomm.checkpoint import MODEL_FILE, load_checkpoint
+from dcomm.deploy.base import DeployError, Options, Score, Trained
+from dcomm.deploy.partitions import owners
 from dcomm.link.faults import FaultConfig, link_seed
 from dcomm.link.frames import body_bytes, pack_many, unpack
 
 
-@dataclass
-class GraphRun:
-    """A finished Cora run: its config objects, model (parameters loaded), channel and graph."""
+SCORE = Score("test_acc", "test accuracy",
+              "faults on every link of both layers, under the evaluations' dither; test accuracy")
 
+
+@dataclass
+class GraphRun(Trained):
+    """A finished Cora run: its config objects, model (parameters loaded), channel and graph; it
+    executes as graph partitions, one process each (``--partitions``, ``--partitioner``), and takes
+    bit flips and erasures on every link in one process (``dcomm-eval``)."""
+
+    options: ClassVar[frozenset[str]] = frozenset({"--partitions", "--partitioner", "--flip", "--flip-01",
+                                                   "--flip-10", "--erase"})
     path: Path
     objs: dict[str, Any]
     model: Any
     channel: Any
     data: Any
+    score: Score = SCORE
 
-    @property
-    def task(self) -> str:
-        return "cora"
+    def _parts(self, opts: Options, apart: bool) -> int:
+        parts = opts.partitions if opts.partitions is not None else (2 if apart else 1)
+        if not 1 <= parts <= self.data.num_nodes:
+            raise DeployError(f"--partitions must be in 1..{self.data.num_nodes}, got {parts}")
+        return parts
+
+    def evaluate(self, opts: Options) -> dict[str, Any]:
+        if opts.faults.active:
+            if opts.partitions not in (None, 1):
+                raise DeployError("faults on a Cora run apply to every link in one process: dcomm-eval without "
+                                  "--partitions")
+            return evaluate_faults(self, faults=opts.faults, seed=opts.seed)
+        return evaluate_graph(self, partitions=self._parts(opts, False), partitioner=opts.partitioner)
+
+    def deploy(self, opts: Options) -> dict[str, Any]:
+        if opts.faults.active:
+            raise DeployError("faults on a Cora run apply to every link in one process: dcomm-eval without "
+                              "--partitions")
+        return deploy_graph(self, partitions=self._parts(opts, True), partitioner=opts.partitioner)
+
+    def robustness(self, faults: FaultConfig, *, episodes: int, seed: int) -> dict[str, Any]:
+        out = evaluate_faults(self, faults=faults, seed=seed)
+        return {"test_acc": out["test_acc"], "val_acc": out["val_acc"],
+                "erased_fraction": out["erased"] / max(out["received"], 1)}
+
+    def summary(self, out: Mapping[str, Any]) -> str:
+        return (f"{out['partitions']} partition(s), test accuracy {out['test_acc']:.4f}, {out['cut_links']} cut "
+                f"links, {out['frame_bits']} frame bits on them, {len(out['processes'])} process(es)")
 
 
 def load_graph_model(path: Path, objs: dict[str, Any], features: int, classes: int) -> tuple[Any, Any]:
@@ -53,13 +89,13 @@ def load_graph_model(path: Path, objs: dict[str, Any], features: int, classes: i
 
     channel = build_channel(objs["channel"])
     model = ChannelGAT(features, classes, channel, objs["model"])
-    state = load_checkpoint(path / MODEL_FILE, "cora")
+    state = load_checkpoint(path / MODEL_FILE, objs["task"].name)
     model.load_state_dict(state["model"])
     channel.set_state(state["channel"])
     return model.eval(), channel
 
 
-def load_graph_run(path: Path, objs: dict[str, Any]) -> GraphRun:
+def load(path: Path, objs: dict[str, Any]) -> GraphRun:
     """The run with its graph (the dataset read from the run's ``data`` config)."""
     from dcomm.data import load_planetoid
 
@@ -67,29 +103,6 @@ def load_graph_run(path: Path, objs: dict[str, Any]) -> GraphRun:
     data = load_planetoid(objs["task"].dataset, data_cfg.root, data_cfg.seed_dir, data_cfg.verify)[0]
     model, channel = load_graph_model(path, objs, data.num_features, int(data.y.max()) + 1)
     return GraphRun(path, objs, model, channel, data)
-
-
-PARTITIONERS = ("metis", "blocks")
-
-
-def owners(nodes: int, parts: int, edge_index: Tensor | None = None, method: str = "blocks") -> Tensor:
-    """The partition of each node: ``"blocks"``, ``parts`` contiguous blocks of node ids; ``"metis"``,
-    METIS's partition of the (undirected) graph of ``edge_index`` into ``parts`` balanced parts with
-    few cut edges (pymetis; deterministic)."""
-    if method not in PARTITIONERS:
-        raise ValueError(f"partitioner must be one of {', '.join(PARTITIONERS)}; got {method!r}")
-    if method == "blocks" or parts == 1:
-        return torch.arange(nodes) * parts // nodes
-    import pymetis
-
-    assert edge_index is not None
-    neighbours: list[set[int]] = [set() for _ in range(nodes)]
-    for a, b in edge_index.t().tolist():
-        if a != b:
-            neighbours[a].add(b)
-            neighbours[b].add(a)
-    _, membership = pymetis.part_graph(parts, adjacency=[sorted(n) for n in neighbours])
-    return torch.tensor(list(membership), dtype=torch.long)
 
 
 class PartitionEnd:
@@ -109,7 +122,7 @@ class PartitionEnd:
         with torch.no_grad(), self.channel.replay(EVAL_SEED):  # the evaluations' noise (it depends on no value)
             run.model(self.x, edge_index)
         self.eps = [conv.messages.eps for conv in self.convs]
-        self.stats = {"frames": 0, "frame_bytes": 0, "wire_bits": 0}
+        self.stats = {"frames": 0, "frame_bytes": 0, "frame_bits": 0}
         others = [q for q in range(int(owner.max()) + 1) if q != part]
         self.out_rows = {q: r for q in others if (r := self._rows(part, q)).numel()}  # cut links, in link order
         self.in_rows = {q: r for q in others if (r := self._rows(q, part)).numel()}
@@ -136,7 +149,7 @@ class PartitionEnd:
             out[q] = pack_many(self.channel, layer, sent[rows].reshape(rows.numel(), -1))
             self.stats["frames"] += len(out[q])
             self.stats["frame_bytes"] += sum(map(len, out[q]))
-            self.stats["wire_bits"] += 8 * sum(body_bytes(f) for f in out[q])
+            self.stats["frame_bits"] += 8 * sum(body_bytes(f) for f in out[q])
         return out
 
     @torch.no_grad()
@@ -173,12 +186,12 @@ def _result(run: GraphRun, logits: Tensor, owner: Tensor, stats: list[dict[str, 
     src, dst = remove_self_loops(data.edge_index)[0]
     parts = int(owner.max()) + 1
     acc = lambda m: float((pred[m] == data.y[m]).float().mean())  # noqa: E731
-    return {"run": str(run.path), "task": "cora", "channel": run.channel.label(), "partitions": parts,
+    return {"run": str(run.path), "task": run.task, "channel": run.channel.label(), "partitions": parts,
             "partitioner": partitioner,
             "nodes": int(data.num_nodes), "links": int(src.numel()), "cut_links": int((owner[src] != owner[dst]).sum()),
             "val_acc": acc(data.val_mask), "test_acc": acc(data.test_mask),
             "predictions_sha256": hashlib.sha256(pred.to(torch.int16).numpy().tobytes()).hexdigest(),
-            **{k: sum(s[k] for s in stats) for k in ("frames", "frame_bytes", "wire_bits")},
+            **{k: sum(s[k] for s in stats) for k in ("frames", "frame_bytes", "frame_bits")},
             "processes": pids, "seconds": seconds}
 
 
@@ -225,7 +238,7 @@ def evaluate_faults(run: GraphRun, *, faults: FaultConfig, seed: int) -> dict[st
         for conv in convs:
             conv.faults, conv.fault_uniform = None, None
     out = _result(run, logits, torch.zeros(run.data.num_nodes, dtype=torch.long),
-                  [{"frames": 0, "frame_bytes": 0, "wire_bits": 0}], [os.getpid()], time.perf_counter() - start)
+                  [{"frames": 0, "frame_bytes": 0, "frame_bits": 0}], [os.getpid()], time.perf_counter() - start)
     out.update(faults=faults.label(), seed=seed, erased=erased, received=2 * out["links"])
     return out
 
@@ -234,7 +247,7 @@ def partition_main(world: str, index: int, run_dir: str) -> None:
     """One partition's process: get its nodes' features from the world, exchange cut-link frames per
     layer with the other partitions, and answer with its nodes' logits."""
     from dcomm.deploy.transport import Worker
-    from dcomm.deploy.world import run_objects
+    from dcomm.deploy.base import run_objects
 
     torch.set_num_threads(1)
     path = Path(run_dir)
@@ -292,5 +305,5 @@ def deploy_graph(run: GraphRun, *, partitions: int, partitioner: str = "blocks")
     return out
 
 
-__all__ = ["PARTITIONERS", "GraphRun", "PartitionEnd", "deploy_graph", "evaluate_faults", "evaluate_graph", "load_graph_model", "load_graph_run", "owners",
-           "partition_main"]
+__all__ = ["GraphRun", "PartitionEnd", "SCORE", "deploy_graph", "evaluate_faults", "evaluate_graph", "load",
+           "load_graph_model", "partition_main"]
