@@ -6,6 +6,8 @@ objects, the same frames and faults, handed over in memory instead of over socke
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import os
 from typing import Any
 
@@ -13,8 +15,11 @@ import numpy as np
 import torch
 
 from dcomm.deploy.agent import AgentEnd, LinkStats
-from dcomm.deploy.team import TeamRun, play
+from dcomm.deploy.episodes import play
 from dcomm.link.faults import FaultConfig
+
+if TYPE_CHECKING:
+    from dcomm.deploy.team import TeamRun
 
 
 def summarize(run: TeamRun, seed: int, faults: FaultConfig, greedy: bool, result: dict[str, Any],

@@ -10,6 +10,8 @@ the waits on it).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import json
 import time
 from typing import Any
@@ -21,8 +23,11 @@ from dcomm.deploy.agent import AgentEnd, LinkStats
 from dcomm.deploy.eval import summarize
 from dcomm.deploy.transport import LINK_HEADER, TRANSPORT, World, Worker
 from dcomm.deploy.base import load_run
-from dcomm.deploy.team import TeamRun, play
+from dcomm.deploy.episodes import play
 from dcomm.link.faults import FaultConfig
+
+if TYPE_CHECKING:
+    from dcomm.deploy.team import TeamRun
 
 
 def _expand(parts: list[bytes], active: list[bool]) -> list[bytes]:

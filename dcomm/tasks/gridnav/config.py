@@ -6,6 +6,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Mapping
 
+from dcomm.rl.config import check_message_entropy
+
 
 
 @dataclass
@@ -29,19 +31,3 @@ class GridNavTaskConfig:
             raise ValueError("loss.rate is not used by task=gridnav (its entropy-coded bits are measured "
                              "under priors fitted on held-out episodes); set loss.rate=0")
         check_message_entropy(objs)
-
-
-def check_message_entropy(objs: Mapping[str, Any]) -> None:
-    """``train.msg_entropy_coeff`` needs a channel with symbols (it is their entropy); training's
-    faults are flips and erasures (a delay needs the previous step's message, only execution has it)."""
-    from dcomm.channels import build_channel
-
-    faults = objs.get("faults")
-    if faults is not None:
-        faults.check_training(rl=True)
-
-    train, channel = objs.get("train"), objs.get("channel")
-    if train is not None and channel is not None and getattr(train, "msg_entropy_coeff", 0.0) \
-            and build_channel(channel).alphabet_size is None:
-        raise ValueError(f"train.msg_entropy_coeff needs a channel that sends symbols; channel={channel.name} "
-                         "sends none (set train.msg_entropy_coeff=0)")

@@ -25,7 +25,7 @@ from dcomm.tasks.gridnav.agents import make_agents
 from dcomm.tasks.gridnav.env import GridNavEnv
 from dcomm.rl.onpolicy import OnPolicyTask, make_loss, update
 from dcomm.tasks.base import Objects
-from dcomm.rl.onpolicy import A2CTrainConfig
+from dcomm.rl.config import A2CTrainConfig
 from dcomm.tasks.gridnav.config import GridNavTaskConfig
 from dcomm.tasks.gridnav.evaluation import EpisodeStats, entropy_bits, evaluate, wire_bits
 

@@ -9,7 +9,7 @@ from typing import Any, Final, Optional
 
 from dcomm.registry import register_config
 from dcomm.rl.comm import TOPOLOGIES
-from dcomm.tasks.gridnav.config import check_message_entropy
+from dcomm.rl.config import check_message_entropy
 
 SCENARIO_NAMES: Final[tuple[str, ...]] = ("simple_reference", "simple_speaker_listener")
 
