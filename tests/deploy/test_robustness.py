@@ -43,11 +43,12 @@ def test_a_vmas_run_is_scored_by_its_return_and_the_report_tables_it(trained):  
     from dcomm.report.arms import group
     from dcomm.report.collect import collect
     from dcomm.report.fault_figures import robustness_table
+    from dcomm.report.sections import robustness
 
     run_dir = trained("task=vmas", "channel=discrete")
     assert main([str(run_dir), "--episodes", "4", "--flips", "0.5", "--erases", "1.0"]) == 0
     rows = {(r["fault"], r["rate"]): r for r in json.loads((run_dir / FILE).read_text())["rows"]}
     assert "return_over_oracle" not in rows["flip", 0.0] and rows["erase", 1.0]["erased_fraction"] == 1.0
-    table = robustness_table(group(collect(run_dir).runs), "vmas")  # this run alone: the worker's other runs may repeat it
+    table = robustness_table(group(collect(run_dir).runs), "vmas", robustness("vmas"))  # this run alone: the worker's other runs may repeat it
     assert {(r["fault"], r["rate"]) for r in table.rows} == set(rows)
     assert next(r for r in table.rows if r["rate"] == 0.0)["mean_return"] == rows["flip", 0.0]["mean_return"]
