@@ -16,7 +16,7 @@ message_from: observation  # what the sender head reads: observation (the shared
                         # as in the thesis) | goal (its own conv + fully connected encoder of the other
                         # robot's goal plane only: the message cannot depend on the sender's cell, so a
                         # memoryless code needs fewer wire bits)
-# Transceiver of bounded channels (discrete, gumbel, bernoulli); real and none ignore it (dcomm/codec.py):
+# The transceiver of bounded channels (discrete, gumbel, bernoulli); real and none ignore it (dcomm/channels/transceiver.py):
 #   z = sigmoid(sender_gain * sender head) (unit-input channels; gumbel/bernoulli take raw logits),
 #   action-head input = receiver_gain * (received value - receiver_offset).
 sender_gain: 1.0

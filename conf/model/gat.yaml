@@ -9,7 +9,7 @@ out_heads: 1            # heads in layer 2 (classes per head, averaged)
 dropout: 0.6            # on inputs, hidden features and attention weights
 dither: edge            # edge: each edge its own link and dither | node: one message per sender
 # Sender/receiver codec of bounded channels (discrete, gumbel); the real channel ignores it
-# (dcomm/codec.py):  z = sigmoid(sender_gain * x + bias_gain * b),
+# (dcomm/channels/transceiver.py):  z = sigmoid(sender_gain * x + bias_gain * b),
 #                    receiver value = receiver_gain * (zhat - receiver_offset).
 # sender_gain lets the projection spread z over [0, 1] (past the dither) within the epoch budget;
 # bias_gain lets the length penalty move the per-element bias b fast enough to shorten messages

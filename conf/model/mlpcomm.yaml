@@ -13,7 +13,7 @@ share_params: null      # one set of weights for all agents; null: the scenario'
 topology: null          # who hears whom: pairs | all | graph (with edges); null: the scenario's
                         # (reference: pairs; speaker_listener: graph, the speaker 0 to the listener 1)
 edges: null             # topology=graph: [[sender, receiver], ...]
-# Transceiver of bounded channels (dcomm/codec.py): z = sigmoid(sender_gain * head) for unit-input channels
+# The transceiver of bounded channels (dcomm/channels/transceiver.py): z = sigmoid(sender_gain * head) for unit-input channels
 # (gumbel/bernoulli take raw logits); receiver input = receiver_gain * (received - receiver_offset).
 sender_gain: 1.0
 receiver_gain: 4.0
