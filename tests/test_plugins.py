@@ -55,7 +55,8 @@ def plugin_runs(tmp_path_factory, seed_dir) -> Path:
 def test_examples_live_outside_the_package():
     assert (EXAMPLES / "stochastic_rounding.py").is_file()
     assert sorted(p.relative_to(EXAMPLES / "relay_task").as_posix() for p in (EXAMPLES / "relay_task").rglob("*")
-                  if p.is_file() and "__pycache__" not in p.parts) == ["__init__.py", "conf/task/relay.yaml"]
+                  if p.is_file() and "__pycache__" not in p.parts) == ["__init__.py", "conf/task/relay.yaml", "deploy.py",
+                                                                       "env.py", "report.py"]
 
 
 def test_plugin_channel_trains_on_cora(plugin_runs):
@@ -147,8 +148,11 @@ def test_help_lists_plugin_options(tmp_path):
     assert "_schema" not in proc.stdout
 
 
-def test_a_missing_plugin_is_one_line(tmp_path):
-    proc = subprocess.run([str(BIN / "dcomm"), "train.epochs=1"], cwd=tmp_path, env=_env("no_such_plugin_module"),
-                          capture_output=True, text=True, timeout=120)
+def test_a_missing_plugin_is_one_line(tmp_path, dcomm_main, monkeypatch, assert_one_line_error, assert_nothing_written):
+    """In-process (dcomm.cli.main); the real console script's start is test_help_lists_plugin_options."""
+    monkeypatch.setenv("DCOMM_PLUGINS", "no_such_plugin_module")
+    proc = dcomm_main("train.epochs=1")
     assert proc.returncode == 2
-    assert proc.stderr.startswith("dcomm: error: dcomm plugin 'no_such_plugin_module'") and "Traceback" not in proc.stderr
+    assert proc.stderr.startswith("dcomm: error: dcomm plugin 'no_such_plugin_module'")
+    assert_one_line_error(proc)
+    assert_nothing_written(tmp_path)
