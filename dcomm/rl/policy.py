@@ -15,12 +15,14 @@ advantage as the action (REINFORCE on the joint ``(action, message)``).
 
 from __future__ import annotations
 
+from typing import Any, Optional
+
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torch import Tensor
 from torch.distributions import Categorical
 
-from dcomm.rl.keys import REPLAYED_KEYS
+from dcomm.rl.keys import LOGITS, MESSAGE, OBS, RECEIVED, REPLAYED_KEYS
 
 
 class MessageCategorical(Categorical):
@@ -44,6 +46,28 @@ class MessageCategorical(Categorical):
         return self.mode
 
 
+class CommAgent(TensorDictModuleBase):
+    """A communicating policy: :meth:`speak` (features and message head of the observations), its
+    :class:`~dcomm.rl.comm.Communication` at ``comm`` (encode, channel, decode, route), then :meth:`act`
+    (action logits of the features and what each agent received). Execution calls the two halves
+    apart (:class:`dcomm.deploy.agent.AgentEnd`); a subclass sets ``comm`` and implements both."""
+
+    comm: Any
+
+    def speak(self, obs: Tensor, index: Optional[int] = None) -> tuple[Tensor, Tensor]:
+        raise NotImplementedError
+
+    def act(self, h: Tensor, received: Tensor, index: Optional[int] = None) -> Tensor:
+        raise NotImplementedError
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        h, a = self.speak(tensordict.get(OBS))
+        tensordict.set(MESSAGE, a)
+        self.comm(tensordict)
+        tensordict.set(LOGITS, self.act(h, tensordict.get(RECEIVED)))
+        return tensordict
+
+
 class FreshNoise(TensorDictModuleBase):
     """The collector's view of the actor: drops any stored ``msg_noise`` and ``msg_intact`` (the
     channel's and the faults' draws) so each step draws anew."""
@@ -59,4 +83,4 @@ class FreshNoise(TensorDictModuleBase):
         return self.actor(tensordict)
 
 
-__all__ = ["FreshNoise", "MessageCategorical"]
+__all__ = ["CommAgent", "FreshNoise", "MessageCategorical"]

@@ -25,8 +25,7 @@ from dataclasses import dataclass
 from typing import Final, Optional
 
 import torch
-from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModule, TensorDictModuleBase
+from tensordict.nn import TensorDictModule
 from torch import Tensor, nn
 from torchrl.modules import ProbabilisticActor
 
@@ -36,8 +35,8 @@ from dcomm.link.faults import FaultConfig
 from dcomm.registry import register_config
 from dcomm.tasks.gridnav.dynamics import NUM_ACTIONS
 from dcomm.rl.comm import Communication, Topology
-from dcomm.rl.keys import ACTION, GROUP, LOGITS, MESSAGE, MSG_LOG_PROB, OBS, RECEIVED, VALUE
-from dcomm.rl.policy import MessageCategorical
+from dcomm.rl.keys import ACTION, GROUP, LOGITS, MESSAGE, MSG_LOG_PROB, OBS, VALUE
+from dcomm.rl.policy import CommAgent, MessageCategorical
 
 
 MESSAGE_FROM: Final[tuple[str, ...]] = ("observation", "goal")  # the values of model.message_from
@@ -96,7 +95,7 @@ def _encoder(c_in: int, size: int, cfg: CommModelConfig) -> nn.Sequential:
                          nn.ReLU())
 
 
-class CommPolicy(TensorDictModuleBase):
+class CommPolicy(CommAgent):
     """Encoder and sender head, the :class:`~dcomm.rl.comm.Communication` component, and the action
     head, shared by both robots.
 
@@ -161,13 +160,6 @@ class CommPolicy(TensorDictModuleBase):
     def act(self, h: Tensor, received: Tensor, index: Optional[int] = None) -> Tensor:
         """Action logits ``(..., 5)`` of features ``h`` and what the robot received ``(..., received_width)``."""
         return self.action_head(torch.cat((h, received), -1))
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        h, a = self.speak(tensordict.get(OBS))
-        tensordict.set(MESSAGE, a)
-        self.comm(tensordict)
-        tensordict.set(LOGITS, self.act(h, tensordict.get(RECEIVED)))
-        return tensordict
 
 
 class Critic(nn.Module):

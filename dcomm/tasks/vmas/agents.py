@@ -12,8 +12,7 @@ MLP over all agents' observations gives each agent's value.
 from __future__ import annotations
 
 import torch
-from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModule, TensorDictModuleBase
+from tensordict.nn import TensorDictModule
 from typing import Optional
 
 from torch import Tensor, nn
@@ -22,8 +21,8 @@ from torchrl.modules import MultiAgentMLP, ProbabilisticActor
 from dcomm.channels import Channel
 from dcomm.channels.transceiver import Transceiver
 from dcomm.link.faults import FaultConfig
-from dcomm.rl.keys import LOGITS, MESSAGE, MSG_LOG_PROB, OBS, RECEIVED
-from dcomm.rl.policy import MessageCategorical
+from dcomm.rl.keys import LOGITS, MESSAGE, MSG_LOG_PROB, OBS
+from dcomm.rl.policy import CommAgent, MessageCategorical
 from dcomm.rl.comm import Communication, Topology
 from dcomm.rl.keys import GROUP
 from dcomm.rl.keys import ACTION, VALUE
@@ -35,7 +34,7 @@ def _mlp(n_in: int, n_out: int, agents: int, share: bool, hidden: int, depth: in
                          num_cells=hidden, activation_class=nn.Tanh)
 
 
-class MlpCommPolicy(TensorDictModuleBase):
+class MlpCommPolicy(CommAgent):
     """Encoder, sender head, :attr:`comm`, action head. Reads ``("agents", "observation")``
     ``(..., A, obs)``; writes the message, what :attr:`comm` writes, and ``("agents", "logits")``."""
 
@@ -81,13 +80,6 @@ class MlpCommPolicy(TensorDictModuleBase):
         if index is not None:
             return self.act(self._alone(h, index), self._alone(received, index))[..., index, :]
         return self.action_head(torch.cat((h, received), -1))
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        h, a = self.speak(tensordict.get(OBS))
-        tensordict.set(MESSAGE, a)
-        self.comm(tensordict)
-        tensordict.set(LOGITS, self.act(h, tensordict.get(RECEIVED)))
-        return tensordict
 
 
 def make_agents(obs_size: int, actions: int, agents: int, channel: Channel, cfg: MlpCommModelConfig,
