@@ -1,11 +1,18 @@
-"""The ``dcomm`` command: a Hydra app with a pre-flight that turns config mistakes into one line."""
+"""The ``dcomm`` command: a Hydra app with a pre-flight that turns config mistakes into one line.
+
+This module imports no torch, TorchRL or PyG of its own: ``dcomm --help`` and a refused command line
+pay only for the components registered to compose the config (:data:`dcomm.registry.BUILTIN`); the
+runner, checkpoints and run records are imported by the job (:func:`run_job`).
+"""
 
 from __future__ import annotations
 
 import contextlib
+import io
 import json
 import logging
 import shutil
+import string
 import sys
 from pathlib import Path
 from typing import Any
@@ -13,13 +20,11 @@ from typing import Any
 import hydra
 from omegaconf import DictConfig
 
-from dcomm.checkpoint import CheckpointError
 from dcomm.config import CONF_DIR, ConfigError, register_schemas, to_objects
 from dcomm.data import DataError
-from dcomm.memory import keep_freed_memory
-from dcomm.runs import RUN_INFO, ResumeError, start_job
 from dcomm.sweeps import SweepError, is_multirun, sweep_configs
 from dcomm.tracking import disable_telemetry
+
 log = logging.getLogger("dcomm")
 _FLAGS_WITH_VALUE = {"--config-path", "-cp", "--config-name", "-cn", "--config-dir", "-cd", "--cfg", "-c",
                      "--package", "-p", "--info", "-i", "--experimental-rerun"}
@@ -71,21 +76,22 @@ def preflight(argv: list[str]) -> None:
         except Exception as exc:
             raise UserError(explain_config_error(exc)) from exc
 
+    def check(cfg: DictConfig) -> None:
+        try:
+            objs = to_objects(cfg)
+        except ConfigError as exc:
+            raise UserError(str(exc)) from exc
+        if hasattr(type(objs["task"]), "prepare"):
+            prepares.setdefault(repr((objs["task"], objs.get("data"))), (objs["task"], objs.get("data")))
+
     register_schemas()
     prepares: dict[str, tuple] = {}  # ordered set of (task config, data config) that need data
     with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
         try:
             multirun = bool({"-m", "--multirun"} & set(argv))
-            configs = sweep_configs(_overrides(argv), compose_or_explain, multirun)
+            configs = sweep_configs(_overrides(argv), compose_or_explain, multirun, check)
         except SweepError as exc:
             raise UserError(str(exc)) from exc
-        for cfg in configs:
-            try:
-                objs = to_objects(cfg)
-            except ConfigError as exc:
-                raise UserError(str(exc)) from exc
-            if hasattr(type(objs["task"]), "prepare"):
-                prepares.setdefault(repr((objs["task"], objs.get("data"))), (objs["task"], objs.get("data")))
     # Data last: a bad config in any sweep variant fails before anything is copied under data.root.
     # A sweep also processes the data here, once: parallel jobs (joblib, ray) would otherwise each
     # write the processed files into the same folder at the same time.
@@ -95,6 +101,44 @@ def preflight(argv: list[str]) -> None:
             task.prepare(data, processed)
         except (DataError, OSError) as exc:
             raise UserError(str(exc)) from exc
+
+
+def app_help(argv: list[str]) -> str | None:
+    """The text of ``dcomm --help [overrides]``, as Hydra's ``--help`` prints it, or None where Hydra
+    must print it (flags that change the config search, a template with Hydra's ``$`` placeholders).
+
+    Hydra fills its template's ``$APP_CONFIG_GROUPS``, ``$HYDRA_CONFIG_GROUPS``, ``$FLAGS_HELP`` and
+    ``$CONFIG`` even where the template uses none of them; listing the groups copies the whole config
+    repository once per group, seconds of CPU. dcomm's template (``conf/hydra/help/dcomm.yaml``) lists
+    the groups itself, so this composes the config once and prints the template.
+    """
+    from hydra import compose, initialize_config_dir
+    from hydra._internal.utils import get_args_parser
+    from hydra.core.hydra_config import HydraConfig
+
+    try:
+        with contextlib.redirect_stderr(io.StringIO()):  # argparse's message: Hydra's parser says it
+            args = get_args_parser().parse_args(argv)
+    except SystemExit:
+        return None
+    if not args.help or any(getattr(args, k, None) is not None for k in
+                            ("config_path", "config_name", "config_dir", "experimental_rerun")):
+        return None
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3", job_name=Path(__file__).stem):  # Hydra's name
+        try:
+            cfg = compose("config", overrides=list(args.overrides), return_hydra_config=True)
+        except Exception as exc:
+            raise UserError(explain_config_error(exc)) from exc
+        hydra_config = HydraConfig.instance()
+        before = hydra_config.cfg
+        hydra_config.set_config(cfg)  # as Hydra's --help does, for a template's ${hydra:...}
+        try:
+            template = string.Template(str(cfg.hydra.help.template))
+        finally:
+            hydra_config.cfg = before
+    if any(m.group("named") or m.group("braced") for m in template.pattern.finditer(template.template)):
+        return None
+    return template.substitute({})
 
 
 def _output_dir() -> Path:
@@ -116,6 +160,8 @@ def objective_values(metrics: dict[str, Any], objectives: list[str] | None) -> A
 
 def _remove_if_new(run_dir: Path) -> None:
     """Remove ``run_dir`` if it holds only what this launch wrote before failing (never a run's work)."""
+    from dcomm.runs import RUN_INFO
+
     if run_dir.is_dir() and all(p.name in (".hydra", RUN_INFO) or p.suffix == ".log" for p in run_dir.iterdir()):
         shutil.rmtree(run_dir, ignore_errors=True)
         with contextlib.suppress(OSError):
@@ -124,7 +170,10 @@ def _remove_if_new(run_dir: Path) -> None:
 
 def run_job(cfg: DictConfig) -> Any:
     """Hydra's task function: validate, skip / resume / start the run (dcomm.runs), run it (dcomm.runner)."""
+    from dcomm.checkpoint import CheckpointError
+    from dcomm.memory import keep_freed_memory
     from dcomm.runner import Experiment, summary
+    from dcomm.runs import ResumeError, start_job
 
     keep_freed_memory()  # in every process that runs a job (local, joblib or Ray worker)
     out_dir = run_dir = _output_dir()
@@ -164,12 +213,17 @@ def main() -> None:
         sys.stderr.write(f"dcomm: error: {exc}\n")
         sys.exit(2)
     argv = sys.argv[1:]
-    if not any(a in ("--help", "-h", "--hydra-help", "--cfg", "-c", "--info", "-i") for a in argv):
-        try:
+    try:
+        if any(a in ("--help", "-h") for a in argv):
+            text = app_help(argv)
+            if text is not None:
+                print(text)
+                sys.exit(0)
+        elif not any(a in ("--hydra-help", "--cfg", "-c", "--info", "-i") for a in argv):
             preflight(argv)
-        except UserError as exc:
-            sys.stderr.write(f"dcomm: error: {exc}\n")
-            sys.exit(2)
+    except UserError as exc:
+        sys.stderr.write(f"dcomm: error: {exc}\n")
+        sys.exit(2)
     _hydra_main()
 
 

@@ -1,4 +1,9 @@
-"""``launcher=ray``: keep hydra-ray-launcher's Ray on this machine and stop it when the sweep ends.
+"""Launchers: the pre-flight's check of their settings, and ``launcher=ray`` kept on this machine.
+
+:func:`check_launcher` refuses, before anything runs, a launcher setting that would fail only once
+the sweep starts (``hydra.launcher.n_jobs=0`` ends in joblib's traceback).
+
+``launcher=ray``: keep hydra-ray-launcher's Ray on this machine and stop it when the sweep ends.
 
 A local Ray binds its servers to the machine's network address, even when given 127.0.0.1, unless
 Ray's cluster mode is off, and it reports usage stats. :class:`RayLocal`, a Hydra callback that
@@ -19,6 +24,7 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, open_dict, read_write
 
 log = logging.getLogger(__name__)
+JOBLIB = "hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher"
 
 # ray.init settings that only make sense when dcomm starts Ray itself (see conf/launcher/ray.yaml).
 LOCAL_ONLY = ("num_cpus", "object_store_memory", "include_dashboard", "_node_ip_address", "_temp_dir")
@@ -28,6 +34,24 @@ TELEMETRY_OFF = {"RAY_USAGE_STATS_ENABLED": "0"}
 # instead of replacing it by the machine's network address. Ray's processes read it at import;
 # the driver has imported Ray already (torchrl imports it), so its constant is switched too.
 LOCALHOST_ONLY = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
+
+
+class LauncherError(ValueError):
+    """A launcher setting that cannot run; the message is one line naming the key."""
+
+
+def check_launcher(cfg: DictConfig) -> None:
+    """Check the launcher settings of a composed config (with its ``hydra`` node) that a sweep uses.
+
+    joblib: ``n_jobs`` is a whole number, not 0 (joblib: "n_jobs == 0 has no meaning"); a negative
+    one is joblib's count from the machine's cores (-1: one job per core), as conf/launcher/joblib.yaml says.
+    """
+    launcher = cfg.hydra.get("launcher") or {}
+    if str(launcher.get("_target_")) == JOBLIB:
+        n_jobs = launcher.get("n_jobs")
+        if n_jobs is not None and (isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs == 0):
+            raise LauncherError(f"hydra.launcher.n_jobs must be a non-zero integer (jobs at once; -1: one per CPU "
+                                f"core), got {n_jobs!r}")
 
 
 class RayLocal(Callback):

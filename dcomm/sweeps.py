@@ -11,6 +11,8 @@ of a list, ``choice()`` or ``range()`` (Optuna includes the end of an unshuffled
 for Optuna the two ends of an ``interval()``. The first value of every dimension gives the base
 config; each other value is composed once on top of it, so the number of configs is the sum of the
 dimensions' sizes, not their product. With arms this is done once per arm line (its keys first).
+The launcher's settings are checked too (:func:`dcomm.launchers.check_launcher`), and the Optuna
+sweeper's objectives and batch size.
 """
 
 from __future__ import annotations
@@ -207,18 +209,29 @@ def check_objectives(cfg: DictConfig) -> None:
                          f"hydra.sweeper.direction has {len(names)} ({', '.join(names)})")
 
 
-def sweep_configs(overrides: list[str], compose: Callable[[list[str]], DictConfig], multirun: bool) -> list[DictConfig]:
+def check_optuna_batch(cfg: DictConfig) -> None:
+    """The Optuna sweeper asks ``hydra.sweeper.n_jobs`` trials at a time: fewer than one never ends."""
+    n_jobs = cfg.hydra.sweeper.get("n_jobs")
+    if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs < 1:
+        raise SweepError(f"hydra.sweeper.n_jobs must be an integer >= 1 (trials asked for at once), got {n_jobs!r}")
+
+
+def sweep_configs(overrides: list[str], compose: Callable[[list[str]], DictConfig], multirun: bool,
+                  check: Callable[[DictConfig], Any] | None = None) -> list[DictConfig]:
     """Every config the pre-flight must check for this command line (``compose`` includes ``hydra``).
 
     ``multirun`` is the command line's ``-m``; a config with ``hydra.mode: MULTIRUN`` is a multirun too.
-    Without a multirun a sweep override is an error, as in Hydra.
+    Without a multirun a sweep override is an error, as in Hydra. ``check`` is called on each config
+    as soon as it is composed (a mistake in one value stops before the rest are composed).
     """
+    check = check or (lambda cfg: None)
     parsed = parse(overrides)
     sweeps = [o for o in parsed if o.is_sweep_override()]
     probe = compose([o.input_line for o in parsed if not o.is_sweep_override()])
     if not (multirun or is_multirun(probe)):
         if sweeps:
             raise SweepError(f"{sweeps[0].input_line}: a sweep needs -m (--multirun); for a list write key=[a,b]")
+        check(probe)
         return [probe]
     hydra_sweeps = [o for o in sweeps if o.is_hydra_override()]
     if hydra_sweeps:
@@ -238,7 +251,18 @@ def sweep_configs(overrides: list[str], compose: Callable[[list[str]], DictConfi
             todo.setdefault(tuple(lines), lines)
     if sweeper == "dcomm":  # the sweeper's own expansion must succeed too (what the launcher gets)
         job_list(params, arm_lines, [o.input_line for o in command_line])
-    configs = [compose(lines) for lines in todo.values()]
+    from dcomm.launchers import LauncherError, check_launcher
+
+    configs = []
+    for lines in todo.values():
+        cfg = compose(lines)
+        try:
+            check_launcher(cfg)
+        except LauncherError as exc:
+            raise SweepError(str(exc)) from exc
+        check(cfg)
+        configs.append(cfg)
     if sweeper == "optuna":
         check_objectives(configs[0])
+        check_optuna_batch(configs[0])
     return configs

@@ -11,6 +11,10 @@ back to the checkpoint's rows, TensorBoard purges later events, wandb reuses the
 wandb runs offline unless told otherwise: ``WANDB_MODE`` is set from ``logger.mode`` only where the
 environment does not already set it (``WANDB_MODE=disabled`` from tests or CI wins), before
 ``wandb.init``.
+
+TorchRL's loggers, wandb, TensorBoard and tqdm are imported where a run builds or uses them, not at
+import: the ``dcomm`` command imports this module (telemetry, the ``logger`` schemas) before its
+pre-flight, which must refuse a bad command line without paying for them.
 """
 
 from __future__ import annotations
@@ -22,14 +26,16 @@ import os
 import sys
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
-from typing import Any, Iterator, List, Literal, Mapping, Optional
-
-from torchrl.record.loggers import CSVLogger, Logger, TensorboardLogger, WandbLogger
-from tqdm import tqdm
+from typing import TYPE_CHECKING, Any, Iterator, List, Literal, Mapping, Optional
 
 from dcomm.io import write_atomic
 from dcomm.registry import register_config
+
+if TYPE_CHECKING:
+    from torchrl.record.loggers import Logger
+    from tqdm import tqdm
 
 log = logging.getLogger(__name__)
 LoggerName = Literal["csv", "tensorboard", "wandb"]
@@ -75,7 +81,7 @@ class TensorboardLoggerConfig:
     def build(self, log_dir: Path, run_name: str, info: Mapping[str, Any], state: Mapping[str, Any] | None
               ) -> Optional[Logger]:
         purge = int(state["step"]) + 1 if state else None
-        return ResumableTensorboardLogger("tensorboard", str(log_dir), purge_step=purge)
+        return _resumable_tensorboard_logger()("tensorboard", str(log_dir), purge_step=purge)
 
 
 @register_config("logger", "wandb")
@@ -102,6 +108,7 @@ class WandbLoggerConfig:
         elif env != self.mode:
             log.info("wandb: WANDB_MODE=%s from the environment wins over logger.mode=%s", env, self.mode)
         import wandb
+        from torchrl.record.loggers import WandbLogger
 
         saved = (state or {}).get("wandb", {}).get("local", {}).get("id")
         logger = WandbLogger(run_name, save_dir=str(log_dir), id=saved, project=self.project, entity=self.entity,
@@ -111,17 +118,31 @@ class WandbLoggerConfig:
         return logger
 
 
-class ResumableTensorboardLogger(TensorboardLogger):
-    """TorchRL's TensorBoard logger whose writer drops events at or after ``purge_step`` (resume)."""
+@cache
+def _resumable_tensorboard_logger() -> type:
+    """The class :data:`ResumableTensorboardLogger`, defined on first use (TorchRL imported then)."""
+    from torchrl.record.loggers import TensorboardLogger
 
-    def __init__(self, exp_name: str, log_dir: str, purge_step: int | None = None) -> None:
-        self._purge_step = purge_step
-        super().__init__(exp_name=exp_name, log_dir=log_dir)
+    class ResumableTensorboardLogger(TensorboardLogger):
+        """TorchRL's TensorBoard logger whose writer drops events at or after ``purge_step`` (resume)."""
 
-    def _create_experiment(self):
-        from torch.utils.tensorboard import SummaryWriter
+        def __init__(self, exp_name: str, log_dir: str, purge_step: int | None = None) -> None:
+            self._purge_step = purge_step
+            super().__init__(exp_name=exp_name, log_dir=log_dir)
 
-        return SummaryWriter(log_dir=os.path.join(self.log_dir, self.exp_name), purge_step=self._purge_step)
+        def _create_experiment(self):
+            from torch.utils.tensorboard import SummaryWriter
+
+            return SummaryWriter(log_dir=os.path.join(self.log_dir, self.exp_name), purge_step=self._purge_step)
+
+    ResumableTensorboardLogger.__module__ = __name__
+    return ResumableTensorboardLogger
+
+
+def __getattr__(name: str) -> Any:
+    if name == "ResumableTensorboardLogger":  # built on first access: importing it imports TorchRL
+        return _resumable_tensorboard_logger()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _flat(obj: Any, prefix: str = "") -> dict[str, Any]:
@@ -155,6 +176,8 @@ class Tracker:
         info = dict(info or {})
         if state:
             self._rewind_csv(state["csv"]["local"]["scalars"])
+        from torchrl.record.loggers import CSVLogger
+
         self.loggers: dict[str, Logger] = {"csv": CSVLogger("csv", log_dir=str(self.dir))}
         extra = cfg.build(self.dir, Path(out_dir).name, info, state) if cfg is not None else None
         if extra is not None:
@@ -222,6 +245,8 @@ def progress_enabled(flag: bool | None) -> bool:
 @contextmanager
 def progress_bar(flag: bool | None, **kwargs: Any) -> Iterator[tqdm]:
     """A tqdm bar on stderr (disabled unless :func:`progress_enabled`); log lines print above it."""
+    from tqdm import tqdm
+
     show = progress_enabled(flag)
     bar = tqdm(disable=not show, file=sys.stderr, dynamic_ncols=True, **kwargs)
     from tqdm.contrib.logging import logging_redirect_tqdm

@@ -6,6 +6,7 @@ The test tree mirrors the package (``tests/channels/test_discrete.py`` tests ``d
 
 from __future__ import annotations
 
+import logging
 import os
 import subprocess
 import sys
@@ -100,10 +101,27 @@ def dcomm(tmp_path, dcomm_cmd, cli_env):
     return call
 
 
+def _logging_state() -> list[tuple]:
+    loggers = [logging.root, *(lg for lg in logging.root.manager.loggerDict.values() if isinstance(lg, logging.Logger))]
+    return [(lg, lg.handlers[:], lg.level, lg.propagate, lg.disabled) for lg in loggers]
+
+
+def _restore_logging(state: list[tuple]) -> None:
+    """Undo what Hydra's job logging configured in this process (its console and file handlers)."""
+    for lg, handlers, level, propagate, disabled in state:
+        for handler in lg.handlers:
+            if handler not in handlers:
+                handler.close()
+        lg.handlers[:] = handlers
+        lg.setLevel(level)
+        lg.propagate, lg.disabled = propagate, disabled
+
+
 @pytest.fixture
 def dcomm_main(tmp_path, monkeypatch, capsys):
-    """``dcomm_main(*args)``: :func:`dcomm.cli.main` in-process, in ``tmp/cwd``, for an error that the
-    pre-flight reports; returns a CompletedProcess-like result."""
+    """``dcomm_main(*args)``: :func:`dcomm.cli.main` in-process, in ``tmp/cwd``, for a command that ends in
+    ``sys.exit`` (an error of the pre-flight or of a job, ``--help``); returns a CompletedProcess-like
+    result. What Hydra's job logging configured (a run's log file, its console handler) is undone."""
     from dcomm.cli import main
     from dcomm.tracking import TELEMETRY_OFF
 
@@ -120,8 +138,12 @@ def dcomm_main(tmp_path, monkeypatch, capsys):
             argv.append(f"data.root={tmp_path}/data")
         monkeypatch.setattr(sys, "argv", argv)
         capsys.readouterr()
-        with pytest.raises(SystemExit) as exc:
-            main()  # an error must end in sys.exit, never in an exception (a traceback)
+        logs = _logging_state()
+        try:
+            with pytest.raises(SystemExit) as exc:
+                main()  # an error must end in sys.exit, never in an exception (a traceback)
+        finally:
+            _restore_logging(logs)
         out, err = capsys.readouterr()
         return subprocess.CompletedProcess(argv, exc.value.code, out, err)
 

@@ -74,9 +74,10 @@ def test_corrupt_seed_file_is_one_line(tmp_path, seed_dir, dcomm_main, assert_on
     assert_nothing_written(tmp_path)
 
 
-def test_sweep_with_one_bad_variant_fails_before_any_job(tmp_path, dcomm, assert_one_line_error,
+def test_sweep_with_one_bad_variant_fails_before_any_job(tmp_path, dcomm_main, assert_one_line_error,
                                                         assert_nothing_written):
-    proc = dcomm("-m", "channel.levels=4,1", "train.epochs=1", f"hydra.sweep.dir={tmp_path}/sweep", run_dir=False)
+    proc = dcomm_main("-m", "channel.levels=4,1", "train.epochs=1", f"hydra.sweep.dir={tmp_path}/sweep", run_dir=False)
+    assert proc.returncode == 2
     assert_one_line_error(proc, "channel.levels", ">= 2", "got 1")
     assert_nothing_written(tmp_path)
 

@@ -131,6 +131,32 @@ def test_unknown_launcher_is_one_line(tmp_path, dcomm_main, assert_nothing_writt
     assert_nothing_written(tmp_path)  # no sweep dir, no data, nothing in the working directory
 
 
+def test_joblib_without_jobs_is_one_line(tmp_path, dcomm_main, assert_one_line_error, assert_nothing_written):
+    """``hydra.launcher.n_jobs=0`` ended in joblib's traceback once the sweep had started: the pre-flight says it."""
+    proc = dcomm_main("-m", "task=cora", "launcher=joblib", "hydra.launcher.n_jobs=0", "seed=0,1",
+                      f"hydra.sweep.dir={tmp_path / 'sweep'}", run_dir=False)
+    assert proc.returncode == 2
+    assert assert_one_line_error(proc) == ("dcomm: error: hydra.launcher.n_jobs must be a non-zero integer "
+                                           "(jobs at once; -1: one per CPU core), got 0")
+    assert_nothing_written(tmp_path)
+
+
+def test_joblib_n_jobs_may_count_from_the_cores():
+    """joblib's negative n_jobs (-1: one job per core, conf/launcher/joblib.yaml) passes; other launchers have none."""
+    from dcomm.launchers import LauncherError, check_launcher
+
+    register_schemas()
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        configs = {n: compose("config", overrides=["launcher=joblib", f"hydra.launcher.n_jobs={n}"],
+                              return_hydra_config=True) for n in (-1, -3, 1, 0)}
+        local = compose("config", overrides=["launcher=local"], return_hydra_config=True)
+    for n in (-1, -3, 1):
+        check_launcher(configs[n])
+    check_launcher(local)
+    with pytest.raises(LauncherError, match="got 0"):
+        check_launcher(configs[0])
+
+
 # -- real sweeps ----------------------------------------------------------------------------------------
 def test_local_sweep_runs_the_four_jobs(local_metrics):
     assert sorted(local_metrics) == [

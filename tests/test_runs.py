@@ -5,7 +5,6 @@ continue is one line from the CLI. (The sweep relaunch end to end is in test_run
 from __future__ import annotations
 
 import os
-import subprocess
 from pathlib import Path
 
 import pytest
@@ -15,16 +14,14 @@ from dcomm.io import write_json
 from dcomm.runs import IGNORED, Plan, ResumeError, config_diff, identity, plan_run, search_root, supersede, sweep_group
 
 
-def test_resume_true_without_an_interrupted_run_is_one_line(tmp_path, seed_dir, dcomm_cmd, cli_env):
-    proc = subprocess.run(dcomm_cmd("train.epochs=40", "train.patience=3", "model.heads=2", "train.threads=1",
-                                    "logger=csv", "resume=true", f"hydra.run.dir={tmp_path}/run",
-                                    f"data.root={tmp_path}/data", f"data.seed_dir={seed_dir}"),
-                          cwd=tmp_path, env=cli_env, capture_output=True, text=True, timeout=180)
+def test_resume_true_without_an_interrupted_run_is_one_line(tmp_path, seed_dir, dcomm_main, assert_one_line_error):
+    """In-process (dcomm.cli.main): the error comes from inside Hydra's job, after the run dir was made."""
+    proc = dcomm_main("train.epochs=40", "train.patience=3", "model.heads=2", "train.threads=1", "logger=csv",
+                      "resume=true", f"data.seed_dir={seed_dir}")
     assert proc.returncode == 2, proc.stdout + proc.stderr
-    lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("dcomm: error: resume=true: no interrupted run"), proc.stderr
-    assert "Traceback" not in proc.stdout + proc.stderr
-    assert not (tmp_path / "run").exists()
+    assert_one_line_error(proc, "resume=true: no interrupted run")
+    assert not (tmp_path / "run").exists()  # the run dir this launch made is removed again
+    assert list((tmp_path / "cwd").iterdir()) == []
 
 
 # -- the skip / resume / rerun rule ---------------------------------------------------------------

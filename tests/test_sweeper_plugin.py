@@ -1,7 +1,9 @@
 """The dcomm sweeper plugin (hydra_plugins/dcomm_sweeper) and ``dcomm --help``.
 
-In-process: discovery, packaging, the job batches the sweeper hands a launcher. As subprocesses
-(each imports torch, a few seconds): a real tiny multirun of a preset and its relaunch, and --help.
+In-process: packaging, the job batches the sweeper hands a launcher, a bad arm line and ``--help``
+(:func:`dcomm.cli.main`). As subprocesses (each imports torch, a few seconds): discovery in the installed
+environment, and a real tiny multirun of a preset and its relaunch (``--help`` as a real command with
+plugins: test_plugins.py).
 """
 
 from __future__ import annotations
@@ -171,16 +173,12 @@ def test_tiny_cora_levels_multirun_and_its_relaunch(tmp_path, seed_dir):
     ],
     ids=["value", "syntax"],
 )
-def test_a_bad_value_inside_an_arm_line_is_one_line(tmp_path, arms, needle):
-    sweep = tmp_path / "sweep"
-    proc = _dcomm(tmp_path / "cwd", "experiment=cora_levels", arms, f"hydra.sweep.dir={sweep}",
-                  f"data.root={tmp_path / 'data'}")
+def test_a_bad_value_inside_an_arm_line_is_one_line(tmp_path, arms, needle, dcomm_main, assert_one_line_error,
+                                                   assert_nothing_written):
+    proc = dcomm_main("experiment=cora_levels", arms, f"hydra.sweep.dir={tmp_path / 'sweep'}", run_dir=False)
     assert proc.returncode == 2, proc.stdout + proc.stderr
-    assert "Traceback" not in proc.stdout + proc.stderr
-    lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith(needle), proc.stderr
-    assert not sweep.exists() and not (tmp_path / "data").exists()
-    assert list((tmp_path / "cwd").iterdir()) == []
+    assert assert_one_line_error(proc).startswith(needle), proc.stderr
+    assert_nothing_written(tmp_path)  # no sweep dir, no data, nothing in the working directory
 
 
 @pytest.mark.slow
@@ -204,8 +202,8 @@ def test_parallel_launchers_run_the_arms(tmp_path, seed_dir, launcher):
 
 
 # -- dcomm --help ----------------------------------------------------------------------------------------
-def test_help_names_dcomm_lists_groups_options_and_presets(tmp_path):
-    proc = _dcomm(tmp_path / "cwd", "task=gridnav", "--help")
+def test_help_names_dcomm_lists_groups_options_and_presets(dcomm_main):
+    proc = dcomm_main("--help", "task=gridnav", run_dir=False)
     text = proc.stdout
     assert proc.returncode == 0, proc.stderr
     assert text.startswith("dcomm: ")

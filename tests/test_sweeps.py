@@ -211,9 +211,13 @@ def test_typo_in_a_preset_fails_the_preflight(tmp_path, typo_preset, params, mes
          "hydra.sweeper.direction: 'up' is not one of minimize, maximize"),
         (["-m", "launcher=joblib", "hydra.launcher.n_jobs=two"],
          "hydra.launcher.n_jobs: Value 'two' of type 'str' could not be converted to Integer"),
+        (["-m", "launcher=joblib", "hydra.launcher.n_jobs=0", "seed=0,1"],
+         "hydra.launcher.n_jobs must be a non-zero integer (jobs at once; -1: one per CPU core), got 0"),
+        (["experiment=cora_optuna", "hydra.sweeper.n_jobs=0"],
+         "hydra.sweeper.n_jobs must be an integer >= 1 (trials asked for at once), got 0"),
     ],
     ids=["params-override", "unquoted-hydra-sweep", "interval-end", "float-interval-on-int", "objectives",
-         "direction", "launcher-setting"],
+         "direction", "launcher-setting", "joblib-no-jobs", "optuna-no-trials"],
 )
 def test_sweep_mistakes_fail_the_preflight(tmp_path, argv, message):
     with pytest.raises(UserError) as err:
