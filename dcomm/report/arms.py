@@ -1,9 +1,13 @@
 """Group runs into arms (their effective config minus the seed) and label each arm by what tells it apart.
 
-An arm's label is the channel's own short name (``metrics.json`` ``channel_label``), then, among
-the arms of the same task that share that name, as few ``key=value`` of the effective config as
-tell them apart (``real model.hidden=8`` / ``real model.hidden=1``; ``M=16 λ=0.1``). Runs of the
-same effective config and seed found twice (two sweeps) are one computation: counted once.
+An arm's name is its preset's (made with ``arm=<name>``: ``conf/arm/<name>.yaml``) or else the channel's
+own short name (``metrics.json`` ``channel_label``). Its label is that name then, among the arms of the
+same task that share it, as few ``key=value`` of the effective config as tell them apart (``real
+model.hidden=8`` / ``real model.hidden=1``; ``M=16 λ=0.1``); a preset's arm shows only what differs from
+the preset (``wire_best loss.rate=0``). A label longer than :data:`MAX_LABEL` names its keys by their last
+part, then, if still too long, is numbered (``M=4 #3``); arms.csv and arms.json keep every arm's whole
+effective config. Runs of the same effective config and seed found twice (two sweeps) are one
+computation: counted once.
 """
 
 from __future__ import annotations
@@ -16,6 +20,8 @@ from typing import Any, Iterable, Optional
 import numpy as np
 
 from dcomm.report.collect import Run, override_key, public_overrides, public_value
+from dcomm.report.presets import GROUP as PRESET_GROUP
+from dcomm.report.presets import preset
 from dcomm.report.stats import Summary, mean_ci
 
 # the known channels first, in this order (presentation only; other channels follow by name)
@@ -28,6 +34,7 @@ SERIES_DROP = (LAM, "loss.delay", "loss.ramp")
 # the model's, the environment's, the task's, the training schedule's
 GROUP_RANK = {"channel": 1, "model": 2, "env": 3, "task": 4, "train": 5, "loss": 6}
 MISSING = object()
+MAX_LABEL = 40  # characters; a longer label names its keys by their last part, then is numbered
 
 
 def flatten(cfg: Any, prefix: str = "") -> dict[str, Any]:
@@ -99,6 +106,8 @@ class Arm:
     duplicates: list[tuple[Run, Run]] = field(default_factory=list)  # (merged run, the run kept)
     label: str = ""
     parts: list[tuple[str, str]] = field(default_factory=list)  # (dotted key, "key=value") after the name
+    name: str = ""  # the preset's name, or the channel label (the label's first word)
+    preset_keys: list[str] = field(default_factory=list)  # the keys its preset sets (tables show them)
 
     @property
     def flat(self) -> dict[str, Any]:
@@ -116,7 +125,7 @@ class Arm:
     @property
     def series_label(self) -> str:
         """The label without the penalty weight: the name of the arm's λ curve."""
-        return " ".join([self.channel_label, *(text for key, text in self.parts if key != LAM)])
+        return " ".join([self.name or self.channel_label, *(text for key, text in self.parts if key != LAM)])
 
     @property
     def overrides(self) -> tuple[str, ...]:
@@ -258,15 +267,84 @@ def group(runs: list[Run]) -> list[Arm]:
     return out
 
 
+def preset_of(arm: Arm) -> Optional[tuple[str, dict[str, Any]]]:
+    """``(name, flat config it sets)`` of the preset the arm was made with (``arm=<name>``), or None."""
+    for o in arm.overrides:
+        if override_key(o) == PRESET_GROUP:
+            name = o.split("=", 1)[1].strip()
+            got = preset(name)
+            return (name, flatten(got)) if got is not None else None
+    return None
+
+
+def _differs(arm: Arm, key: str, base: Optional[dict[str, Any]]) -> bool:
+    """Whether a label part for ``key`` says something of a preset's arm (``base``: what the preset sets):
+    a key the preset sets, at another value; another key, where the arm's overrides set it."""
+    if base is None:
+        return True
+    if key in base:
+        return canonical(arm.flat.get(key)) != canonical(base[key])
+    return key in {override_key(o) for o in arm.overrides}
+
+
+def _part(arm: Arm, key: str, base: Optional[dict[str, Any]]) -> str:
+    """``key=value``; a preset's arm shows a key its overrides set and its effective config drops (a term
+    switched off, ``loss.rate=0``) as the override says."""
+    value = arm.flat.get(key, MISSING)
+    if value is MISSING and base is not None:
+        given = [o.split("=", 1)[1] for o in arm.overrides if override_key(o) == key and "=" in o]
+        if given:
+            return f"{'λ' if key == LAM else key}={given[-1]}"
+    return fmt_part(key, value)
+
+
+def _short_keys(arms: list[Arm]) -> dict[str, str]:
+    """Each dotted key by its last part, where no other key of the arms' configs ends the same."""
+    keys = {k for a in arms for k in a.flat}
+    last: dict[str, list[str]] = {}
+    for k in keys:
+        last.setdefault(k.rsplit(".", 1)[-1], []).append(k)
+    return {ks[0]: leaf for leaf, ks in last.items() if len(ks) == 1 and ks[0] != LAM}
+
+
+def _join(name: str, parts: list[tuple[str, str]]) -> str:
+    return " ".join([name, *(text for _, text in parts)])
+
+
+def _fit(same: list[Arm], short: dict[str, str]) -> None:
+    """Labels of one name longer than :data:`MAX_LABEL`: keys by their last part, then numbered."""
+    for i, a in enumerate(same, 1):
+        if len(a.label) <= MAX_LABEL:
+            continue
+        texts = [(k, text if k == LAM or k not in short else f"{short[k]}={text.split('=', 1)[1]}")
+                 for k, text in a.parts]
+        a.label = _join(a.name, texts)
+        if len(a.label) > MAX_LABEL:
+            a.label = f"{a.name} #{i}"
+
+
 def _label(arms: list[Arm]) -> None:
+    bases: dict[int, Optional[dict[str, Any]]] = {}
+    for a in arms:
+        got = preset_of(a)
+        a.name, bases[id(a)] = (got[0], got[1]) if got else (a.channel_label, None)
+        a.preset_keys = [k for k in (got[1] if got else {}) if not k.endswith(".name")]
     by_name: dict[tuple, list[Arm]] = {}
     for a in arms:
-        by_name.setdefault((a.task, a.channel_label), []).append(a)
-    for (_, name), same in by_name.items():
+        by_name.setdefault((a.task, a.name), []).append(a)
+    for (task, name), same in by_name.items():
         keys = _choose(same) if len(same) > 1 else []
         for a in same:
-            a.parts = [(k, fmt_part(k, a.flat.get(k, MISSING))) for k in keys]
-            a.label = " ".join([name, *(text for _, text in a.parts)])
+            a.parts = [(k, _part(a, k, bases[id(a)])) for k in keys if _differs(a, k, bases[id(a)])]
+            a.label = _join(name, a.parts)
+        texts: dict[str, list[Arm]] = {}
+        for a in same:
+            texts.setdefault(a.label, []).append(a)
+        for clash in (c for c in texts.values() if len(c) > 1):  # what a preset's arm hid tells them apart
+            for a in clash:
+                a.parts = [(k, fmt_part(k, a.flat.get(k, MISSING))) for k in keys]
+                a.label = _join(name, a.parts)
+        _fit(same, _short_keys([a for a in arms if a.task == task]))
     # arms whose effective config is not known in full can still collide: add the sweep, then the directory
     for tag in (lambda a: _where(a.runs[0]), lambda a: a.runs[0].path.name):
         by_label: dict[tuple, list[Arm]] = {}

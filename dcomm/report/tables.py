@@ -79,8 +79,10 @@ def summaries(arm: Arm, keys: tuple[str, ...], prefix: str = "") -> dict[str, An
 
 
 def config_columns(arms: list[Arm], always: tuple[str, ...] = ()) -> list[str]:
-    """The effective-config keys a table shows per arm: those its labels use, and ``always`` where present."""
-    keys = {k for a in arms for k, _ in a.parts} | {k for k in always if any(k in a.flat for a in arms)}
+    """The effective-config keys a table shows per arm: those its labels use or its preset sets, and ``always``,
+    where present."""
+    keys = {k for a in arms for k, _ in a.parts} | {k for a in arms for k in a.preset_keys if k in a.flat}
+    keys |= {k for k in always if any(k in a.flat for a in arms)}
     return sorted(keys, key=key_rank)
 
 

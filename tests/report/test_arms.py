@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import shutil
 
-from dcomm.report.arms import group
+from dcomm.report.arms import MAX_LABEL, group
 from dcomm.report.collect import collect
 
-from report_synth import compose, write_run
+from report_synth import CORA_BASE, compose, write_run
 
 
 def labels(path) -> list[str]:
@@ -15,7 +15,7 @@ def labels(path) -> list[str]:
 
 
 def test_labels_name_only_what_tells_arms_apart(sweeps):
-    assert labels(sweeps["levels"]) == ["real", "M=16", "M=2 model.heads=16", "M=2 model.heads=8"]
+    assert labels(sweeps["levels"]) == ["real", "M=16", "m2_wide", "M=2"]  # m2_wide: conf/arm/m2_wide.yaml
     assert labels(sweeps["grid"]) == ["M=16", "M=2"]  # message sizes differ, but the names already do
     assert labels(sweeps["penalty"]) == [
         "real model.hidden=8", "real model.hidden=1",
@@ -71,3 +71,52 @@ def test_unknown_task_and_channel(sweeps):
     arms = group(collect(sweeps["swarm"]).runs)
     assert [a.label for a in arms] == ["pigeon post r=5 model.width=64", "pigeon post r=5 model.width=32"]
     assert [(a.task, a.channel) for a in arms] == [("swarm", "pigeon")] * 2
+
+
+WIRE_BEST = {"channel": {"levels": 4}, "loss": {"rate": 0.15, "delay": 100, "ramp": 100},
+             "model": {"hidden": 4, "receiver_offset": 0.5, "prior": "side", "rate_prior": "dithered"}}
+
+
+def _wire_run(path, extra: list[str]) -> None:
+    """A run made with ``arm=wire_best`` (as conf/arm/wire_best.yaml sets it) and ``extra`` overrides."""
+    cfg = compose(extra, compose([], CORA_BASE) | {k: {**CORA_BASE[k], **v} for k, v in WIRE_BEST.items()})
+    cfg["arm"] = "wire_best"
+    write_run(path, cfg, ["arm=wire_best", *extra, "seed=0"])
+
+
+def test_an_arm_made_with_a_preset_is_named_by_it_and_what_differs(tmp_path):
+    """The 150-character label of the cora_wire page (``M=4 λ=0 model.hidden=4 model.rate_prior=dithered
+    model.receiver_offset=0.5 model.sender_gain=10 train.weight_decay=0.0005 loss.rate=0.15``) is wire_best."""
+    _wire_run(tmp_path / "best", [])
+    _wire_run(tmp_path / "wd", ["train.weight_decay=0.002"])
+    _wire_run(tmp_path / "gain", ["model.sender_gain=5"])
+    _wire_run(tmp_path / "m16", ["channel.levels=16", "model.hidden=8"])
+    _wire_run(tmp_path / "wd_gain", ["train.weight_decay=0.001", "model.sender_gain=3"])
+    over = ["channel.levels=4", "model.hidden=4", "model.rate_prior=dithered", "model.receiver_offset=0.5",
+            "model.sender_gain=10", "train.weight_decay=0.0005", "loss.rate=0.15"]
+    write_run(tmp_path / "plain", compose(over), over)  # the same channel, no preset: named by the channel
+    arms = {a.runs[0].path.name: a for a in group(collect(tmp_path).runs)}
+    got = {k: a.label for k, a in arms.items()}
+    assert got["best"] == "wire_best"
+    assert got["wd"] == "wire_best train.weight_decay=0.002" and got["gain"] == "wire_best model.sender_gain=5"
+    # 54 characters, 42 with the keys' last parts: numbered (its overrides are in the page's Arms table)
+    order = [a.runs[0].path.name for a in group(collect(tmp_path).runs) if a.name == "wire_best"]
+    assert got["wd_gain"] == f"wire_best #{order.index('wd_gain') + 1}"
+    assert got["m16"] == "wire_best channel.levels=16" and got["plain"] == "M=4"  # levels alone tell it apart
+    assert all(len(label) <= MAX_LABEL for label in got.values())
+
+
+def test_long_labels_name_keys_by_their_last_part_then_are_numbered(tmp_path):
+    grid = [(g, wd, b) for g in (10, 5) for wd in (0.001, 0.002) for b in (20, 10)]
+    for i, (g, wd, b) in enumerate(grid):
+        over = [f"model.sender_gain={g}", f"train.weight_decay={wd}"] + (["model.bias_gain=10"] if b == 10 else [])
+        write_run(tmp_path / f"r{i}", compose(over), over)
+    arms = group(collect(tmp_path).runs)
+    got = {a.runs[0].path.name: a.label for a in arms}
+    # three keys tell the eight arms apart: "M=16 sender_gain=10 weight_decay=0.001 bias_gain=20" is 51
+    assert sorted(got.values()) == sorted(f"M=16 #{i}" for i in range(1, 9))
+    assert [k for k, _ in arms[0].parts] == ["model.bias_gain", "model.sender_gain", "train.weight_decay"]
+    for i in range(4):  # two keys: the keys' last parts fit
+        shutil.rmtree(tmp_path / f"r{2 * i + 1}")
+    got = sorted(a.label for a in group(collect(tmp_path).runs))
+    assert got == sorted(f"M=16 sender_gain={g} weight_decay={wd}" for g in (10, 5) for wd in (0.001, 0.002))

@@ -80,11 +80,11 @@ def test_partial_sweep_says_what_is_missing(sweeps, tmp_path):
     table = read_csv(out / "table2_cora_levels.csv")
     kept = json.loads((sweep / "3_arm=m16,seed=0" / "metrics.json").read_text())
     assert table["M=16"]["n"] == "2" and table["M=16"]["seeds"] == "0 2"
-    wide = table["M=2 model.heads=16"]
+    wide = table["m2_wide"]
     assert wide["n"] == "2" and wide["unfinished"] == "1"
-    assert "| M=2 model.heads=16 | 2 (+1 unfinished) |" in text
+    assert "| m2_wide | 2 (+1 unfinished) |" in text
     single = read_csv(out / "runs.csv")
-    assert set(single) == {"real", "M=16", "M=2 model.heads=16", "M=2 model.heads=8"}
+    assert set(single) == {"real", "M=16", "m2_wide", "M=2"}
     assert kept["val_acc"] in [json.loads(p.read_text())["val_acc"] for p in sweep.glob("3_*/metrics.json")]
     assert_png(out / "fig5_cora_curves.png")  # the unfinished run's train.csv still draws
 

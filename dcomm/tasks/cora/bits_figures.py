@@ -139,6 +139,18 @@ REAL_BITS = "wire_bits_per_edge"  # where the real-valued baselines sit in every
 REAL_MARGIN = 0.01  # the accuracy line: the best real arm's mean test accuracy less one point
 
 
+FAINT = 0.25  # the alpha of the arms off the accuracy-against-bits frontier
+
+
+def frontier(points: Sequence[tuple[Arm, float, float]]) -> list[tuple[Arm, float, float]]:
+    """The ``(arm, bits, accuracy)`` points no other point beats (fewer or as many bits and at least as
+    accurate, one of them strictly), by bits."""
+    if not points:
+        return []
+    mask = pareto_mask(np.array([[x, y] for _, x, y in points]), [False, True])
+    return sorted((p for p, keep in zip(points, mask) if keep), key=lambda p: (p[1], -p[2]))
+
+
 def fig_accounting(arms: Sequence[Arm], out: Path, styles: Optional[dict] = None) -> Optional[Figure]:
     """Test accuracy against bits per edge (log x), a panel per accounting; None without entropy-coded runs."""
     cora = [a for a in arms if a.task == "cora" and a.summary("test_acc").n]
@@ -155,21 +167,36 @@ def fig_accounting(arms: Sequence[Arm], out: Path, styles: Optional[dict] = None
         drawn = []  # (arm, bits, accuracy) of each point in the panel
         for a, xkey in [(a, key) for a in coded] + [(a, REAL_BITS) for a in reals]:
             sx, sy = a.summary(xkey), a.summary("test_acc")
-            if not sx.n or not sx.mean > 0:  # no such accounting, or nothing a log axis can show
-                continue
+            if sx.n and sx.mean > 0:  # else no such accounting, or nothing a log axis can show
+                drawn.append((a, sx.mean, sy.mean))
+        front = frontier(drawn)
+        on = {id(d[0]) for d in front}
+        for a, x, y in drawn:
+            xkey = REAL_BITS if a.channel in BASELINES else key
             st, real = styles[a.key], a.channel in BASELINES
-            _point(ax, a, xkey, "test_acc", sx, sy, st.color, "*" if real else st.marker, 12 if real else 6.5)
-            ax.plot([], [], "*" if real else st.marker, color=st.color, ms=10 if real else 6,
+            marker, ms = ("*", 12) if real else (st.marker, 6.5)
+            if id(a) not in on:  # off the frontier: faint and unnamed
+                ax.plot([x], [y], marker, color=st.color, ms=ms * 0.8, alpha=FAINT, mew=0)
+                continue
+            _point(ax, a, xkey, "test_acc", a.summary(xkey), a.summary("test_acc"), st.color, marker, ms)
+            ax.plot([], [], marker, color=st.color, ms=10 if real else 6,
                     label=f"{label_n(a)}{', 32-bit' if real else ''}")
-            drawn.append((a, sx.mean, sy.mean))
+        if len(front) > 1:
+            ax.step([d[1] for d in front], [d[2] for d in front], where="post", color="0.45", lw=0.8, ls="--",
+                    zorder=1)
+        ringed = None
         if line is not None:
             ax.axhline(line, color="0.25", ls=":", lw=1.1, label="real − 1 point")
             ok = [d for d in drawn if d[2] >= line - 1e-9]  # a mean on the line counts (float rounding)
             if ok:
-                a, x, y = min(ok, key=lambda d: d[1])
+                ringed, x, y = min(ok, key=lambda d: d[1])
                 ax.plot([x], [y], "o", ms=14, mfc="none", mec="k", mew=1.0)
-                ax.annotate(f"{a.label}\n{bits_text(x)} bits", (x, y), textcoords="offset points", xytext=(9, -22),
-                            fontsize=7, arrowprops={"arrowstyle": "-", "color": "0.3", "lw": 0.6})
+                ax.annotate(f"{ringed.label}\n{bits_text(x)} bits", (x, y), textcoords="offset points",
+                            xytext=(9, -22), fontsize=7, arrowprops={"arrowstyle": "-", "color": "0.3", "lw": 0.6})
+        for i, (a, x, y) in enumerate(front):  # above and below in turn: neighbours on the frontier stay apart
+            if a is not ringed:
+                ax.annotate(a.label, (x, y), textcoords="offset points", xytext=(5, 5 if i % 2 else -10),
+                            fontsize=6.5, color=styles[a.key].color)
         ax.set_title(name, fontsize=10)
         ax.margins(x=0.12)  # room for the label
         ax.set_xlabel("bits per edge (log scale)")
@@ -190,8 +217,11 @@ def fig_accounting(arms: Sequence[Arm], out: Path, styles: Optional[dict] = None
                "under the learned prior, 23-byte header included, decoded and checked; the priors' own bits are "
                "the tables' `prior_bits`, not counted per edge. An arm appears in a panel where its runs report "
                "that accounting; the real-valued baselines (stars) sit at their wire bits (32 bits a value) in "
-               "every panel, for reference. Faint dots: the single seeds; error bars: 95% Student-t CI over "
-               f"seeds, where an arm has at least {MIN_BAND} finished seeds.")
+               "every panel, for reference. In each panel the arms on the accuracy-against-bits frontier (no other arm "
+               "is as accurate for as few bits; dashed steps) are named and drawn in full, with their single seeds "
+               "as faint dots and 95% Student-t CI bars where an arm has at least "
+               f"{MIN_BAND} finished seeds; the other arms are faint unnamed markers (every arm's numbers: the "
+               "tables).")
     if line is not None:
         caption += (f" Dotted line: the best real arm's mean test accuracy less {REAL_MARGIN:g} "
                     "(\"real − 1 point\"); the ringed, labelled arm in each panel is the one with the fewest mean "

@@ -1,4 +1,4 @@
-"""The coded accountings of Cora runs (Huffman, entropy-coded): Tables 2/3 columns and Fig. 7."""
+"""The coded accountings of Cora runs (Huffman, entropy-coded): Tables 2/3 columns and Fig. 7 (its frontier named)."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ from pathlib import Path
 import pytest
 from matplotlib.axes import Axes
 
-from dcomm.report.arms import group
+from dcomm.report.arms import Arm, group
 from dcomm.report.collect import collect
 from dcomm.report.document import build_report
-from dcomm.tasks.cora.bits_figures import ACCOUNTINGS, fig_accounting
+from dcomm.tasks.cora.bits_figures import ACCOUNTINGS, fig_accounting, frontier
 
 from report_synth import assert_png, cora_values, read_csv, write_sweep
 
@@ -81,20 +81,37 @@ def test_fig7_is_drawn_and_on_the_page(coded):
     assert "not uniquely decodable" in text and "`prior_bits`" in text and "real − 1 point" in text
 
 
-def test_fig7_marks_the_cheapest_arm_within_a_point_of_real(coded, tmp_path, monkeypatch):
+def test_fig7_marks_the_cheapest_arm_within_a_point_of_real_and_names_the_frontier(coded, tmp_path, monkeypatch):
     sweep, _ = coded
     marked: list[str] = []
     original = Axes.annotate
 
     def annotate(self, text, *args, **kw):
-        marked.append(text.split("\n")[0])
+        marked.append(text)
         return original(self, text, *args, **kw)
 
     monkeypatch.setattr(Axes, "annotate", annotate)
     f = fig_accounting(group(collect(sweep).runs), tmp_path)
     assert f is not None and f.path == tmp_path / "fig7_acc_vs_accounting.png"
     assert_png(f.path)
-    assert marked == ["M=16"] * len(ACCOUNTINGS)  # one mark a panel: fewer bits than real, within a point of it
+    ringed = [t.split("\n")[0] for t in marked if "\n" in t]
+    assert ringed == ["M=16"] * len(ACCOUNTINGS)  # one mark a panel: fewer bits than real, within a point of it
+    # M=2 (fewest bits), M=16 (ringed) and real (most accurate) are the frontier in every panel: all named
+    assert sorted(t for t in marked if "\n" not in t) == sorted(["M=2", "real"] * len(ACCOUNTINGS))
+    assert "frontier" in f.caption
+
+
+def _arm(label: str) -> Arm:
+    return Arm(key=label, task="cora", channel="discrete", channel_label=label, config={}, runs=[], label=label)
+
+
+def test_the_frontier_is_the_arms_no_other_beats_on_bits_and_accuracy():
+    a, b, c, d, e = (_arm(x) for x in "abcde")
+    points = [(a, 100.0, 0.80), (b, 50.0, 0.78), (c, 60.0, 0.77), (d, 10.0, 0.60), (e, 100.0, 0.79)]
+    # c: b has fewer bits and more accuracy; e: a has as many bits and more accuracy
+    assert [p[0].label for p in frontier(points)] == ["d", "b", "a"]
+    assert frontier([(c, 60.0, 0.77), (c, 60.0, 0.77)]) == [(c, 60.0, 0.77)] * 2  # ties both stay
+    assert frontier([]) == []
 
 
 def test_fig7_needs_entropy_coded_runs(sweeps, coded, tmp_path):

@@ -34,8 +34,8 @@ def test_table2_is_the_runs_mean_and_t_ci_beside_the_thesis(sweeps, reports):
     thesis = {r["levels"]: float(r["val_accuracy"]) for r in reference.load("table2")}
     by_arm = {"real": (lambda c: c["channel"]["name"] == "real", "real"),
               "M=16": (lambda c: c["channel"].get("levels") == 16, "16"),
-              "M=2 model.heads=8": (lambda c: c["channel"].get("levels") == 2 and c["model"]["heads"] == 8, "2")}
-    assert set(table) == set(by_arm) | {"M=2 model.heads=16"}
+              "M=2": (lambda c: c["channel"].get("levels") == 2 and c["model"]["heads"] == 8, "2")}
+    assert set(table) == set(by_arm) | {"m2_wide"}
     for arm, (match, ref) in by_arm.items():
         ms = [m for m in _metrics(sweeps["levels"]) if match(m["config"])]
         assert sorted(m["seed"] for m in ms) == [0, 1, 2]

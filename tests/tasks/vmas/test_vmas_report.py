@@ -54,7 +54,8 @@ def test_the_figure_circles_the_fewest_wire_bits_whose_median_reaches_the_line(t
     assert_png(f.path)
     # lam=0.1 (9 bits) is below the line (-135 < -115.8); lam=1 reaches it with one seed only; lam=0.01's median
     # (-116) is below too, so M=16 at lam=0 (58 bits, median -105) is the cheapest that counts: the table says so
-    assert "simple_reference: M=16 λ=0 env.scenario=simple_reference train.env_steps=–, 58.0 (ratio 1.048)." in table.caption
+    # its label, "M=16 λ=0 env.scenario=simple_reference train.env_steps=–", is over 40 characters: numbered
+    assert "simple_reference: M=16 #2, 58.0 (ratio 1.048)." in table.caption
     assert "fewest wire bits whose median reaches that line" in f.caption
 
 
