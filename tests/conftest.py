@@ -108,6 +108,10 @@ def _logging_state() -> list[tuple]:
 
 def _restore_logging(state: list[tuple]) -> None:
     """Undo what Hydra's job logging configured in this process (its console and file handlers)."""
+    known = {id(lg) for lg, *_ in state}
+    for lg in logging.root.manager.loggerDict.values():  # loggers the run created: no handlers of their own
+        if isinstance(lg, logging.Logger) and id(lg) not in known:
+            state.append((lg, [], logging.NOTSET, True, False))
     for lg, handlers, level, propagate, disabled in state:
         for handler in lg.handlers:
             if handler not in handlers:
@@ -119,9 +123,10 @@ def _restore_logging(state: list[tuple]) -> None:
 
 @pytest.fixture
 def dcomm_main(tmp_path, monkeypatch, capsys):
-    """``dcomm_main(*args)``: :func:`dcomm.cli.main` in-process, in ``tmp/cwd``, for a command that ends in
-    ``sys.exit`` (an error of the pre-flight or of a job, ``--help``); returns a CompletedProcess-like
-    result. What Hydra's job logging configured (a run's log file, its console handler) is undone."""
+    """``dcomm_main(*args)``: :func:`dcomm.cli.main` in-process, in ``tmp/cwd``, as the ``dcomm`` command runs
+    it (an error of the pre-flight or of a job, ``--help``, a run or sweep on the local launcher); returns a
+    CompletedProcess-like result (exit code 0 where main returns). What Hydra's job logging configured
+    (a run's log file, its console handler) and the environment variables main sets are undone."""
     from dcomm.cli import main
     from dcomm.tracking import TELEMETRY_OFF
 
@@ -129,7 +134,8 @@ def dcomm_main(tmp_path, monkeypatch, capsys):
         cwd = tmp_path / "cwd"
         cwd.mkdir(exist_ok=True)
         for key in TELEMETRY_OFF:  # main() sets them where unset; keep this process's environment as it was
-            monkeypatch.delenv(key, raising=False)
+            monkeypatch.setenv(key, "")  # (recorded, so that monkeypatch restores or removes it)
+            monkeypatch.delenv(key)
         monkeypatch.chdir(cwd)
         argv = ["dcomm", *args]
         if run_dir:
@@ -139,13 +145,15 @@ def dcomm_main(tmp_path, monkeypatch, capsys):
         monkeypatch.setattr(sys, "argv", argv)
         capsys.readouterr()
         logs = _logging_state()
+        code: int | str | None = 0
         try:
-            with pytest.raises(SystemExit) as exc:
-                main()  # an error must end in sys.exit, never in an exception (a traceback)
+            main()  # an error must end in sys.exit, never in an exception (a traceback)
+        except SystemExit as exc:
+            code = exc.code
         finally:
             _restore_logging(logs)
         out, err = capsys.readouterr()
-        return subprocess.CompletedProcess(argv, exc.value.code, out, err)
+        return subprocess.CompletedProcess(argv, 0 if code is None else code, out, err)
 
     return call
 

@@ -128,7 +128,7 @@ LEVELS_JOBS = [
 ]
 
 
-def test_tiny_cora_levels_multirun_and_its_relaunch(tmp_path, seed_dir):
+def test_tiny_cora_levels_multirun_and_its_relaunch(tmp_path, seed_dir, dcomm_main):
     sweep = tmp_path / "sweep"
     args = ["experiment=cora_levels", "train.epochs=2", 'hydra.sweeper.params.seed="range(1)"',
             f"hydra.sweep.dir={sweep}", f"data.root={tmp_path / 'data'}", f"data.seed_dir={seed_dir}", "logger=csv",
@@ -155,9 +155,10 @@ def test_tiny_cora_levels_multirun_and_its_relaunch(tmp_path, seed_dir):
     jobs = job_list(multirun.hydra.sweeper.params, multirun.hydra.sweeper.arms, list(multirun.hydra.overrides.task))
     assert len(jobs) == len(expected)
 
-    # relaunching: the same job numbers and names, every job skipped (finished with the same config)
+    # relaunching (in-process, dcomm.cli.main): the same job numbers and names, every job skipped (finished
+    # with the same config)
     stamps = {name: (sweep / name / "metrics.json").stat().st_mtime_ns for name in expected}
-    again = _dcomm(tmp_path / "cwd", *args)
+    again = dcomm_main(*args, run_dir=False)
     assert again.returncode == 0, again.stdout + again.stderr
     assert sorted(p.name for p in sweep.iterdir() if p.is_dir()) == sorted(expected)
     assert {name: (sweep / name / "metrics.json").stat().st_mtime_ns for name in expected} == stamps
