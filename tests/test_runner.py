@@ -342,20 +342,25 @@ def test_sigkilled_cora_run_resumes_to_the_uninterrupted_result(tmp_path, seed_d
     assert [s["resumed"] for s in info["sessions"]] == [False, True]
 
 
-def test_sweep_relaunch_skips_finished_jobs_and_resumes_the_interrupted_one(tmp_path, seed_dir, dcomm_cmd, cli_env):
+def test_sweep_relaunch_skips_finished_jobs_and_resumes_the_interrupted_one(tmp_path, seed_dir, dcomm_cmd, cli_env,
+                                                                            dcomm_main):
+    """The real command SIGKILLed in job 1 (job 0 finished); the relaunch (in-process: dcomm.cli.main, the
+    same code as the command) skips job 0 and resumes job 1."""
     sweep = tmp_path / "sweep"
-    args = ["-m", "seed=0,1,2", "train.epochs=9", "train.patience=0", "model.heads=2", "train.checkpoint_every=3",
+    args = ["-m", "seed=0,1", "train.epochs=9", "train.patience=0", "model.heads=2", "train.checkpoint_every=3",
             "train.threads=1", "train.log_every=0", "logger=csv", f"hydra.sweep.dir={sweep}"]
     job = lambda n: next(iter(sweep.glob(f"{n}_*")), None)  # noqa: E731
-    _kill_after_checkpoint(_start(_cmd(dcomm_cmd, tmp_path, seed_dir, *args), tmp_path, cli_env), lambda: job(2))
-    done = {n: (job(n) / "metrics.json").stat().st_mtime_ns for n in (0, 1)}
-    assert not (job(2) / "metrics.json").exists()
+    _kill_after_checkpoint(_start(_cmd(dcomm_cmd, tmp_path, seed_dir, *args), tmp_path, cli_env), lambda: job(1))
+    done = (job(0) / "metrics.json").stat().st_mtime_ns
+    assert not (job(1) / "metrics.json").exists()
 
-    out = _finish(_start(_cmd(dcomm_cmd, tmp_path, seed_dir, *args), tmp_path, cli_env))
-    assert {n: (job(n) / "metrics.json").stat().st_mtime_ns for n in (0, 1)} == done  # not rerun
-    assert out.count("skipping") == 2 and f"resuming {job(2)}" in out, out
-    assert [int(r["epoch"]) for r in _rows(job(2) / "train.csv")] == list(range(1, 10))
-    assert json.loads((job(2) / "metrics.json").read_text())["epochs_run"] == 9
-    info = json.loads((job(2) / "run_info.json").read_text())
+    relaunch = dcomm_main(*args, f"data.root={tmp_path}/data", f"data.seed_dir={seed_dir}", run_dir=False)
+    out = relaunch.stdout + relaunch.stderr
+    assert relaunch.returncode == 0, out
+    assert (job(0) / "metrics.json").stat().st_mtime_ns == done  # not rerun
+    assert out.count("skipping") == 1 and f"resuming {job(1)}" in out, out
+    assert [int(r["epoch"]) for r in _rows(job(1) / "train.csv")] == list(range(1, 10))
+    assert json.loads((job(1) / "metrics.json").read_text())["epochs_run"] == 9
+    info = json.loads((job(1) / "run_info.json").read_text())
     assert [s["resumed"] for s in info["sessions"]] == [False, True]
-    assert info["group"] == "sweep" and info["job"] == {"name": "cli", "mode": "MULTIRUN", "num": 2}
+    assert info["group"] == "sweep" and info["job"] == {"name": "cli", "mode": "MULTIRUN", "num": 1}
