@@ -11,6 +11,7 @@ import contextlib
 import io
 import json
 import logging
+import os
 import shutil
 import string
 import sys
@@ -117,8 +118,8 @@ def app_help(argv: list[str]) -> str | None:
     from hydra.core.hydra_config import HydraConfig
 
     try:
-        with contextlib.redirect_stderr(io.StringIO()):  # argparse's message: Hydra's parser says it
-            args = get_args_parser().parse_args(argv)
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+            args = get_args_parser().parse_args(argv)  # argparse's message (or --version): Hydra's parser says it
     except SystemExit:
         return None
     if not args.help or any(getattr(args, k, None) is not None for k in
@@ -217,7 +218,10 @@ def main() -> None:
         if any(a in ("--help", "-h") for a in argv):
             text = app_help(argv)
             if text is not None:
-                print(text)
+                try:
+                    print(text, flush=True)
+                except BrokenPipeError:  # dcomm --help | head: the reader has what it wanted
+                    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
                 sys.exit(0)
         elif not any(a in ("--hydra-help", "--cfg", "-c", "--info", "-i") for a in argv):
             preflight(argv)

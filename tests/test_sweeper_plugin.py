@@ -230,3 +230,17 @@ def test_help_names_dcomm_lists_groups_options_and_presets(dcomm_main):
     presets = text[text.index("== Presets"):]
     for preset in sorted(p.stem for p in (REPO / "conf" / "experiment").glob("*.yaml")):
         assert re.search(rf"^  {preset} ", presets, re.M), preset
+
+
+def test_help_is_printed_from_one_composition_unless_hydra_must(tmp_path):
+    """dcomm prints its own template (Hydra would list every config group twice first, seconds of CPU); a
+    template with Hydra's placeholders, or a flag that changes the config search, is left to Hydra."""
+    from dcomm.cli import UserError, app_help
+
+    text = app_help(["--help", "task=gridnav", "hydra.help.template=${hydra.job.name} $$5 ${hydra.runtime.choices.env}"])
+    assert text == "cli $5 gridnav"  # Hydra's job name and $$ escape, this command line's choices
+    assert app_help(["--help", "hydra.help.template=$FLAGS_HELP"]) is None
+    assert app_help(["--help", "--config-dir", str(tmp_path)]) is None
+    assert app_help(["--help", "channel=nope", "--nonsense"]) is None  # argparse's error: Hydra's parser says it
+    with pytest.raises(UserError, match="channel=nope: no such option"):
+        app_help(["--help", "channel=nope"])
