@@ -10,6 +10,7 @@ import logging
 import os
 import subprocess
 import sys
+from collections import Counter
 from pathlib import Path
 
 import pytest
@@ -25,11 +26,32 @@ if os.environ.get("PYTEST_XDIST_WORKER"):  # `make test` runs two workers on two
 
 REPO = Path(__file__).resolve().parents[1]
 
+# Seconds a test module takes on one core (measured, rounded; `pytest --durations=0 <file>`), for modules
+# far slower than their number of tests says: real runs, sweeps and `dcomm` subprocesses. `make test`
+# (pytest-xdist, a file per worker) starts the heaviest modules first, so that no worker is left running
+# one long module at the end while the other idles; a module not listed counts 0.3 s per test.
+MODULE_SECONDS = {"test_launchers.py": 45, "test_plugins.py": 35, "test_runner.py": 30, "test_sweeps.py": 30,
+                  "test_sweeper_plugin.py": 20, "test_tracking.py": 15, "test_cli.py": 12}
+
 # CI runs the same hypothesis examples every time (a failure there is reproducible, never luck);
 # a local run explores new ones.
 settings.register_profile("ci", derandomize=True, print_blob=True)
 if os.environ.get("CI"):
     settings.load_profile("ci")
+
+
+def pytest_configure(config):
+    # xdist would order the files by their number of tests instead (its --loadscope-reorder, on by default)
+    if hasattr(config.option, "loadscopereorder"):
+        config.option.loadscopereorder = False
+
+
+def pytest_collection_modifyitems(config, items):
+    """Modules heaviest first (:data:`MODULE_SECONDS`), each module's tests together and in their order."""
+    counts = Counter(item.path for item in items)
+    modules = sorted(counts, key=lambda path: -MODULE_SECONDS.get(path.name, 0.3 * counts[path]))
+    rank = {path: i for i, path in enumerate(modules)}
+    items.sort(key=lambda item: rank[item.path])
 
 
 @pytest.fixture(scope="session")
