@@ -91,7 +91,37 @@ def test_plugin_task_learns_and_is_recorded(plugin_runs):
         assert rows[0] == "step,loss,accuracy,payload_bits_per_message" and len(rows) == 1 + 6
 
 
-def test_plugin_task_resumes_bit_for_bit(tmp_path, monkeypatch):
+@pytest.fixture
+def unload_examples():
+    """The example plugins a test imports in-process are gone after it: their modules, registry entries, YAML
+    folders and ConfigStore options (other tests in this process compare option lists with conf/)."""
+    from hydra.core.config_store import ConfigStore
+
+    import dcomm.registry as registry
+
+    before = set(sys.modules)
+    yield
+    new = [m for m in set(sys.modules) - before
+           if str(getattr(sys.modules[m], "__file__", None) or "").startswith(str(EXAMPLES))]
+    roots = {m.split(".")[0] for m in new}
+    repo = ConfigStore.instance().repo
+    for group, reg in registry.REGISTRIES.items():
+        for name, entry in list(reg.entries.items()):
+            if any(o is not None and o.__module__.split(".")[0] in roots for o in (entry.cls, entry.config)):
+                del reg.entries[name]
+                for key in (f"{name}_schema.yaml", f"{name}.yaml"):
+                    repo.get(group, {}).pop(key, None)
+    for path in list(registry.CONFIG_DIRS):
+        if EXAMPLES.resolve() in path.parents:
+            for option in path.glob("*/*.yaml"):
+                repo.get(option.parent.name, {}).pop(option.name, None)
+            registry.CONFIG_DIRS.remove(path)
+    registry._loaded.difference_update(roots)
+    for name in new:
+        sys.modules.pop(name, None)
+
+
+def test_plugin_task_resumes_bit_for_bit(tmp_path, monkeypatch, unload_examples):
     """The runner checkpoints a plugin task like any other: a run interrupted after a checkpoint and
     resumed ends exactly where an uninterrupted one does (timing aside)."""
     from hydra import compose, initialize_config_dir
