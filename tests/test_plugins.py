@@ -157,11 +157,13 @@ def test_plugin_task_resumes_bit_for_bit(tmp_path, monkeypatch, unload_examples)
     assert (tmp_path / "cut" / "train.csv").read_text() == (tmp_path / "whole" / "train.csv").read_text()
 
 
-def test_report_names_plugin_arms(plugin_runs, tmp_path):
+def test_report_names_plugin_arms(plugin_runs, tmp_path, monkeypatch):
+    """dcomm-report in-process (its main), without the plugins: it reads what the runs recorded."""
+    from dcomm.report.cli import main as report_main
+
+    monkeypatch.delenv("DCOMM_PLUGINS", raising=False)
     out = tmp_path / "report"
-    proc = subprocess.run([str(BIN / "dcomm-report"), str(plugin_runs), "--out", str(out)], env=_env(""),
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    report_main([str(plugin_runs), "--out", str(out)])
     text = (out / "report.md").read_text()
     assert "stochastic rounding M=4" in text
     assert "relay" in text and "accuracy" in text  # the unknown task gets the generic table
