@@ -1,6 +1,6 @@
 """Launchers end to end: the same real 4-job Cora sweep under local, joblib, Ray and an Optuna study.
 
-Each sweep is a ``dcomm -m`` subprocess (a few seconds of imports each); the jobs train 5 epochs.
+Each sweep is a ``dcomm -m`` subprocess (a few seconds of imports each); the jobs train 2 epochs, CSV logs only.
 Same seed, same metrics on CPU: joblib's and Ray's jobs must equal the local launcher's exactly.
 The Ray and Optuna sweeps are ``slow`` (``make test-slow``); ``make test`` keeps the joblib one.
 """
@@ -25,7 +25,8 @@ from dcomm.cli import CONF_DIR
 from dcomm.config import register_schemas
 
 REPO = Path(__file__).resolve().parents[1]
-JOBS = ["channel=discrete", "channel.levels=16,8", "seed=0,1", "train.epochs=5", "train.patience=0", "train.threads=1", "train.log_every=0"]
+JOBS = ["channel=discrete", "channel.levels=16,8", "seed=0,1", "train.epochs=2", "train.patience=0", "train.threads=1",
+        "train.log_every=0", "logger=csv"]
 LOOPBACK = {"127.0.0.1", "::1", "::ffff:127.0.0.1"}
 
 
@@ -160,13 +161,13 @@ def test_joblib_n_jobs_may_count_from_the_cores():
 # -- real sweeps ----------------------------------------------------------------------------------------
 def test_local_sweep_runs_the_four_jobs(local_metrics):
     assert sorted(local_metrics) == [
-        "0_channel.levels=16,channel=discrete,seed=0,train.epochs=5,train.log_every=0,train.patience=0,train.threads=1",
-        "1_channel.levels=16,channel=discrete,seed=1,train.epochs=5,train.log_every=0,train.patience=0,train.threads=1",
-        "2_channel.levels=8,channel=discrete,seed=0,train.epochs=5,train.log_every=0,train.patience=0,train.threads=1",
-        "3_channel.levels=8,channel=discrete,seed=1,train.epochs=5,train.log_every=0,train.patience=0,train.threads=1",
+        "0_channel.levels=16,channel=discrete,seed=0,train.epochs=2,train.log_every=0,train.patience=0,train.threads=1",
+        "1_channel.levels=16,channel=discrete,seed=1,train.epochs=2,train.log_every=0,train.patience=0,train.threads=1",
+        "2_channel.levels=8,channel=discrete,seed=0,train.epochs=2,train.log_every=0,train.patience=0,train.threads=1",
+        "3_channel.levels=8,channel=discrete,seed=1,train.epochs=2,train.log_every=0,train.patience=0,train.threads=1",
     ]
     assert [(m["levels"], m["seed"], m["epochs_run"]) for m in local_metrics.values()] == [
-        (16, 0, 5), (16, 1, 5), (8, 0, 5), (8, 1, 5)]
+        (16, 0, 2), (16, 1, 2), (8, 0, 2), (8, 1, 2)]
 
 
 def test_joblib_sweep_equals_local(tmp_path, data_args, local_metrics):
