@@ -135,3 +135,16 @@ def test_objective_values_name_what_is_missing():
     assert objective_values(metrics, ["bits", "val_acc"]) == [3.0, 0.8]
     with pytest.raises(ConfigError, match=r"objectives: nope not in this task's metrics \(available: bits, val_acc\)"):
         objective_values(metrics, ["val_acc", "nope"])
+
+
+def test_the_cli_module_imports_no_torch(cli_env):
+    """A fresh process: ``dcomm.cli`` (and the tracking it uses before a run) imports none of torch, TorchRL,
+    PyG, wandb, tqdm or Ray; what a command pays before its pre-flight is the components it registers."""
+    import subprocess
+    import sys
+
+    heavy = ("torch", "torchrl", "torch_geometric", "tensordict", "wandb", "tqdm", "ray")
+    code = f"import sys, dcomm.cli, dcomm.tracking; print(sorted(m for m in {heavy!r} if m in sys.modules))"
+    proc = subprocess.run([sys.executable, "-c", code], env=cli_env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]"
