@@ -3,6 +3,7 @@ command-line sweep values, checked in-process."""
 
 from __future__ import annotations
 
+import functools
 import itertools
 
 import pytest
@@ -307,8 +308,10 @@ def test_job_list_errors_are_one_line(arms, params, overrides, message):
     assert "\n" not in str(err.value)
 
 
-def _preset_jobs(name: str, *overrides: str):
-    """The preset's composed config (seed 0 of its first job) and its job list."""
+@functools.cache
+def _preset_jobs(name: str, *overrides: str, compose_arms: bool = True):
+    """The preset's job list and the effective config of each arm at its first seed (composing is most of
+    a call: read-only results, cached; ``compose_arms=False``: the job list alone)."""
     register_schemas()
     with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
         cfg = compose("config", overrides=[f"experiment={name}", *overrides], return_hydra_config=True)
@@ -320,7 +323,7 @@ def _preset_jobs(name: str, *overrides: str):
         jobs = job_list(sw.params, sw.arms, task)
         # the effective config of every arm (at its first seed): what the job would run
         arms = {}
-        for job in jobs:
+        for job in jobs if compose_arms else []:
             key = tuple(o for o in job if not o.startswith("seed="))
             if key not in arms:
                 arms[key] = to_objects(compose("config", overrides=job))
@@ -427,7 +430,7 @@ def test_job_order_is_deterministic_and_seed_varies_fastest():
                         ["channel=discrete", "channel.levels=16", "seed=0", "experiment=grid_capacity"]]
     assert jobs[-1] == ["channel=discrete", "channel.levels=2", "model.message_size=2", "seed=2",
                         "experiment=grid_capacity"]
-    assert _preset_jobs("grid_capacity")[0] == jobs
+    assert _preset_jobs("grid_capacity", compose_arms=False)[0] == jobs  # composed again, not the cached list
 
 
 def test_the_quick_penalty_sweep_of_the_makefile():
