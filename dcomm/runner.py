@@ -117,6 +117,7 @@ class Experiment:
         metrics = {"task": task.registry_name, "seed": self.seed, **task.final_metrics()}
         if task.channel is not None:
             metrics["channel_label"] = task.channel.label()
+            metrics["framed_format"] = type(task.channel).framed_format  # the stream framed_bits count
         if channel:
             metrics.setdefault("channel", channel.get("name"))
             metrics.setdefault("levels", channel.get("levels"))
@@ -130,7 +131,7 @@ def summary(task_name: str, metrics: Mapping[str, Any]) -> str:
     entry = TASKS[task_name] if task_name in TASKS else None
     keys = ("channel", "levels", "lam", *(entry.cls.summary_keys if entry and entry.cls else ()))
     return " ".join(f"{k}={metrics[k]:.4g}" if isinstance(metrics[k], float) else f"{k}={metrics[k]}"
-                    for k in dict.fromkeys(keys) if k in metrics)
+                    for k in dict.fromkeys(keys) if metrics.get(k) is not None)
 
 
 

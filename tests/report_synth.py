@@ -138,7 +138,7 @@ def cora_values(cfg: dict[str, Any]) -> dict[str, Any]:
     bits = 2272.0 if ch["name"] == "real" else 71 * math.log2(levels or 2) * 4 / (1 + 100 * lam)
     return {"best_epoch": rng.randint(3, 12), "epochs_run": 12, "val_acc": 0.70 + 0.08 * rng.random(),
             "test_acc": 0.72 + 0.08 * rng.random(), "expected_bits_per_edge": bits * (0.9 + 0.2 * rng.random()),
-            "payload_bits_per_edge": bits, "wire_bits_per_edge": bits * 0.8, "train_seconds": 10 * rng.random()}
+            "payload_bits_per_edge": bits, "framed_bits_per_edge": bits * 0.8, "train_seconds": 10 * rng.random()}
 
 
 def cora_curve(cfg: dict[str, Any], rows: int = 12) -> list[dict[str, float]]:
@@ -156,7 +156,7 @@ def grid_values(cfg: dict[str, Any]) -> dict[str, Any]:
             "final_mean_length": 6 + rng.random(), "eval_success_rate": 0.5 + 0.3 * rng.random(),
             "eval_len_over_oracle": 1.5 + rng.random(), "eval_mean_length": 6.0, "eval_mean_return": -1.0,
             "eval_return_over_oracle": 0.6 + 0.1 * rng.random(), "eval_payload_bits_per_message": 40.0,
-            "eval_wire_bits_per_episode": 7 + rng.random(), "eval_messages_sent_per_episode": 1 + rng.random(),
+            "eval_on_change_bits_per_episode": 7 + rng.random(), "eval_messages_sent_per_episode": 1 + rng.random(),
             "train_seconds": 5.0, "env_steps_per_s": 800.0}
 
 
@@ -203,6 +203,8 @@ def write_run(run_dir: Path, cfg: dict[str, Any], overrides: Sequence[str], *, f
                    "seed": cfg["seed"], **values(cfg), "config": effective_config(cfg)}
         if label:
             metrics["channel_label"] = channel_label(ch) if label is True else label
+            metrics["framed_format"] = "big-endian float32, no header" if ch["name"] == "real" else \
+                "Elias-gamma per element, 19-byte header with a CRC32"
         if "dataset" in cfg["task"]:
             metrics["dataset"] = cfg["task"]["dataset"]
         (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=1))

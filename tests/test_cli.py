@@ -101,9 +101,9 @@ def test_tiny_run_writes_metrics_and_train_csv(tmp_path, seed_dir, dcomm):
     metrics = json.loads((run / "metrics.json").read_text())
     for key in ("val_acc", "test_acc"):
         assert 0.0 <= metrics[key] <= 1.0, (key, metrics[key])
-    for key in ("expected_bits_per_edge", "payload_bits_per_edge", "wire_bits_per_edge"):
+    for key in ("expected_bits_per_edge", "payload_bits_per_edge", "framed_bits_per_edge"):
         assert metrics[key] > 0, (key, metrics[key])
-    assert metrics["wire_bits_per_edge"] >= metrics["payload_bits_per_edge"]
+    assert metrics["framed_bits_per_edge"] >= metrics["payload_bits_per_edge"]
     assert metrics["channel"] == "discrete" and metrics["levels"] == 4
     assert metrics["channel_label"] == "M=4" and metrics["config"]["channel"]["levels"] == 4
 

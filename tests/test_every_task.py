@@ -16,30 +16,41 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 PLUGIN = "relay_task"
 
 
-def _tasks() -> list[str]:
-    """Every task registered once the built-ins and the example plugin are imported."""
-    import importlib
-    import sys
-
-    if str(EXAMPLES) not in sys.path:
-        sys.path.append(str(EXAMPLES))
+def _builtin_tasks() -> list[str]:
     from dcomm.registry import TASKS, load_plugins
 
     load_plugins()
-    importlib.import_module(PLUGIN)
     return TASKS.names()
 
 
-TASK_NAMES = _tasks()
+#: the example plugin's tasks (imported by the fixture below, so that collecting this file registers nothing)
+PLUGIN_TASKS = ["relay"]
+TASK_NAMES = _builtin_tasks() + PLUGIN_TASKS
 
 
 @pytest.fixture(scope="module")
 def plugin_env():
+    """The example plugin on the path and in DCOMM_PLUGINS (for the processes execution starts), its
+    registrations undone afterwards so other tests in this worker see the built-ins only."""
+    import importlib
+    import sys
+
+    from dcomm import registry
+    from dcomm.registry import CONFIG_DIRS, REGISTRIES
+
+    saved = ({g: dict(r.entries) for g, r in REGISTRIES.items()}, list(CONFIG_DIRS))
     mp = pytest.MonkeyPatch()
     mp.syspath_prepend(str(EXAMPLES))
     mp.setenv("DCOMM_PLUGINS", PLUGIN)
+    importlib.import_module(PLUGIN)
     yield
     mp.undo()
+    for group, entries in saved[0].items():
+        REGISTRIES[group].entries = entries
+    CONFIG_DIRS[:] = saved[1]
+    for name in [m for m in sys.modules if m == PLUGIN or m.startswith(PLUGIN + ".")]:
+        del sys.modules[name]
+    registry._loaded.discard(PLUGIN)
 
 
 def _objs(name: str, tmp: Path):
@@ -58,10 +69,10 @@ def _results(metrics: dict) -> str:
     return json.dumps({k: v for k, v in metrics.items() if not timing.search(k)}, sort_keys=True)
 
 
-def test_every_task_has_a_smoke_config_and_the_plugin_is_among_them():
+def test_every_task_has_a_smoke_config_and_the_plugin_is_among_them(plugin_env):
     from dcomm.registry import TASKS
 
-    assert {"cora", "gridnav", "vmas", "relay"} <= set(TASK_NAMES)
+    assert {"cora", "gridnav", "vmas", "relay"} <= set(TASK_NAMES) == set(TASKS.names())
     assert all(TASKS[n].cls.smoke for n in TASK_NAMES)
 
 

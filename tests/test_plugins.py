@@ -67,7 +67,7 @@ def test_plugin_channel_trains_on_cora(plugin_runs):
     # every element costs its codeword: 0, 1 or 1 bit for M=4 (k+1 = 1, 2, 3, 4 -> 0, 1, 1, 2 bits)
     assert 0 < m["payload_bits_per_edge"] <= 2 * 71
     # the Elias-gamma stream frames each element (2L + 1 bits) plus one header per layer
-    assert m["wire_bits_per_edge"] > 71 + m["payload_bits_per_edge"]
+    assert m["framed_bits_per_edge"] > 71 + m["payload_bits_per_edge"]
     assert m["val_acc"] > 0.2  # above the 7-class chance level of a model that learned nothing
 
 
@@ -76,7 +76,7 @@ def test_plugin_channel_trains_on_gridnav(plugin_runs):
     assert m["channel"] == "stochround" and m["env_steps"] == 640
     assert m["eval_payload_bits_per_message"] <= 2 * 4
     # symbols were sent, so the whole-message code was fitted and really decoded
-    assert m["eval_wire_bits_per_message"] > 0 and m["eval_codebook_messages"] >= 1
+    assert m["eval_huffman_bits_per_message"] > 0 and m["eval_codebook_messages"] >= 1
 
 
 def test_plugin_task_learns_and_is_recorded(plugin_runs):

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from dcomm.channels.base import Channel, SymbolChannel, Transmission, check_unit_interval, straight_through
+from dcomm.channels.base import (Channel, RealValued, SymbolChannel, Transmission, check_unit_interval, check_wire_methods,
+                                 straight_through)
 from dcomm.channels.bernoulli import BernoulliChannel, BernoulliChannelConfig
 from dcomm.channels.discrete import DiscreteChannel, DiscreteChannelConfig
 from dcomm.channels.gumbel import GumbelChannel, GumbelChannelConfig
@@ -15,7 +16,11 @@ from dcomm.registry import CHANNELS
 
 
 def build_channel(cfg: Any) -> Channel:
-    """Build the channel registered under ``cfg.name`` from its config dataclass."""
+    """Build the channel registered under ``cfg.name`` from its config dataclass (its class must say
+    how its messages cross the wire: :func:`~dcomm.channels.base.check_wire_methods`)."""
+    entry = CHANNELS[getattr(cfg, "name", None)]
+    if entry.cls is not None:
+        check_wire_methods(entry.cls)
     return CHANNELS.build(cfg)
 
 
@@ -32,10 +37,12 @@ __all__ = [
     "NoneChannelConfig",
     "RealChannel",
     "RealChannelConfig",
+    "RealValued",
     "SharedNoise",
     "SymbolChannel",
     "Transmission",
     "build_channel",
     "check_unit_interval",
+    "check_wire_methods",
     "straight_through",
 ]

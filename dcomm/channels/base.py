@@ -129,8 +129,9 @@ class Channel(nn.Module, ABC):
 
     def receive(self, sent: Tensor, noise: Optional[Tensor]) -> Tensor:
         """Receiver: the value rebuilt from what crossed the wire (:attr:`Transmission.sent`) and the
-        shared ``noise`` of :meth:`link_noise`; bit for bit the :attr:`Transmission.value` of the sender's use."""
-        return sent.float()
+        shared ``noise`` of :meth:`link_noise`; bit for bit the :attr:`Transmission.value` of the sender's use.
+        Every channel says it (no default could be right for all: see :func:`check_wire_methods`)."""
+        raise NotImplementedError(f"{type(self).__name__} must implement receive")
 
     # -- wire -------------------------------------------------------------------------------
     @property
@@ -138,16 +139,18 @@ class Channel(nn.Module, ABC):
         """Symbols per message element, or None for a real-valued (or silent) channel."""
         return None
 
+    #: the framed stream's format in words, for reports' captions (e.g. ``"big-endian float32"``)
+    framed_format: ClassVar[str] = ""
+
     def compress(self, sent: Tensor) -> bytes:
-        """Bytes that carry ``sent`` (:attr:`Transmission.sent`, any shape): 32-bit floats by default."""
-        return np.ascontiguousarray(sent.detach().cpu().numpy(), dtype=">f4").tobytes()
+        """Bytes that carry ``sent`` (:attr:`Transmission.sent`, any shape): the framed stream, whose
+        bits are the ``framed_bits`` of every task. Every channel says it (:func:`check_wire_methods`):
+        :class:`RealValued` for 32-bit floats, :class:`SymbolChannel` for the thesis code."""
+        raise NotImplementedError(f"{type(self).__name__} must implement compress")
 
     def decompress(self, data: bytes, count: int) -> Tensor:
         """Inverse of :meth:`compress`: ``count`` elements, flattened (the receiver knows the shape)."""
-        out = torch.from_numpy(np.frombuffer(data, dtype=">f4").astype(np.float32))
-        if out.numel() != count:
-            raise ValueError(f"expected {count} floats, got {out.numel()}")
-        return out
+        raise NotImplementedError(f"{type(self).__name__} must implement decompress")
 
     def compress_message(self, sent: Tensor) -> bytes:
         """One message's bytes without any stream header, for a frame that carries its own framing
@@ -264,12 +267,47 @@ class Channel(nn.Module, ABC):
         return f"input_kind={self.input_kind!r}"
 
 
+class RealValued:
+    """Wire methods of a channel whose :attr:`Transmission.sent` is the value itself: big-endian
+    32-bit floats, received as they were sent."""
+
+    framed_format = "big-endian float32, no header"
+
+    def compress(self, sent: Tensor) -> bytes:
+        return np.ascontiguousarray(sent.detach().cpu().numpy(), dtype=">f4").tobytes()
+
+    def decompress(self, data: bytes, count: int) -> Tensor:
+        out = torch.from_numpy(np.frombuffer(data, dtype=">f4").astype(np.float32))
+        if out.numel() != count:
+            raise ValueError(f"expected {count} floats, got {out.numel()}")
+        return out
+
+    def receive(self, sent: Tensor, noise: Optional[Tensor]) -> Tensor:
+        return sent.float()
+
+
+WIRE_METHODS = ("compress", "decompress", "receive")
+
+
+def check_wire_methods(cls: type) -> None:
+    """A channel class must say how its messages cross the wire and are rebuilt (:data:`WIRE_METHODS`)
+    and describe its stream (``framed_format``): a default would report a wrong ``framed_bits`` or
+    rebuild wrong values quietly. ``TypeError`` naming what is missing."""
+    missing = [m for m in WIRE_METHODS if getattr(cls, m) is getattr(Channel, m)]
+    if not getattr(cls, "framed_format", ""):
+        missing.append("framed_format")
+    if missing:
+        raise TypeError(f"channel {cls.__name__} must define {', '.join(missing)} (subclass SymbolChannel for "
+                        "integer symbols, or mix in RealValued for 32-bit floats; see docs/architecture.md)")
+
+
 class SymbolChannel(Channel):
     """A channel that sends integer symbols in ``0..levels-1`` (``self.levels``) with the thesis's
     variable-length code: payload bits ``floor(log2(k + 1))`` per element, and on the wire the
     Elias-gamma stream of :func:`dcomm.bits.framed.encode_stream` (header, count and CRC32 included)."""
 
     levels: int
+    framed_format = "Elias-gamma per element, 19-byte header with a CRC32"
 
     @property
     def alphabet_size(self) -> int:

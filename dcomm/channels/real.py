@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from dcomm.channels.base import Channel, Transmission
+from dcomm.channels.base import Channel, RealValued, Transmission
 from dcomm.registry import CHANNELS
 
 FLOAT_BITS = 32
@@ -28,7 +28,7 @@ class NoneChannelConfig:
 
 
 @CHANNELS.register("real", RealChannelConfig)
-class RealChannel(Channel):
+class RealChannel(RealValued, Channel):
     """Identity channel: the receiver gets the sender's float32 values, 32 bits per element.
 
     Shapes: ``u`` ``(..., n)`` -> ``value`` ``(..., n)``.
@@ -58,6 +58,7 @@ class NoneChannel(Channel):
 
     input_kind = "real"
     differentiable = False
+    framed_format = "nothing (0 bytes)"
 
     def forward(self, u: Tensor, eps: Tensor | None = None) -> Transmission:
         return Transmission(value=u.detach().new_zeros(u.shape))
@@ -69,6 +70,9 @@ class NoneChannel(Channel):
         if data:
             raise ValueError(f"the none channel sends nothing, got {len(data)} bytes")
         return torch.zeros(count)
+
+    def receive(self, sent: Tensor, noise: Tensor | None) -> Tensor:
+        return torch.zeros_like(sent, dtype=torch.float32)
 
     def payload_bits(self, t: Transmission) -> Tensor:
         return t.value.new_zeros(t.value.shape)

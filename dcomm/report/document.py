@@ -20,11 +20,11 @@ from dcomm.report.collect import Collection, Run, age, public_overrides, public_
 from dcomm.report.figures import Figure, palette
 from dcomm.report.provenance import markdown as provenance_md
 from dcomm.report.provenance import provenance
-from dcomm.report.sections import Context, task_sections
+from dcomm.report.sections import Context, task_sections, upgrade
 from dcomm.report.tables import Table
 
 log = logging.getLogger(__name__)
-RUN_FIELDS = ("val_acc", "test_acc", "expected_bits_per_edge", "payload_bits_per_edge", "wire_bits_per_edge",
+RUN_FIELDS = ("val_acc", "test_acc", "expected_bits_per_edge", "payload_bits_per_edge", "framed_bits_per_edge",
               "huffman_bits_per_edge", "entropy_bits_per_edge", "rate_bits_per_edge", "prior_bits", "best_epoch",
               "epochs_run", "env_steps", "steps_to_target", "eval_success_rate", "eval_len_over_oracle",
               "eval_payload_bits_per_message")
@@ -192,6 +192,8 @@ def build_report(col: Collection, out: Path, title: Optional[str] = None) -> Pat
     """Write every table, figure and ``report.md`` into ``out``; returns the report's path."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    for run in col.runs:
+        upgrade(run)
     arms = group(col.runs)
     styles = palette(arms)
     tables: list[Table] = []

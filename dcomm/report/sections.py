@@ -18,7 +18,7 @@ from types import ModuleType
 from typing import Optional, Sequence
 
 from dcomm.report.arms import Arm
-from dcomm.report.collect import Sweep
+from dcomm.report.collect import Run, Sweep
 from dcomm.report.fault_figures import Robustness, fig_robustness, robustness_table
 from dcomm.report.figures import Figure, Style, fig_curves
 from dcomm.report.tables import Table, metrics_table
@@ -68,6 +68,24 @@ def report_module(task: str) -> Optional[ModuleType]:
 def robustness(task: str) -> Optional[Robustness]:
     """The task's ``ROBUSTNESS`` (score key, axis label, what), or None."""
     return getattr(report_module(task), "ROBUSTNESS", None)
+
+
+def upgrade(run: Run) -> None:
+    """Rename, in place, the metrics of a run written before the vocabulary of ``docs/bits.md``: the
+    task's report module's ``LEGACY`` maps an earlier name to its name now, or to None for a figure
+    whose meaning changed (dropped, so it never passes for the new one). A run that records its
+    ``framed_format`` is of the new vocabulary already."""
+    m = run.metrics
+    legacy = getattr(report_module(run.task), "LEGACY", None) if run.task and m else None
+    if not legacy or "framed_format" in m:
+        return
+    m = dict(m)
+    for old in [k for k, new in legacy.items() if new is None and k in m]:
+        del m[old]
+    for old, new in legacy.items():
+        if new is not None and old in m:
+            m.setdefault(new, m.pop(old))
+    run.metrics = m
 
 
 def task_sections(task: str, arms: Sequence[Arm], ctx: Context) -> Sections:

@@ -54,6 +54,21 @@ class Table:
         return "\n".join([head, rule, *body])
 
 
+def framed_note(arms: list[Arm]) -> str:
+    """One sentence, after a space, naming the framed stream of each channel among ``arms`` as its runs
+    recorded it (``metrics.json`` ``framed_format``); "" when none did (runs from before it was recorded)."""
+    seen: dict[str, str] = {}
+    for a in arms:
+        for r in a.finished:
+            fmt = (r.metrics or {}).get("framed_format")
+            if fmt:
+                seen.setdefault(a.channel_label or a.channel or "?", str(fmt))
+                break
+    if not seen:
+        return ""
+    return " Framed bits: each channel's own stream (" + "; ".join(f"{k}: {v}" for k, v in seen.items()) + ")."
+
+
 def _csv_value(v: Any) -> Any:
     if isinstance(v, float):
         return "" if math.isnan(v) else repr(v)

@@ -88,7 +88,7 @@ class RelayTask(Task):
     fields = ["step", "loss", "accuracy", "payload_bits_per_message"]
     step_key = "step"
     unit = "step"
-    summary_keys = ("accuracy", "payload_bits_per_message", "wire_bits_per_message")
+    summary_keys = ("accuracy", "payload_bits_per_message", "framed_bits_per_message")
     report = "relay_task.report"  # dcomm-report: its table and figure (relay_task/report.py)
     smoke = ("train.steps=60", "train.eval_every=20")
     execution = "relay_task.deploy"  # dcomm-eval / dcomm-deploy / dcomm-robustness: sender and receiver as a team
@@ -127,7 +127,7 @@ class RelayTask(Task):
             logits, _, t = self.model(items)
         return {"accuracy": float((logits.argmax(-1) == items).float().mean()),
                 "payload_bits_per_message": float(self.channel.payload_bits(t).sum(-1).mean()),
-                "wire_bits_per_message": self.channel.wire_bits(t.sent) / self.cfg.items}
+                "framed_bits_per_message": self.channel.wire_bits(t.sent) / self.cfg.items}
 
     def train_iteration(self) -> Optional[dict[str, Any]]:
         item = torch.randint(0, self.cfg.items, (self.train.batch,))

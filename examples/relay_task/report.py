@@ -16,7 +16,11 @@ from dcomm.report.figures import DPI, Figure, label_n, palette  # noqa: E402
 from dcomm.report.sections import Context  # noqa: E402
 from dcomm.report.tables import Table, arm_row, config_columns, fmt_summary, summaries  # noqa: E402
 
-METRICS = ("accuracy", "payload_bits_per_message", "wire_bits_per_message")  # metrics.json keys
+METRICS = ("accuracy", "payload_bits_per_message", "framed_bits_per_message")  # metrics.json keys
+
+
+#: metrics of runs written before docs/bits.md: earlier name -> name now
+LEGACY = {"wire_bits_per_message": "framed_bits_per_message"}
 
 
 def relay_table(arms: Sequence[Arm]) -> Optional[Table]:
@@ -30,7 +34,7 @@ def relay_table(arms: Sequence[Arm]) -> Optional[Table]:
         ("arm", lambda r: r["arm"]), ("n", lambda r: str(r["n"])),
         ("accuracy", lambda r: fmt_summary(r["_accuracy"], 3)),
         ("payload bits/msg", lambda r: fmt_summary(r["_payload_bits_per_message"], 2)),
-        ("wire bits/msg", lambda r: fmt_summary(r["_wire_bits_per_message"], 2))]
+        ("wire bits/msg", lambda r: fmt_summary(r["_framed_bits_per_message"], 2))]
     caption = ("Final evaluation on every item once (a fixed noise draw): accuracy of the receiver's guess, the "
                "channel's payload bits per message and its framed wire bits per message; mean ± 95% Student-t CI "
                "over the finished seeds (n).")

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from dcomm.channels import Channel, SymbolChannel, Transmission, check_unit_interval, straight_through
+from dcomm.channels import (Channel, RealValued, SymbolChannel, Transmission, check_unit_interval, check_wire_methods,
+                            straight_through)
 from dcomm.bits.framed import decode_stream, encode_stream
 
 
@@ -34,7 +35,7 @@ class Round(SymbolChannel):
         return Transmission(value=straight_through(u, k.float() / (self.levels - 1)), symbols=k)
 
 
-class Identity(Channel):
+class Identity(RealValued, Channel):
     def forward(self, u, eps=None):
         return Transmission(value=u)
 
@@ -80,6 +81,26 @@ def test_channel_defaults():
     ch.set_state({})
     with pytest.raises(ValueError, match=r"Identity keeps no state, got \['noise_step'\]"):
         ch.set_state({"noise_step": 1})
+
+
+def test_a_channel_that_does_not_say_how_it_crosses_the_wire_is_refused():
+    """No quiet defaults: a Channel without compress/decompress/receive/framed_format would report a
+    wrong framed figure (float32 of its symbols) or rebuild wrong values."""
+    class Silent(Channel):
+        def forward(self, u, eps=None):
+            return Transmission(value=u, symbols=u.long())
+
+        def payload_bits(self, t):
+            return t.value.new_zeros(t.value.shape)
+
+    with pytest.raises(TypeError, match="channel Silent must define compress, decompress, receive, framed_format"):
+        check_wire_methods(Silent)
+    with pytest.raises(NotImplementedError, match="Silent must implement compress"):
+        Silent().wire_bits(torch.zeros(2))
+    check_wire_methods(Identity)
+    check_wire_methods(Round)
+    assert Identity.framed_format == "big-endian float32, no header"
+    assert "Elias-gamma" in Round.framed_format
 
 
 def test_wire_bits_checks_the_round_trip():

@@ -55,7 +55,7 @@ def test_the_relay_page_has_its_table_and_figure(relay_runs, tmp_path):
         ms = [json.loads((relay_runs / f"{arm}_s{s}" / "metrics.json").read_text()) for s in (0, 1)]
         row = table[label]
         assert row["n"] == "2" and row["seeds"] == "0 1"
-        for key in ("accuracy", "payload_bits_per_message", "wire_bits_per_message"):
+        for key in ("accuracy", "payload_bits_per_message", "framed_bits_per_message"):
             s = mean_ci([m[key] for m in ms])
             assert float(row[f"{key}_mean"]) == pytest.approx(s.mean, rel=1e-12)
             assert float(row[f"{key}_ci95"]) == pytest.approx(s.ci, rel=1e-9, abs=1e-15)

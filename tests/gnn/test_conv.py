@@ -123,8 +123,11 @@ def test_a_side_prior_gets_each_links_receiver_own_sender_output(graph):
     conv(x, ei)
     msgs = conv.messages
     own, _ = conv.codec.encode(conv.lin(x).view(-1, 3, 5))  # every node's z: the sender end's output
-    assert torch.equal(msgs.context, own[ei[1]])
-    assert torch.equal(msgs.sender, own[ei[0]])
+    # to float rounding: the layer applies the sigmoid per edge, and the CPU's vectorised kernels may round
+    # a lane differently from a per-node call (seen: 6e-8 on 4 of 194 edges); a link's own z differs by far more
+    torch.testing.assert_close(msgs.context, own[ei[1]], rtol=0, atol=1e-6)
+    torch.testing.assert_close(msgs.sender, own[ei[0]], rtol=0, atol=1e-6)
+    assert (msgs.context - msgs.sender).abs().amax() > 0.1
     assert msgs.prior_table().shape == (ei.shape[1], 15, 8)
     plain = _conv(DiscreteChannel(8), prior="dithered").eval()
     plain(x, ei)

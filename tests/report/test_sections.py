@@ -65,3 +65,30 @@ def test_a_task_class_without_a_report_module_gets_the_generic_sections(sweeps, 
     arms = group(collect(sweeps["swarm"]).runs)
     got = task_sections("swarm", arms, Context("swarm", tmp_path, palette(arms)))
     assert [t.name for t in got.tables] == ["swarm_metrics"] and len(got.figures) == 1
+
+
+def test_runs_from_before_the_bits_vocabulary_are_read_under_the_new_names():
+    """An older Cora run's framed stream keeps its meaning under its new name, its training-prior
+    information becomes the rate, and the entropy figure of a prior refitted to the evaluation's own
+    messages is dropped rather than passed off as the new one; a run of the new vocabulary is untouched."""
+    from pathlib import Path
+
+    from dcomm.report.collect import Run
+    from dcomm.report.sections import upgrade
+
+    def run(metrics):
+        return Run(path=Path("x"), status="finished", metrics=metrics, config=None, overrides=None, curve={})
+
+    old = run({"task": "cora", "wire_bits_per_edge": 461.0, "entropy_bits_per_edge": 20.3,
+               "rate_bits_per_edge": 20.1, "training_prior_bits_per_edge": 23.2, "test_acc": 0.8})
+    upgrade(old)
+    assert old.metrics == {"task": "cora", "framed_bits_per_edge": 461.0, "rate_bits_per_edge": 23.2, "test_acc": 0.8}
+    grid = run({"task": "gridnav", "eval_wire_bits_per_message": 10.7, "eval_wire_bits_per_message_framed": 57.5,
+                "greedy_wire_bits_per_message_memory": 9.0, "eval_wire_bits_per_episode": 636.6})
+    upgrade(grid)
+    assert grid.metrics == {"task": "gridnav", "eval_huffman_bits_per_message": 10.7,
+                            "eval_framed_bits_per_message": 57.5, "greedy_huffman_repeat_bits_per_message": 9.0,
+                            "eval_on_change_bits_per_episode": 636.6}
+    new = run({"task": "cora", "framed_format": "f", "entropy_bits_per_edge": 23.3, "rate_bits_per_edge": 23.2})
+    upgrade(new)
+    assert new.metrics == {"task": "cora", "framed_format": "f", "entropy_bits_per_edge": 23.3, "rate_bits_per_edge": 23.2}

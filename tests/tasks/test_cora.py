@@ -36,7 +36,7 @@ def test_same_seed_gives_identical_metrics(tmp_path, objs):
     a = run(o, tmp_path / "a", seed=3)
     b = run(o, tmp_path / "b", seed=3)
     c = run(o, tmp_path / "c", seed=4)
-    keys = ("val_acc", "test_acc", "expected_bits_per_edge", "payload_bits_per_edge", "wire_bits_per_edge")
+    keys = ("val_acc", "test_acc", "expected_bits_per_edge", "payload_bits_per_edge", "framed_bits_per_edge")
     assert [a[k] for k in keys] == [b[k] for k in keys]
     assert (tmp_path / "a" / "train.csv").read_text() == (tmp_path / "b" / "train.csv").read_text()
     assert (tmp_path / "a" / "train.csv").read_text() != (tmp_path / "c" / "train.csv").read_text()
@@ -50,10 +50,10 @@ def test_bits_accounting_is_consistent(tmp_path, objs):
     # measured payload of one dither draw is close to the exact expectation
     assert abs(m["payload_bits_per_edge"] - m["expected_bits_per_edge"]) < 0.02 * m["expected_bits_per_edge"]
     # Elias-gamma framing: wire = 2 * payload + elements per edge (+ header, padding)
-    assert m["wire_bits_per_edge"] == pytest.approx(2 * m["payload_bits_per_edge"] + 71, abs=0.05)
+    assert m["framed_bits_per_edge"] == pytest.approx(2 * m["payload_bits_per_edge"] + 71, abs=0.05)
     assert m["channel"] == "discrete" and m["levels"] == 16 and m["channel_label"] == "M=16"
     real = run(objs("train.epochs=1", "channel=real"), tmp_path / "real", seed=0)
-    assert real["payload_bits_per_edge"] == real["wire_bits_per_edge"] == 32 * 71
+    assert real["payload_bits_per_edge"] == real["framed_bits_per_edge"] == 32 * 71
     assert real["channel_label"] == "real" and real["levels"] is None
 
 
@@ -209,7 +209,7 @@ def test_measure_bits_reports_every_accounting_and_the_rate_term_shortens_the_en
         # leading run of symbol 0 for free)
         assert 0.9 * bits["rate_bits_per_edge"] <= bits["entropy_bits_per_edge"] <= 1.01 * bits["rate_bits_per_edge"] + overhead
         assert bits["prior_bits"] == 32 * 7 * (2 * 4 + 3)
-        assert bits["entropy_bits_per_edge"] < bits["wire_bits_per_edge"]
+        assert bits["entropy_bits_per_edge"] < bits["framed_bits_per_edge"]
         assert model.conv1.codec.prior.updates == 60
         result[weight] = bits["entropy_bits_per_edge"]
     assert result[1.0] < 0.8 * result[0.0]
@@ -229,9 +229,20 @@ def test_rate_and_prior_need_a_channel_that_can_carry_them(objs, overrides, mess
         objs(*overrides)
 
 
+def _fit_priors(model, data) -> None:
+    """Fit every layer's prior at once to the sender outputs of the evaluations' forward."""
+    model.eval()
+    with torch.no_grad(), model.conv1.channel.replay(EVAL_SEED):
+        model(data.x, data.edge_index)
+    for m in model.messages():
+        m.prior.updates.zero_()
+        m.prior.update(m.channel, m.sender, m.context)
+
+
 def test_the_side_prior_codes_a_homophilous_graphs_messages_in_fewer_bits_decoded_and_checked():
-    """The same trained GAT measured under the dithered prior and under the side prior (each refitted to
-    the messages): neighbours share a class, so the receiver's own value predicts what it is sent."""
+    """The same trained GAT measured under the dithered prior and under the side prior (each fitted at
+    once to the evaluation's sender outputs, as long training would leave it): neighbours share a
+    class, so the receiver's own value predicts what it is sent."""
     g = torch.Generator().manual_seed(3)
     n, classes = 300, 3
     y = torch.randint(0, classes, (n,), generator=g)
@@ -254,6 +265,8 @@ def test_the_side_prior_codes_a_homophilous_graphs_messages_in_fewer_bits_decode
     side = ChannelGAT(10, classes, DiscreteChannel(8), _gat_cfg(prior="side", prior_contexts=4))
     state = {k: v for k, v in model.state_dict().items() if ".prior." not in k}
     assert not side.load_state_dict(state, strict=False).unexpected_keys
+    for m in (model, side):
+        _fit_priors(m, data)
     plain_bits, side_bits = (measure_bits(m, data, m.conv1.channel) for m in (model, side))
     assert plain_bits["payload_bits_per_edge"] == side_bits["payload_bits_per_edge"]  # the same symbols
     overhead = 2 * entropy.HEADER_BITS / side_bits["edges"]

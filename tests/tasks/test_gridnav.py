@@ -108,7 +108,7 @@ def test_evaluation_records_each_messages_predecessor():
     assert all(tuple(r) in known for r in prev[16:16 + n1].tolist())
     bits = wire_bits(channel, sym, sym, prev, prev)
     assert bits["repeat_rate"] == float((sym == prev).all(1).float().mean())
-    assert bits["wire_bits_per_message_memory"] > 0
+    assert bits["huffman_repeat_bits_per_message"] > 0
 
 
 def test_evaluation_without_comm_returns_no_symbols():
@@ -128,11 +128,11 @@ def test_wire_bits_encode_for_real_and_fit_on_held_out_messages():
     test[0] = 1 - vocab[0]  # most likely unseen: escaped
     out = wire_bits(DiscreteChannel(2), fit, test)  # the alphabet comes from the channel now
     book = MessageCodebook.fit(fit, 2)
-    assert out["wire_bits_per_message"] == 8 * len(book.encode(test)) / 300
-    assert out["wire_bits_per_message_framed"] == 8 * len(encode_stream(test, 2)) / 300
+    assert out["huffman_bits_per_message"] == 8 * len(book.encode(test)) / 300
+    assert out["framed_bits_per_message"] == 8 * len(encode_stream(test, 2)) / 300
     assert out["distinct_messages"] == int(torch.unique(test, dim=0).shape[0])
-    assert out["wire_bits_per_message"] < math.log2(20) + 1 + HEADER_BITS / 300 + 0.2
-    assert "wire_bits_per_message_memory" not in out
+    assert out["huffman_bits_per_message"] < math.log2(20) + 1 + HEADER_BITS / 300 + 0.2
+    assert "huffman_repeat_bits_per_message" not in out
 
 
 # -- the task's loop ------------------------------------------------------------------------------
@@ -153,7 +153,7 @@ def test_task_iterations_rows_and_state():
     assert state["channel"] == task.channel.get_state()
     metrics = task.final_metrics()
     assert metrics["env_steps"] == 192 and metrics["message_size"] == 6 and metrics["steps_to_target"] is None
-    assert {"eval_wire_bits_per_message", "eval_wire_bits_per_message_memory", "greedy_mean_return",
+    assert {"eval_huffman_bits_per_message", "eval_huffman_repeat_bits_per_message", "greedy_mean_return",
             "final_mean_return"} <= set(metrics)
     assert set(task.model_state()) == {"model", "channel"}
     assert metrics["env_steps_per_s"] == 192.0
@@ -226,13 +226,13 @@ def test_send_on_change_codes_an_episode_goal_once_and_silence_as_flags():
     out = entropy_bits(DiscreteChannel(2), fit, test, fit_prev, test_prev)
     assert out["messages_sent_per_episode"] == 1.0 and out["steps_per_episode"] == 10.0
     headers = 2 * ENTROPY_HEADER_BITS / 500
-    assert 4.0 - 0.2 <= out["wire_bits_per_episode"] - headers <= 4.0 + 0.3  # 9 flags at p(change) ~ 1/4000
+    assert 4.0 - 0.2 <= out["on_change_bits_per_episode"] - headers <= 4.0 + 0.3  # 9 flags at p(change) ~ 1/4000
     assert out["entropy_bits_per_message"] == pytest.approx(4.0, abs=0.1)  # every step pays the 4 bits
     test[5] = 1 - test[5]  # one change in the middle of an episode: one more message and a costly flag
     test_prev[6] = test[5]
     changed = entropy_bits(DiscreteChannel(2), fit, test, fit_prev, test_prev)
     assert changed["messages_sent_per_episode"] == pytest.approx(1 + 2 / 500)  # changed, then changed back
-    assert changed["wire_bits_per_episode"] > out["wire_bits_per_episode"]
+    assert changed["on_change_bits_per_episode"] > out["on_change_bits_per_episode"]
 
 
 def test_vocabulary_bits_code_whole_messages_near_their_entropy_and_escape_unseen_ones():

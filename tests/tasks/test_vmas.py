@@ -130,18 +130,18 @@ def test_a_run_writes_return_and_bits_per_message(tmp_path, compose, channel):
     messages = 8 * 6 * 2  # envs x steps x agents
     if channel == "real":
         assert metrics["eval_payload_bits_per_message"] == 32 * 3
-        assert metrics["eval_wire_bits_per_message"] == 32 * 3  # float32 values, as the real channel counts them
+        assert metrics["eval_framed_bits_per_message"] == 32 * 3  # float32 values, as the real channel counts them
     else:  # the channel's Elias-gamma stream: 2 L + 1 bits per element, one header, padded to bytes
         payload = metrics["eval_payload_bits_per_message"] * messages
         body = 2 * payload + 3 * messages
-        assert metrics["eval_wire_bits_per_message"] * messages == pytest.approx(
+        assert metrics["eval_framed_bits_per_message"] * messages == pytest.approx(
             8 * (len(encode_stream(torch.zeros(0, dtype=torch.long), 16)) + math.ceil(body / 8)), abs=1e-6)
 
 
 def test_the_envs_own_communication_is_a_reference_arm_that_sends_nothing_through_dcomm(tmp_path, compose):
     metrics = run(compose(*VMAS, "channel=none", "env.comm=4"), tmp_path / "comm", seed=0)
     assert metrics["eval_episodes"] == 8 and math.isfinite(metrics["eval_return"])
-    assert metrics["eval_payload_bits_per_message"] == 0 and metrics["eval_wire_bits_per_message"] == 0
+    assert metrics["eval_payload_bits_per_message"] == 0 and metrics["eval_framed_bits_per_message"] == 0
     assert metrics["eval_env_comm_fixed_bits_per_message"] == 2  # its own symbols, counted apart: 4 symbols
     assert 0 < metrics["eval_env_comm_coded_bits_per_message"] <= 2 + (HEADER_BITS + 32) / (8 * 2 * 6)  # 8 envs, 6 steps, 2 agents
 

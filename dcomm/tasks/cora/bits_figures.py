@@ -18,6 +18,7 @@ from dcomm.report.arms import Arm, series_key  # noqa: E402
 from dcomm.report.collect import Sweep  # noqa: E402
 from dcomm.report.figures import DPI, MIN_BAND, Figure, bits_text, label_n, legend_below, log_x, palette  # noqa: E402
 from dcomm.report.stats import pareto_mask  # noqa: E402
+from dcomm.report.tables import framed_note  # noqa: E402
 from dcomm.tasks.cora.report_tables import BASELINES, THESIS2_CHANNEL, THESIS_HIDDEN  # noqa: E402
 
 
@@ -133,9 +134,9 @@ def fig6(arms: Sequence[Arm], sweeps: Sequence[Sweep], out: Path, with_thesis: b
 
 
 # the accountings of fig_accounting, in panel order: (metrics.json key, panel title)
-ACCOUNTINGS = (("payload_bits_per_edge", "payload (thesis)"), ("wire_bits_per_edge", "Elias-gamma wire"),
+ACCOUNTINGS = (("payload_bits_per_edge", "payload (thesis)"), ("framed_bits_per_edge", "framed (the channel's stream)"),
                ("huffman_bits_per_edge", "whole-message Huffman"), ("entropy_bits_per_edge", "entropy-coded"))
-REAL_BITS = "wire_bits_per_edge"  # where the real-valued baselines sit in every panel (32 bits a value)
+REAL_BITS = "framed_bits_per_edge"  # where the real-valued baselines sit in every panel (32 bits a value)
 REAL_MARGIN = 0.01  # the accuracy line: the best real arm's mean test accuracy less one point
 
 
@@ -211,12 +212,12 @@ def fig_accounting(arms: Sequence[Arm], out: Path, styles: Optional[dict] = None
     plt.close(fig)
     caption = ("Test accuracy (y) against bits per edge (x, log scale, the same in every panel), one panel per "
                "accounting of the same messages. Payload: the thesis's code length, which is not uniquely "
-               "decodable. Elias-gamma wire: each element framed as "
-               "2L+1 bits, plus a 19-byte header. Whole-message Huffman: each layer's messages as codewords of a "
-               "code agreed in advance (fitted on another noise draw). Entropy-coded: one ANS stream per layer "
-               "under the learned prior, 23-byte header included, decoded and checked; the priors' own bits are "
+               "decodable. Framed: each channel's own stream of each layer, header included. Whole-message "
+               "Huffman: each layer's messages as codewords of a code agreed in advance (fitted on the other half "
+               "of the edges under another noise draw). Entropy-coded: one ANS stream per layer under the prior "
+               "as training left it, 23-byte header included, decoded and checked; the priors' own bits are "
                "the tables' `prior_bits`, not counted per edge. An arm appears in a panel where its runs report "
-               "that accounting; the real-valued baselines (stars) sit at their wire bits (32 bits a value) in "
+               "that accounting; the real-valued baselines (stars) sit at their framed bits (32 bits a value) in "
                "every panel, for reference. In each panel the arms on the accuracy-against-bits frontier (no other arm "
                "is as accurate for as few bits; dashed steps) are named and drawn in full, with their single seeds "
                "as faint dots and 95% Student-t CI bars where an arm has at least "
@@ -226,6 +227,7 @@ def fig_accounting(arms: Sequence[Arm], out: Path, styles: Optional[dict] = None
         caption += (f" Dotted line: the best real arm's mean test accuracy less {REAL_MARGIN:g} "
                     "(\"real − 1 point\"); the ringed, labelled arm in each panel is the one with the fewest mean "
                     "bits per edge among those at or above it.")
+    caption += framed_note(list(arms))
     return Figure(path, "Fig. 7: accuracy against bits per edge, by accounting", caption)
 
 

@@ -18,6 +18,11 @@ ROBUSTNESS = ("test_acc", "test accuracy",
               "faults on every link of both layers, under the evaluations' dither; test accuracy")
 
 
+#: metrics of runs written before docs/bits.md: earlier name -> name now (None: the meaning changed)
+LEGACY = {"entropy_bits_per_edge": None, "rate_bits_per_edge": None, "wire_bits_per_edge": "framed_bits_per_edge",
+          "training_prior_bits_per_edge": "rate_bits_per_edge"}
+
+
 def fig5(arms: Sequence[Arm], out: Path, styles: Optional[dict] = None) -> Optional[Figure]:
     """Thesis Fig. 5: training loss and validation accuracy against epoch, one band per arm."""
     path = curves(arms, "epoch", [("loss", "training loss"), ("val_acc", "validation accuracy")],

@@ -8,10 +8,10 @@ from typing import Any, Callable, Optional
 
 from dcomm import reference
 from dcomm.report.arms import Arm, is_number, series_key
-from dcomm.report.tables import Table, arm_row, config_columns, fmt_summary, summaries
+from dcomm.report.tables import Table, arm_row, config_columns, fmt_summary, framed_note, summaries
 
 CORA_KEYS = ("channel.levels", "loss.lam", "model.hidden")  # the thesis tables' columns, from the effective config
-CORA_METRICS = ("val_acc", "test_acc", "expected_bits_per_edge", "payload_bits_per_edge", "wire_bits_per_edge",
+CORA_METRICS = ("val_acc", "test_acc", "expected_bits_per_edge", "payload_bits_per_edge", "framed_bits_per_edge",
                 "huffman_bits_per_edge", "entropy_bits_per_edge", "rate_bits_per_edge", "prior_bits",
                 "best_epoch", "epochs_run")  # the coded accountings and prior_bits: channels that send symbols
 # the thesis's tables: real-valued baselines, Table 2 on the discrete channel at 8 features per head
@@ -85,17 +85,18 @@ def _cora_markdown(thesis_bits: bool) -> list[tuple[str, Callable[[dict[str, Any
         cols.append(("thesis bits/edge",
                      lambda r: "–" if r["thesis_bits_per_edge"] is None else f"{r['thesis_bits_per_edge']:g}"))
     cols += [("payload bits/edge", lambda r: fmt_summary(r["_payload_bits_per_edge"], 1)),
-             ("wire bits/edge", lambda r: fmt_summary(r["_wire_bits_per_edge"], 1)),
+             ("framed bits/edge", lambda r: fmt_summary(r["_framed_bits_per_edge"], 1)),
              ("Huffman bits/edge", lambda r: fmt_summary(r["_huffman_bits_per_edge"], 1)),
              ("entropy-coded bits/edge", lambda r: fmt_summary(r["_entropy_bits_per_edge"], 1)),
              ("epochs (best)", lambda r: f"{_num(r['epochs_run_mean'])} ({_num(r['best_epoch_mean'])})")]
     return cols
 
 
-CODED_NOTE = ("Huffman: each layer's whole messages as codewords of a Huffman code fitted on another noise draw; "
-              "entropy-coded: one ANS stream per layer under the learned prior, header included (the CSV adds "
-              "`rate_bits_per_edge`, the prior's own estimate of the same symbols, and `prior_bits`, the cost of "
-              "sending the priors once, not per edge); – for channels that send no symbols.")
+CODED_NOTE = ("Huffman: each layer's whole messages as codewords of a Huffman code fitted on the other half of "
+              "the edges under another noise draw; entropy-coded: one ANS stream per layer under the prior as "
+              "training left it, header included (the CSV adds `rate_bits_per_edge`, that prior's information "
+              "content of the same symbols, and `prior_bits`, the cost of sending the priors once, not per edge); "
+              "– for channels that send no symbols.")
 
 
 def table2(arms: list[Arm]) -> Optional[Table]:
@@ -114,8 +115,9 @@ def table2(arms: list[Arm]) -> Optional[Table]:
                "`dcomm.reference.load('table2')`), matched on M at λ = 0 and 8 features per head "
                "(`model.hidden`); its "
                "real row likewise. "
-               "Bits per edge summed over both layers' message elements. " + CODED_NOTE)
-    return Table("table2_cora_levels", "Table 2: Cora accuracy by message levels M", caption, rows,
+               "Bits per edge summed over both layers' message elements (docs/bits.md). " + CODED_NOTE
+               + framed_note(arms))
+    return Table("table2_cora_levels", "Table 2: Cora accuracy by channel and message levels M", caption, rows,
                  _cora_markdown(thesis_bits=False))
 
 
@@ -134,7 +136,7 @@ def table3(arms: list[Arm]) -> Optional[Table]:
                "(`dcomm.reference.load('table3')`, validation accuracy, its own bits accounting: its real "
                "baseline is 3840 bits per edge where ours is 32 x 71 = 2272), matched on M, lambda and "
                "features per head (`channel.levels`, `loss.lam`, `model.hidden`); – where the thesis has no "
-               "such row. " + CODED_NOTE)
+               "such row. " + CODED_NOTE + framed_note(arms))
     return Table("table3_cora_penalty", "Table 3: Cora accuracy and bits per edge by λ and M", caption, rows,
                  _cora_markdown(thesis_bits=True))
 

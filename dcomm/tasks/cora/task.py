@@ -62,19 +62,20 @@ def evaluate(model: ChannelGAT, data, channel: Channel) -> EvalResult:
 
 @torch.no_grad()
 def measure_bits(model: ChannelGAT, data, channel: Channel) -> dict[str, float]:
-    """Bits per edge, summed over both layers, under each accounting (every stream is decoded and checked):
+    """Bits per edge, summed over both layers, in the vocabulary of ``docs/bits.md`` (every stream is
+    decoded and checked; no code or prior is fitted on the messages it counts):
 
     * ``expected_bits_per_edge`` (exact expectation) and ``payload_bits_per_edge`` (counted): the
       thesis's code, which is not uniquely decodable;
-    * ``wire_bits_per_edge``: the channel's Elias-gamma stream (:meth:`Channel.wire_bits`);
-    * ``huffman_bits_per_edge``: each layer's messages as whole words of a Huffman code fitted on
-      another draw of the channel's noise (:class:`~dcomm.bits.huffman.MessageCodebook`);
+    * ``framed_bits_per_edge``: the channel's own framed stream of each layer, header included
+      (:meth:`Channel.wire_bits`);
+    * ``huffman_bits_per_edge``: each layer's messages as whole words of a Huffman code
+      (:class:`~dcomm.bits.huffman.MessageCodebook`) fitted on the other half of the edges, under
+      another draw of the channel's noise (two folds of a seeded split of the edges);
     * ``entropy_bits_per_edge``: each layer's messages as one stream of the channel's entropy coder,
-      header included, under the model's prior fitted to these messages' sender outputs (``z``, never
-      the symbols: the same for every draw of the dither), beside ``rate_bits_per_edge`` (that
-      prior's information content of the same symbols, the model's estimate),
-      ``training_prior_bits_per_edge`` (the information under the prior as training left it) and
-      ``prior_bits`` (what sending the priors once would cost, counted apart from the edges).
+      header included, under the model's prior as training left it; beside it ``rate_bits_per_edge``
+      (that prior's information content of the same symbols) and ``prior_bits`` (what sending the
+      priors once would cost, counted apart from the edges).
 
     Channels without symbols report the first three only.
     """
@@ -91,20 +92,20 @@ def measure_bits(model: ChannelGAT, data, channel: Channel) -> dict[str, float]:
         "elements_per_edge": sum(m.elements for m in msgs),
         "expected_bits_per_edge": sum(float(m.expected_bits.mean()) for m in msgs),
         "payload_bits_per_edge": sum(float(m.payload_bits.mean()) for m in msgs),
-        "wire_bits_per_edge": sum(channel.wire_bits(m.sent) for m in msgs) / edges,
+        "framed_bits_per_edge": sum(channel.wire_bits(m.sent) for m in msgs) / edges,
     }
     levels = channel.alphabet_size
     if levels is None or not edges:
         return out
-    out["huffman_bits_per_edge"] = sum(MessageCodebook.fit(f.reshape(edges, -1), levels).coded_bits(
-        m.sent.reshape(edges, -1)) for m, f in zip(msgs, fit)) / edges
+    fold = torch.randperm(edges, generator=torch.Generator().manual_seed(EVAL_SEED)) % 2 == 0
+    out["huffman_bits_per_edge"] = sum(
+        MessageCodebook.fit(f.reshape(edges, -1)[~part], levels).coded_bits(m.sent.reshape(edges, -1)[part])
+        for m, f in zip(msgs, fit) for part in (fold, ~fold)) / edges
     if all(m.prior is not None for m in msgs):
-        priors = [m.prior.fitted(channel, m.sender, m.context) for m in msgs]
-        tables = [p.tables(m.eps, m.context) for p, m in zip(priors, msgs)]
+        tables = [m.prior_table() for m in msgs]
         out["entropy_bits_per_edge"] = sum(channel.coded_bits(m.sent, t) for m, t in zip(msgs, tables)) / edges
         out["rate_bits_per_edge"] = sum(information_bits(m.sent, t) for m, t in zip(msgs, tables)) / edges
-        out["training_prior_bits_per_edge"] = sum(information_bits(m.sent, m.prior_table()) for m in msgs) / edges
-        out["prior_bits"] = sum(p.parameter_bits for p in priors)
+        out["prior_bits"] = sum(m.prior.parameter_bits for m in msgs)
     return out
 
 
@@ -148,7 +149,7 @@ class CoraTask(Task):
     fields = ["epoch", "loss", "task_loss", "penalty", "rate", "train_acc", "val_loss", "val_acc", "test_acc"]
     step_key = "epoch"
     unit = "epoch"
-    summary_keys = ("val_acc", "test_acc", "expected_bits_per_edge", "payload_bits_per_edge", "wire_bits_per_edge",
+    summary_keys = ("val_acc", "test_acc", "expected_bits_per_edge", "payload_bits_per_edge", "framed_bits_per_edge",
                     "entropy_bits_per_edge")
 
     def __init__(self, objs: Objects, data, channel: Channel, model: ChannelGAT, opt: torch.optim.Optimizer) -> None:

@@ -1,4 +1,5 @@
-"""Episode statistics of training batches, evaluation episodes, and wire bits of the messages they carried."""
+"""Episode statistics of training batches, evaluation episodes, and the bits of the messages they carried
+(the names of ``docs/bits.md``)."""
 
 from __future__ import annotations
 
@@ -119,21 +120,22 @@ def evaluate(env: GridNavEnv, actor, exploration: ExplorationType, comm=None) ->
 
 def wire_bits(channel: Channel, fit: torch.Tensor, test: torch.Tensor, fit_previous: Optional[torch.Tensor] = None,
               test_previous: Optional[torch.Tensor] = None) -> dict[str, float]:
-    """Wire bits per message on ``test`` messages ``(messages, n)``: the channel's own element-framed
-    stream (:meth:`Channel.wire_bits`), and the whole-message Huffman code fitted on ``fit`` (held-out
-    episodes) of :class:`dcomm.bits.huffman.MessageCodebook` over the channel's alphabet; both really
-    encoded and decoded. With the predecessors given, also ``wire_bits_per_message_memory``: the code
-    with a repeat codeword (the receiver holds the sender's previous message).
+    """Bits per message on ``test`` messages ``(messages, n)``: ``framed_bits_per_message``, the
+    channel's own framed stream (:meth:`Channel.wire_bits`), and ``huffman_bits_per_message``, the
+    whole-message Huffman code fitted on ``fit`` (held-out episodes) of
+    :class:`dcomm.bits.huffman.MessageCodebook` over the channel's alphabet; both really encoded and
+    decoded. With the predecessors given, also ``huffman_repeat_bits_per_message``: the code with a
+    repeat codeword (the receiver holds the sender's previous message).
     """
     count, levels = test.shape[0], channel.alphabet_size
     book = MessageCodebook.fit(fit, levels)
-    out = {"wire_bits_per_message_framed": channel.wire_bits(test) / count,
-           "wire_bits_per_message": book.coded_bits(test) / count,
+    out = {"framed_bits_per_message": channel.wire_bits(test) / count,
+           "huffman_bits_per_message": book.coded_bits(test) / count,
            "codebook_messages": len(book.codes) - 1,
            "distinct_messages": int(torch.unique(test, dim=0).shape[0])}
     if fit_previous is not None and test_previous is not None:
         memory = MessageCodebook.fit(fit, levels, previous=fit_previous)
-        out["wire_bits_per_message_memory"] = memory.coded_bits(test, test_previous) / count
+        out["huffman_repeat_bits_per_message"] = memory.coded_bits(test, test_previous) / count
         out["repeat_rate"] = float((test == test_previous).all(-1).float().mean())
     return out
 
@@ -148,7 +150,7 @@ def entropy_bits(channel: Channel, fit: torch.Tensor, test: torch.Tensor, fit_pr
       an episode's first step, whose message is always sent): after the first step, each step
       carries a change flag (a binary stream under its fitted frequency; silence is one flag), and a
       changed message follows as one symbol of the vocabulary of whole messages sent in the fit
-      episodes (:func:`vocabulary_bits`). ``wire_bits_per_episode`` is that total per sender
+      episodes (:func:`vocabulary_bits`). ``on_change_bits_per_episode`` is that total per sender
       episode, beside ``messages_sent_per_episode``.
     """
     levels = channel.alphabet_size
@@ -158,7 +160,7 @@ def entropy_bits(channel: Channel, fit: torch.Tensor, test: torch.Tensor, fit_pr
     sent, flags = _changes(test, test_previous)
     bits += stream_bits(flags.unsqueeze(-1), fit_table(flags_fit.unsqueeze(-1), 2))
     bits += vocabulary_bits(fit[sent_fit], test[sent], levels)
-    out["wire_bits_per_episode"] = bits / max(starts, 1)
+    out["on_change_bits_per_episode"] = bits / max(starts, 1)
     out["messages_sent_per_episode"] = float(sent.sum()) / max(starts, 1)
     out["steps_per_episode"] = test.shape[0] / max(starts, 1)
     return out

@@ -15,13 +15,21 @@ from dcomm.report.tables import Table, arm_row, config_columns, fmt_summary, sum
 
 RL_KEYS = ("channel.levels", "model.message_size", "loss.lam")
 RL_METRICS = ("eval_success_rate", "eval_len_over_oracle", "eval_mean_length", "eval_mean_return",
-              "eval_return_over_oracle", "eval_payload_bits_per_message", "eval_wire_bits_per_message",
-              "eval_wire_bits_per_message_memory", "eval_entropy_bits_per_message", "eval_wire_bits_per_episode",
+              "eval_return_over_oracle", "eval_payload_bits_per_message", "eval_huffman_bits_per_message",
+              "eval_huffman_repeat_bits_per_message", "eval_entropy_bits_per_message", "eval_on_change_bits_per_episode",
               "eval_messages_sent_per_episode")
 NOT_REACHED = "not reached"
 #: dcomm-robustness on the grid: (score key, axis label, what was measured)
 ROBUSTNESS = ("return_over_oracle", "return / oracle return",
               "the same evaluation episodes at every rate; team return over the shortest paths' return")
+
+
+#: metrics of runs written before docs/bits.md: earlier name -> name now
+LEGACY = {f"{p}{old}": f"{p}{new}" for p in ("eval_", "greedy_", "final_", "")
+          for old, new in (("wire_bits_per_message_framed", "framed_bits_per_message"),
+                           ("wire_bits_per_message_memory", "huffman_repeat_bits_per_message"),
+                           ("wire_bits_per_message", "huffman_bits_per_message"),
+                           ("wire_bits_per_episode", "on_change_bits_per_episode"))}
 
 
 def fmt_steps(v: Optional[float]) -> str:
@@ -71,20 +79,20 @@ def rl_table(arms: list[Arm]) -> Optional[Table]:
         ("eval length / oracle", lambda r: fmt_summary(r["_eval_len_over_oracle"], 3)),
         ("eval return / oracle", lambda r: fmt_summary(r["_eval_return_over_oracle"], 3)),
         ("eval payload bits/msg", lambda r: fmt_summary(r["_eval_payload_bits_per_message"], 1)),
-        ("eval wire bits/msg", lambda r: fmt_summary(r["_eval_wire_bits_per_message"], 1)),
-        ("with memory", lambda r: fmt_summary(r["_eval_wire_bits_per_message_memory"], 1)),
+        ("eval Huffman bits/msg", lambda r: fmt_summary(r["_eval_huffman_bits_per_message"], 1)),
+        ("with a repeat codeword", lambda r: fmt_summary(r["_eval_huffman_repeat_bits_per_message"], 1)),
         ("entropy-coded bits/msg", lambda r: fmt_summary(r["_eval_entropy_bits_per_message"], 1)),
-        ("send on change: bits/episode", lambda r: fmt_summary(r["_eval_wire_bits_per_episode"], 2)),
+        ("send on change: bits/episode", lambda r: fmt_summary(r["_eval_on_change_bits_per_episode"], 2)),
         ("messages sent/episode", lambda r: fmt_summary(r["_eval_messages_sent_per_episode"], 2)),
     ]
     caption = ("Steps to target: metrics.json `steps_to_target`, the first evaluation point at which mean "
                "episode length <= target_ratio x the oracle length held at two evaluations in a row; "
                f"'{NOT_REACHED}' where it never did (a seed not reached counts as above every number for the "
                "median). Final evaluation (eval_*): one sampled episode per env, mean ± 95% t-CI over seeds; "
-               "return / oracle is the team return over the shortest-path return; wire bits: the "
-               "whole-message Huffman code fitted on held-out episodes (channels that send symbols); with memory: "
-               "the same code plus a codeword for 'same as the sender's previous message'; entropy-coded: every "
-               "step's message in one ANS stream; send on change: per sender episode, a change flag per step "
+               "return / oracle is the team return over the shortest-path return; bits as docs/bits.md names them; "
+               "Huffman: the whole-message code fitted on held-out episodes (channels that send symbols); with a "
+               "repeat codeword: the same code plus a codeword for 'same as the sender's previous message'; entropy-coded: every "
+               "step's message in one ANS stream under priors fitted on held-out episodes; send on change: per sender episode, a change flag per step "
                "and each changed message as one word (docs/design.md).")
     return Table("rl_steps_to_target", "RL: env steps to target per channel arm", caption, rows, md)
 

@@ -63,8 +63,8 @@ class GridNavTask(OnPolicyTask):
 
     fields = FIELDS
     summary_keys = ("env_steps", "steps_to_target", "eval_success_rate", "eval_len_over_oracle",
-                    "eval_return_over_oracle", "eval_payload_bits_per_message", "eval_wire_bits_per_message",
-                    "eval_wire_bits_per_message_memory")
+                    "eval_return_over_oracle", "eval_payload_bits_per_message", "eval_huffman_bits_per_message",
+                    "eval_huffman_repeat_bits_per_message")
 
     def __init__(self, objs: Objects, seed: int) -> None:
         self.cfg: GridNavTaskConfig = objs["task"]

@@ -153,7 +153,7 @@ def evaluate(env, actor, policy, exploration: ExplorationType = ExplorationType.
     return {"episodes": env.batch_size[0],
             "return": float(td.get(("next", GROUP, "reward"))[..., 0, 0].sum(1).mean()),
             "payload_bits_per_message": float(td.get(MSG_BITS).float().mean()),
-            "wire_bits_per_message": channel.wire_bits(sent) / messages if messages else math.nan,
+            "framed_bits_per_message": channel.wire_bits(sent) / messages if messages else math.nan,
             **(env_comm_bits(td.get(ACTION), comm) if comm else {})}
 
 
@@ -167,7 +167,7 @@ class VmasTask(OnPolicyTask):
              "model.hidden=16", "model.critic_hidden=16", "model.message_size=3")
 
     fields = FIELDS
-    summary_keys = ("env_steps", "eval_return", "eval_payload_bits_per_message", "eval_wire_bits_per_message")
+    summary_keys = ("env_steps", "eval_return", "eval_payload_bits_per_message", "eval_framed_bits_per_message")
 
     def __init__(self, objs: Objects, seed: int) -> None:
         self.env_cfg: VmasConfig = objs["env"]

@@ -31,7 +31,7 @@ def coded_values(cfg: dict) -> dict:
                 "entropy_bits_per_edge": 0.5 * out["payload_bits_per_edge"] + seed,
                 "rate_bits_per_edge": 0.45 * out["payload_bits_per_edge"], "prior_bits": 2048.0}
     else:
-        out["payload_bits_per_edge"] = out["wire_bits_per_edge"] = 2272.0
+        out["payload_bits_per_edge"] = out["framed_bits_per_edge"] = 2272.0
     return out
 
 
@@ -55,8 +55,8 @@ def _md_rows(text: str, title: str) -> tuple[list[str], dict[str, list[str]]]:
 def test_tables_show_the_coded_accountings_and_a_dash_without_them(coded):
     sweep, out = coded
     text = (out / "report.md").read_text()
-    head, rows = _md_rows(text, "Table 2: Cora accuracy by message levels M")
-    i = head.index("wire bits/edge")
+    head, rows = _md_rows(text, "Table 2: Cora accuracy by channel and message levels M")
+    i = head.index("framed bits/edge")
     assert head[i + 1:i + 3] == ["Huffman bits/edge", "entropy-coded bits/edge"]
     assert rows["real"][i + 1:i + 3] == ["–", "–"]
     ms = [json.loads(p.read_text()) for p in sorted(sweep.rglob("metrics.json"))]

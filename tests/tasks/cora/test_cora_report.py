@@ -41,7 +41,7 @@ def test_table2_is_the_runs_mean_and_t_ci_beside_the_thesis(sweeps, reports):
         assert sorted(m["seed"] for m in ms) == [0, 1, 2]
         row = table[arm]
         assert row["n"] == "3" and row["seeds"] == "0 1 2" and row["unfinished"] == "0"
-        for key in ("val_acc", "test_acc", "expected_bits_per_edge", "wire_bits_per_edge"):
+        for key in ("val_acc", "test_acc", "expected_bits_per_edge", "framed_bits_per_edge"):
             mean, ci = _t_ci([m[key] for m in ms])
             assert float(row[f"{key}_mean"]) == pytest.approx(mean, rel=1e-12, abs=1e-15)
             assert float(row[f"{key}_ci95"]) == pytest.approx(ci, rel=1e-9, abs=1e-12)

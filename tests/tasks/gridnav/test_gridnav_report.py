@@ -39,7 +39,7 @@ def test_rl_table_steps_to_target(sweeps, reports):
         mean, ci = _t_ci([m["eval_len_over_oracle"] for m in mine])
         assert float(row["eval_len_over_oracle_mean"]) == pytest.approx(mean, rel=1e-12)
         assert float(row["eval_len_over_oracle_ci95"]) == pytest.approx(ci, rel=1e-9)
-        for key in ("eval_wire_bits_per_episode", "eval_messages_sent_per_episode"):  # send on change
+        for key in ("eval_on_change_bits_per_episode", "eval_messages_sent_per_episode"):  # send on change
             assert float(row[f"{key}_mean"]) == pytest.approx(_t_ci([m[key] for m in mine])[0], rel=1e-12)
     assert "send on change: bits/episode" in text
 

@@ -25,7 +25,7 @@ VALUES = {("real", 0.0, 0): (-100.0, 320.0), ("real", 0.0, 1): (-120.0, 320.0), 
 def _values(cfg):
     ret, wire = VALUES[cfg["channel"]["name"], cfg["loss"].get("lam", 0.0), cfg["seed"]]
     steps = cfg["train"].get("env_steps", 1000)
-    return {"eval_return": ret - (20.0 if steps == 500 else 0.0), "eval_wire_bits_per_message": wire,
+    return {"eval_return": ret - (20.0 if steps == 500 else 0.0), "eval_framed_bits_per_message": wire,
             "eval_payload_bits_per_message": wire / 2}
 
 
@@ -49,14 +49,14 @@ def test_a_panel_per_recipe_with_a_real_arm_and_the_target_line_at_real_over_095
     assert target_line(short) == pytest.approx(-120.0 / 0.95)
 
 
-def test_the_figure_circles_the_fewest_wire_bits_whose_median_reaches_the_line(table, tmp_path):
+def test_the_figure_circles_the_fewest_framed_bits_whose_median_reaches_the_line(table, tmp_path):
     f = fig_vmas_bits(table, tmp_path)
     assert_png(f.path)
     # lam=0.1 (9 bits) is below the line (-135 < -115.8); lam=1 reaches it with one seed only; lam=0.01's median
     # (-116) is below too, so M=16 at lam=0 (58 bits, median -105) is the cheapest that counts: the table says so
     # its label, "M=16 λ=0 env.scenario=simple_reference train.env_steps=–", is over 40 characters: numbered
     assert "simple_reference: M=16 #2, 58.0 (ratio 1.048)." in table.caption
-    assert "fewest wire bits whose median reaches that line" in f.caption
+    assert "fewest framed bits whose median reaches that line" in f.caption
 
 
 def test_no_figure_without_a_table(tmp_path):
@@ -80,7 +80,7 @@ def _vmas_values(cfg):
     ch, comm = cfg["channel"]["name"], cfg["env"]["comm"]
     anneal = 50.0 if cfg["train"].get("lr_anneal") else 0.0
     return {"eval_return": VMAS_RETURNS[ch, cfg["seed"]] + comm + anneal, "eval_payload_bits_per_message": 10.0 * cfg["seed"],
-            "eval_wire_bits_per_message": 20.0, **({"eval_env_comm_coded_bits_per_message": 3.0} if comm else {})}
+            "eval_framed_bits_per_message": 20.0, **({"eval_env_comm_coded_bits_per_message": 3.0} if comm else {})}
 
 
 def test_vmas_table_gives_each_seed_the_median_and_the_ratio_to_the_best_real_median(tmp_path):
@@ -107,10 +107,10 @@ def test_vmas_table_gives_each_seed_the_median_and_the_ratio_to_the_best_real_me
     assert "seeds, simple_reference: real train.lr_anneal=–, 20.0 (ratio 1.000)." in t.caption
 
 
-def test_cheapest_reaching_takes_the_fewest_wire_bits_per_scenario_among_arms_at_the_target_with_enough_seeds():
+def test_cheapest_reaching_takes_the_fewest_framed_bits_per_scenario_among_arms_at_the_target_with_enough_seeds():
     def row(arm, scenario, ratio, wire, n=3):
         return {"arm": arm, "scenario": scenario, "real_median_over_median": ratio, "n": n,
-                "eval_wire_bits_per_message_mean": wire}
+                "eval_framed_bits_per_message_mean": wire}
     rows = [row("real", "a", 1.0, 320.0), row("lam0.01", "a", 0.94, 10.0), row("lam0.003", "a", 0.95, 30.0),
             row("lam0.1", "a", 1.2, 5.0, n=2), row("none", "a", None, 0.0), row("nan", "a", 1.0, math.nan),
             row("real", "b", 1.0, 320.0), row("m16", "b", 1.01, 60.0)]
