@@ -205,3 +205,38 @@ def test_a_vmas_run_on_the_envs_own_communication_evaluates_but_does_not_deploy(
     assert deploy_main([str(run_dir), "--episodes", "3", "--out", str(tmp_path / "d.json")]) == 2
     err = capsys.readouterr().err.strip()
     assert "talks through the env's own communication (env.comm)" in err and "\n" not in err
+
+
+def test_killing_an_agent_of_a_trained_run_ends_deploy_in_one_line_and_leaves_no_process(trained, tmp_path):
+    """As a new user would try it: ``kill -9`` one agent of ``dcomm-deploy`` on a trained grid run. The
+    command names the lost agent in one line, exits 2, and no process it started is left."""
+    import signal
+    import time
+
+    import psutil
+
+    run_dir = trained("channel=discrete")
+    code = "import sys\nfrom dcomm.deploy.cli import deploy_main\nsys.exit(deploy_main(sys.argv[1:]))\n"
+    proc = subprocess.Popen([sys.executable, "-c", code, str(run_dir), "--episodes", "4", "--out",
+                             str(tmp_path / "d.json")], stderr=subprocess.PIPE, text=True)
+    world = psutil.Process(proc.pid)
+    try:
+        deadline, agent = time.monotonic() + 60, None
+        while agent is None and time.monotonic() < deadline:  # an agent, while it loads the run
+            agent = next((c for c in world.children() if "spawn_main" in " ".join(c.cmdline())
+                          and "resource_tracker" not in " ".join(c.cmdline())), None)
+            time.sleep(0.05)
+        assert agent is not None, "no agent process started"
+        others = [c for c in world.children(recursive=True) if c.pid != agent.pid]
+        agent.send_signal(signal.SIGKILL)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert lines[0].startswith("dcomm-deploy: error: dcomm-agent-") and "killed by signal 9" in lines[0]
+    gone = psutil.wait_procs(others, timeout=10)[1]
+    assert not gone, f"left running: {[p.pid for p in gone]}"
+    assert not (tmp_path / "d.json").exists()
