@@ -28,6 +28,7 @@ import socket
 import subprocess
 import sys
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 from typing import Any, Literal, Mapping, Optional
 
@@ -76,13 +77,19 @@ def git_state(repo: Path = REPO_ROOT) -> dict[str, Any]:
 
 
 def package_versions() -> dict[str, str]:
-    """Every installed distribution's version, by name (sorted)."""
+    """Every installed distribution's version, by name (sorted); read once per process (a sweep's jobs
+    in one process would each read every distribution's metadata again, a tenth of a second or more)."""
+    return dict(_package_versions())
+
+
+@cache
+def _package_versions() -> tuple[tuple[str, str], ...]:
     out = {}
     for dist in metadata.distributions():
         name = dist.metadata.get("Name")
         if name:
             out[name] = dist.version
-    return dict(sorted(out.items(), key=lambda kv: kv[0].lower()))
+    return tuple(sorted(out.items(), key=lambda kv: kv[0].lower()))
 
 
 def identity(config: Mapping[str, Any]) -> dict[str, Any]:
