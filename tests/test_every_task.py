@@ -114,7 +114,9 @@ def test_a_task_trains_resumes_reports_and_executes_through_its_protocol(name, t
 
     page = build_report(collect(run_dir), tmp_path / "report").read_text()
     assert f"| {name} |" in page  # the arms table names the task
-    assert list((tmp_path / "report").glob("*.csv"))
+    own = {p.name for p in (tmp_path / "report").glob("*.csv")} - {"runs.csv", "arms.csv", f"{name}_metrics.csv"}
+    if cls.report is not None:  # the task's own tables, beside the generic every-metric CSV
+        assert own and all(f"]({t})" in page for t in own)
 
 
 def _executes(run_dir: Path, tmp_path: Path) -> None:
