@@ -279,3 +279,17 @@ def assert_png(path: Path) -> None:
     width, height = struct.unpack(">II", raw[16:24])
     assert width > 300 and height > 200
     assert mpimg.imread(path).shape[:2] == (height, width)  # decodes in full
+
+
+def sweep_metrics(sweep: Path) -> list[dict]:
+    """Every metrics.json below ``sweep``, in path order."""
+    return [json.loads(p.read_text()) for p in sorted(sweep.rglob("metrics.json"))]
+
+
+def t_ci(values: list[float]) -> tuple[float, float]:
+    """Mean and 95% Student-t half-width of ``values`` (what the report's tables print)."""
+    from scipy import stats
+    import statistics
+
+    n = len(values)
+    return statistics.mean(values), stats.t.ppf(0.975, n - 1) * statistics.stdev(values) / math.sqrt(n)

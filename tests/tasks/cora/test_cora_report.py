@@ -3,28 +3,14 @@ CSV only."""
 
 from __future__ import annotations
 
-import json
-import math
-import statistics
-from pathlib import Path
 
 import pytest
-from scipy import stats
 
 from dcomm import reference
 from dcomm.report.sections import report_module, robustness
 from dcomm.tasks.cora import report
 
-from report_synth import assert_png, read_csv
-
-
-def _metrics(sweep: Path) -> list[dict]:
-    return [json.loads(p.read_text()) for p in sorted(sweep.rglob("metrics.json"))]
-
-
-def _t_ci(values: list[float]) -> tuple[float, float]:
-    n = len(values)
-    return statistics.mean(values), stats.t.ppf(0.975, n - 1) * statistics.stdev(values) / math.sqrt(n)
+from report_synth import assert_png, read_csv, sweep_metrics, t_ci
 
 
 def test_table2_is_the_runs_mean_and_t_ci_beside_the_thesis(sweeps, reports):
@@ -37,16 +23,16 @@ def test_table2_is_the_runs_mean_and_t_ci_beside_the_thesis(sweeps, reports):
               "M=2": (lambda c: c["channel"].get("levels") == 2 and c["model"]["heads"] == 8, "2")}
     assert set(table) == set(by_arm) | {"m2_wide"}
     for arm, (match, ref) in by_arm.items():
-        ms = [m for m in _metrics(sweeps["levels"]) if match(m["config"])]
+        ms = [m for m in sweep_metrics(sweeps["levels"]) if match(m["config"])]
         assert sorted(m["seed"] for m in ms) == [0, 1, 2]
         row = table[arm]
         assert row["n"] == "3" and row["seeds"] == "0 1 2" and row["unfinished"] == "0"
         for key in ("val_acc", "test_acc", "expected_bits_per_edge", "framed_bits_per_edge"):
-            mean, ci = _t_ci([m[key] for m in ms])
+            mean, ci = t_ci([m[key] for m in ms])
             assert float(row[f"{key}_mean"]) == pytest.approx(mean, rel=1e-12, abs=1e-15)
             assert float(row[f"{key}_ci95"]) == pytest.approx(ci, rel=1e-9, abs=1e-12)
         assert float(row["thesis_val_acc"]) == thesis[ref]
-        mean, ci = _t_ci([m["val_acc"] for m in ms])
+        mean, ci = t_ci([m["val_acc"] for m in ms])
         assert f"| {arm} | 3 | {mean:.4f} ± {ci:.4f} | {thesis[ref]:.4f} |" in text
     assert table["M=16"]["channel.levels"] == "16" and table["real"]["channel.levels"] == ""
     assert not (out / "table3_cora_penalty.csv").exists()  # no lambda > 0: no Table 3

@@ -3,30 +3,17 @@
 from __future__ import annotations
 
 import json
-import math
-import statistics
-from pathlib import Path
 
 import pytest
-from scipy import stats
 
-from report_synth import assert_png, read_csv
-
-
-def _metrics(sweep: Path) -> list[dict]:
-    return [json.loads(p.read_text()) for p in sorted(sweep.rglob("metrics.json"))]
-
-
-def _t_ci(values: list[float]) -> tuple[float, float]:
-    n = len(values)
-    return statistics.mean(values), stats.t.ppf(0.975, n - 1) * statistics.stdev(values) / math.sqrt(n)
+from report_synth import assert_png, read_csv, sweep_metrics, t_ci
 
 
 def test_rl_table_steps_to_target(sweeps, reports):
     out = reports["grid"]
     text = (out / "report.md").read_text()
     table = read_csv(out / "rl_steps_to_target.csv")
-    ms = _metrics(sweeps["grid"])
+    ms = sweep_metrics(sweeps["grid"])
     for arm, (levels, size) in {"M=16": (16, 10), "M=2": (2, 2)}.items():
         mine = sorted((m for m in ms if m["levels"] == levels and m["message_size"] == size), key=lambda m: m["seed"])
         assert [m["seed"] for m in mine] == [0, 1]
@@ -36,11 +23,11 @@ def test_rl_table_steps_to_target(sweeps, reports):
             assert row[f"steps_to_target_seed{m['seed']}"] == "not reached"
         assert row["median_steps_to_target"] == "not reached"
         assert f"| {arm} | not reached | s0: not reached; s1: not reached |" in text
-        mean, ci = _t_ci([m["eval_len_over_oracle"] for m in mine])
+        mean, ci = t_ci([m["eval_len_over_oracle"] for m in mine])
         assert float(row["eval_len_over_oracle_mean"]) == pytest.approx(mean, rel=1e-12)
         assert float(row["eval_len_over_oracle_ci95"]) == pytest.approx(ci, rel=1e-9)
         for key in ("eval_on_change_bits_per_episode", "eval_messages_sent_per_episode"):  # send on change
-            assert float(row[f"{key}_mean"]) == pytest.approx(_t_ci([m[key] for m in mine])[0], rel=1e-12)
+            assert float(row[f"{key}_mean"]) == pytest.approx(t_ci([m[key] for m in mine])[0], rel=1e-12)
     assert "send on change: bits/episode" in text
 
 
