@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 from dcomm.registry import register_config
+from dcomm.validate import integer, number
 
 
 @register_config("loss", "length")
@@ -24,13 +25,9 @@ class LengthLossConfig:
 
     def __post_init__(self) -> None:
         for key in ("lam", "rate"):
-            value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
-                raise ValueError(f"loss.{key} must be a float >= 0, got {value!r}")
+            number(f"loss.{key}", getattr(self, key), 0)
         for key in ("delay", "ramp"):
-            value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ValueError(f"loss.{key} must be an integer >= 0, got {value!r}")
+            integer(f"loss.{key}", getattr(self, key), 0)
 
     @staticmethod
     def irrelevant_keys(values: Mapping[str, Any]) -> set[str]:

@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Any, Iterator, List, Literal, Mapping, Optiona
 
 from dcomm.io import write_atomic
 from dcomm.registry import register_config
+from dcomm.validate import one_of
 
 if TYPE_CHECKING:
     from torchrl.record.loggers import Logger
@@ -97,8 +98,7 @@ class WandbLoggerConfig:
     tags: List[str]
 
     def __post_init__(self) -> None:
-        if self.mode not in WANDB_MODES:
-            raise ValueError(f"logger.mode must be one of {', '.join(WANDB_MODES)}; got {self.mode!r}")
+        one_of("logger.mode", self.mode, WANDB_MODES)
 
     def build(self, log_dir: Path, run_name: str, info: Mapping[str, Any], state: Mapping[str, Any] | None
               ) -> Optional[Logger]:

@@ -19,6 +19,7 @@ from torch import Tensor
 
 from dcomm.channels import SymbolChannel, Transmission, check_unit_interval, straight_through
 from dcomm.registry import CHANNELS
+from dcomm.validate import integer
 
 
 @dataclass
@@ -29,8 +30,7 @@ class StochasticRoundingConfig:
     levels: int = 4
 
     def __post_init__(self) -> None:
-        if isinstance(self.levels, bool) or not isinstance(self.levels, int) or self.levels < 2:
-            raise ValueError(f"channel.levels must be an integer >= 2, got {self.levels!r}")
+        integer("channel.levels", self.levels, 2)
 
 
 @CHANNELS.register("stochround", StochasticRoundingConfig)

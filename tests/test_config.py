@@ -63,7 +63,7 @@ def test_every_group_becomes_its_registered_dataclass(compose_cfg):
     ("channel.levels=1", "channel.levels must be an integer >= 2, got 1"),
     ("task.dataset=Nope", "task.dataset must be one of Cora, CiteSeer, PubMed; got 'Nope'"),
     ("train.epochs=0", "train.epochs must be an integer >= 1, got 0"),
-    ("model.dropout=1.0", "model.dropout must be in [0, 1), got 1.0"),
+    ("model.dropout=1.0", "model.dropout must lie in [0, 1), got 1.0"),
     ("logger.mode=cloud", "logger.mode must be one of offline, online, disabled; got 'cloud'"),
 ])
 def test_a_bad_group_value_is_a_config_error_naming_the_key(compose_cfg, override, message):

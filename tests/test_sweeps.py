@@ -203,7 +203,7 @@ def test_typo_in_a_preset_fails_the_preflight(tmp_path, typo_preset, params, mes
         (["-m", "hydra.sweeper.params.seed=range(3)"],
          "hydra.sweeper.params.seed=range(3): Hydra's own settings cannot be swept; to hand a sweep to the "
          "sweeper, quote it: 'hydra.sweeper.params.seed=\"range(3)\"'"),
-        (["experiment=cora_optuna", "loss.lam=interval(-1,3)"], "loss.lam must be a float >= 0, got -1.0"),
+        (["experiment=cora_optuna", "loss.lam=interval(-1,3)"], "loss.lam must be a finite float >= 0, got -1.0"),
         (["experiment=cora_optuna", "channel.levels=interval(2,16)"],
          "channel.levels: Value '2.0' of type 'float' could not be converted to Integer"),
         (["experiment=cora_optuna", "objectives=[val_acc]"],

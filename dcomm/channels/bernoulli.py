@@ -10,6 +10,7 @@ from torch.distributions import Bernoulli
 
 from dcomm.channels.base import SymbolChannel, Transmission
 from dcomm.registry import CHANNELS
+from dcomm.validate import integer
 
 
 @dataclass
@@ -20,8 +21,7 @@ class BernoulliChannelConfig:
     bits: int = 40
 
     def __post_init__(self) -> None:
-        if isinstance(self.bits, bool) or not isinstance(self.bits, int) or self.bits < 1:
-            raise ValueError(f"channel.bits must be an integer >= 1, got {self.bits!r}")
+        integer("channel.bits", self.bits, 1)
 
 
 @CHANNELS.register("bernoulli", BernoulliChannelConfig)

@@ -13,6 +13,7 @@ from dcomm.channels.base import SymbolChannel, Transmission, check_unit_interval
 from dcomm.channels.noise import SharedNoise
 from dcomm.bits.length_bound import expected_code_length, length_penalty
 from dcomm.registry import CHANNELS
+from dcomm.validate import integer, one_of
 
 DitherMode = Literal["shared", "none"]
 RangeRule = Literal["error", "clamp"]
@@ -30,14 +31,10 @@ class DiscreteChannelConfig:
     seed: Optional[int] = None
 
     def __post_init__(self) -> None:
-        if isinstance(self.levels, bool) or not isinstance(self.levels, int) or self.levels < 2:
-            raise ValueError(f"channel.levels must be an integer >= 2, got {self.levels!r}")
-        if self.dither not in ("shared", "none"):
-            raise ValueError(f"channel.dither must be one of shared, none; got {self.dither!r}")
-        if self.out_of_range not in ("error", "clamp"):
-            raise ValueError(f"channel.out_of_range must be one of error, clamp; got {self.out_of_range!r}")
-        if self.seed is not None and (isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0):
-            raise ValueError(f"channel.seed must be null or an integer >= 0, got {self.seed!r}")
+        integer("channel.levels", self.levels, 2)
+        one_of("channel.dither", self.dither, ("shared", "none"))
+        one_of("channel.out_of_range", self.out_of_range, ("error", "clamp"))
+        integer("channel.seed", self.seed, 0, null=True)
 
 
 @CHANNELS.register("discrete", DiscreteChannelConfig)

@@ -11,6 +11,7 @@ from torch import Tensor
 from dcomm.channels.base import SymbolChannel, Transmission, straight_through
 from dcomm.bits.symbol_code import code_length
 from dcomm.registry import CHANNELS
+from dcomm.validate import integer, number
 
 
 @dataclass
@@ -22,10 +23,8 @@ class GumbelChannelConfig:
     temperature: float = 1.0
 
     def __post_init__(self) -> None:
-        if isinstance(self.levels, bool) or not isinstance(self.levels, int) or self.levels < 2:
-            raise ValueError(f"channel.levels must be an integer >= 2, got {self.levels!r}")
-        if not self.temperature > 0:
-            raise ValueError(f"channel.temperature must be > 0, got {self.temperature}")
+        integer("channel.levels", self.levels, 2)
+        number("channel.temperature", self.temperature, 0, low_open=True)
 
 
 @CHANNELS.register("gumbel", GumbelChannelConfig)

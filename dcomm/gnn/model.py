@@ -13,6 +13,7 @@ from dcomm.link.faults import FaultConfig
 from dcomm.gnn.conv import ChannelGATConv, EdgeMessages
 from dcomm.bits.priors import PRIOR_KINDS
 from dcomm.registry import register_config
+from dcomm.validate import integer, number, one_of
 
 
 @register_config("model", "gat")
@@ -46,22 +47,15 @@ class GATConfig:
 
     def __post_init__(self) -> None:
         for key in ("hidden", "heads", "out_heads"):
-            if getattr(self, key) < 1:
-                raise ValueError(f"model.{key} must be an integer >= 1, got {getattr(self, key)}")
-        if not 0.0 <= self.dropout < 1.0:
-            raise ValueError(f"model.dropout must be in [0, 1), got {self.dropout}")
-        if not (self.sender_gain > 0 and self.bias_gain > 0 and self.receiver_gain > 0):
-            raise ValueError("model.sender_gain, model.bias_gain and model.receiver_gain must be > 0")
-        if self.prior not in PRIOR_KINDS:
-            raise ValueError(f"model.prior must be one of {', '.join(PRIOR_KINDS)}; got {self.prior!r}")
-        if self.rate_prior is not None and self.rate_prior not in PRIOR_KINDS:
-            raise ValueError(f"model.rate_prior must be null or one of {', '.join(PRIOR_KINDS)}; got {self.rate_prior!r}")
-        if self.prior_contexts < 1:
-            raise ValueError(f"model.prior_contexts must be an integer >= 1, got {self.prior_contexts}")
-        if not 0.0 <= self.prior_decay < 1.0:
-            raise ValueError(f"model.prior_decay must be in [0, 1), got {self.prior_decay}")
-        if self.dither not in ("edge", "node"):
-            raise ValueError(f"model.dither must be one of edge, node; got {self.dither!r}")
+            integer(f"model.{key}", getattr(self, key), 1)
+        number("model.dropout", self.dropout, 0, 1, high_open=True)
+        for key in ("sender_gain", "bias_gain", "receiver_gain"):
+            number(f"model.{key}", getattr(self, key), 0, low_open=True)
+        one_of("model.prior", self.prior, PRIOR_KINDS)
+        one_of("model.rate_prior", self.rate_prior, PRIOR_KINDS, null=True)
+        integer("model.prior_contexts", self.prior_contexts, 1)
+        number("model.prior_decay", self.prior_decay, 0, 1, high_open=True)
+        one_of("model.dither", self.dither, ("edge", "node"))
 
 
 class ChannelGAT(nn.Module):

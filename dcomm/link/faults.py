@@ -18,7 +18,6 @@ receiver read the sender's last intact message instead (zeros until one arrived)
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from dataclasses import dataclass, fields
 from typing import Any, Callable, Mapping, Optional, Sequence
@@ -26,12 +25,7 @@ from typing import Any, Callable, Mapping, Optional, Sequence
 import numpy as np
 
 from dcomm.registry import register_config
-
-
-def _rate(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and 0 <= value <= 1):
-        raise ValueError(f"faults.{name} must be a probability in [0, 1], got {value!r}")
-    return float(value)
+from dcomm.validate import integer, probability
 
 
 @dataclass
@@ -48,11 +42,10 @@ class FaultConfig:
 
     def __post_init__(self) -> None:
         for key in ("flip", "flip_01", "flip_10", "erase"):
-            setattr(self, key, _rate(key, getattr(self, key)))
+            setattr(self, key, probability(f"faults.{key}", getattr(self, key)))
         if self.flip and (self.flip_01 or self.flip_10):
             raise ValueError("set either faults.flip (symmetric) or faults.flip_01 / faults.flip_10, not both")
-        if isinstance(self.delay, bool) or not isinstance(self.delay, int) or not 0 <= self.delay < 256:
-            raise ValueError(f"faults.delay must be an integer in 0..255 (slots), got {self.delay!r}")
+        integer("faults.delay", self.delay, 0, 255)
         if not isinstance(self.hold, bool):
             raise ValueError(f"faults.hold must be true or false, got {self.hold!r}")
 

@@ -3,11 +3,11 @@ check; light to import (no torchrl), so registering it costs nothing."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, Mapping
 
 from dcomm.registry import register_config
+from dcomm.validate import integer, number, one_of, probability
 
 
 @register_config("train", "a2c")
@@ -42,22 +42,15 @@ class A2CTrainConfig:
         return {key for key in ("msg_entropy_coeff", "lr_anneal", "minibatch_size") if not values.get(key)}
 
     def __post_init__(self) -> None:
-        if self.algo not in ("a2c", "ppo"):
-            raise ValueError(f"train.algo must be one of a2c, ppo; got {self.algo!r}")
+        one_of("train.algo", self.algo, ("a2c", "ppo"))
         for key, low in (("env_steps", 1), ("steps_per_update", 1), ("ppo_epochs", 1), ("eval_every", 1),
                          ("threads", 0), ("checkpoint_every", 0), ("minibatch_size", 0)):
-            value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                raise ValueError(f"train.{key} must be an integer >= {low}, got {value}")
+            integer(f"train.{key}", getattr(self, key), low)
         for key in ("gamma", "lmbda"):
-            if not 0.0 <= getattr(self, key) <= 1.0:
-                raise ValueError(f"train.{key} must lie in [0, 1], got {getattr(self, key)}")
-        if not self.lr > 0:
-            raise ValueError(f"train.lr must be > 0, got {self.lr}")
+            probability(f"train.{key}", getattr(self, key))
+        number("train.lr", self.lr, 0, low_open=True)
         for key in ("entropy_coeff", "critic_coeff", "max_grad_norm", "clip_epsilon", "msg_entropy_coeff"):
-            value = getattr(self, key)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"train.{key} must be a finite float >= 0, got {value}")
+            number(f"train.{key}", getattr(self, key), 0)
 
 
 def check_message_entropy(objs: Mapping[str, Any]) -> None:

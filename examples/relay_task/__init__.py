@@ -24,6 +24,7 @@ from dcomm.channels import Channel, build_channel
 from dcomm.channels.transceiver import Transceiver
 from dcomm.registry import TASKS, add_config_dir, register_config
 from dcomm.tasks.base import Objects, Task
+from dcomm.validate import integer
 
 EVAL_SEED = 7
 
@@ -34,8 +35,7 @@ class RelayTaskConfig:
     items: int = 16
 
     def __post_init__(self) -> None:
-        if isinstance(self.items, bool) or not isinstance(self.items, int) or self.items < 2:
-            raise ValueError(f"task.items must be an integer >= 2, got {self.items!r}")
+        integer("task.items", self.items, 2)
 
 
 @register_config("model", "relay")
@@ -61,8 +61,7 @@ class RelayTrainConfig:
 
     def __post_init__(self) -> None:
         for key in ("steps", "batch", "eval_every"):
-            if getattr(self, key) < 1:
-                raise ValueError(f"train.{key} must be an integer >= 1, got {getattr(self, key)}")
+            integer(f"train.{key}", getattr(self, key), 1)
 
 
 class Relay(nn.Module):

@@ -141,9 +141,9 @@ def test_penalty_schedule_delay_then_linear_ramp():
 
 
 @pytest.mark.parametrize("values, message", [
-    (("length", -0.1, 0, 0), "loss.lam must be a float >= 0, got -0.1"),
-    (("length", True, 0, 0), "loss.lam must be a float >= 0, got True"),
-    (("length", float("nan"), 0, 0), "loss.lam must be a float >= 0, got nan"),
+    (("length", -0.1, 0, 0), "loss.lam must be a finite float >= 0, got -0.1"),
+    (("length", True, 0, 0), "loss.lam must be a finite float >= 0, got True"),
+    (("length", float("nan"), 0, 0), "loss.lam must be a finite float >= 0, got nan"),
     (("length", 0.1, 1.5, 0), "loss.delay must be an integer >= 0, got 1.5"),
     (("length", 0.1, 0, -2), "loss.ramp must be an integer >= 0, got -2"),
 ])

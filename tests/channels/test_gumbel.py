@@ -120,5 +120,5 @@ def test_gumbel_config_and_label() -> None:
     assert ch.input_kind == "logit" and ch.differentiable and ch.fixed_length is None
     with pytest.raises(ValueError, match=r"^channel.levels must be an integer >= 2, got 1$"):
         GumbelChannel(1)
-    with pytest.raises(ValueError, match=r"^channel.temperature must be > 0, got 0.0$"):
+    with pytest.raises(ValueError, match=r"^channel.temperature must be a finite float > 0, got 0.0$"):
         GumbelChannel(4, 0.0)

@@ -19,9 +19,9 @@ def _cfg(**kw):
 @pytest.mark.parametrize("bad, message", [
     (dict(hidden=0), "model.hidden must be an integer >= 1, got 0"),
     (dict(heads=0), "model.heads must be an integer >= 1, got 0"),
-    (dict(dropout=1.0), "model.dropout must be in [0, 1), got 1.0"),
+    (dict(dropout=1.0), "model.dropout must lie in [0, 1), got 1.0"),
     (dict(dither="x"), "model.dither must be one of edge, node; got 'x'"),
-    (dict(sender_gain=0.0), "model.sender_gain, model.bias_gain and model.receiver_gain must be > 0"),
+    (dict(sender_gain=0.0), "model.sender_gain must be a finite float > 0, got 0.0"),
 ])
 def test_gat_config_ranges(bad, message):
     with pytest.raises(ValueError) as exc:

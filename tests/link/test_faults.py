@@ -16,8 +16,8 @@ from dcomm.link.frames import pack_many, unpack
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    ({"flip": 1.5}, "faults.flip must be a probability in [0, 1], got 1.5"),
-    ({"erase": -0.1}, "faults.erase must be a probability"),
+    ({"flip": 1.5}, "faults.flip must lie in [0, 1], got 1.5"),
+    ({"erase": -0.1}, "faults.erase must lie in [0, 1], got -0.1"),
     ({"flip": 0.1, "flip_01": 0.1}, "set either faults.flip (symmetric) or faults.flip_01"),
     ({"delay": -1}, "faults.delay must be an integer in 0..255"),
     ({"delay": 1.5}, "faults.delay must be an integer"),

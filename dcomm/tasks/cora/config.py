@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 from dcomm.registry import register_config
+from dcomm.validate import integer, number, one_of
 
 DATASETS = ("Cora", "CiteSeer", "PubMed")
 
@@ -18,8 +19,7 @@ class CoraTaskConfig:
     dataset: str
 
     def __post_init__(self) -> None:
-        if self.dataset not in DATASETS:
-            raise ValueError(f"task.dataset must be one of {', '.join(DATASETS)}; got {self.dataset!r}")
+        one_of("task.dataset", self.dataset, DATASETS)
 
     def prepare(self, data: Any, processed: bool) -> None:
         """Pre-flight: copy and verify the raw files (``processed``: also let PyG process them, once,
@@ -67,12 +67,8 @@ class CoraTrainConfig:
     checkpoint_every: int
 
     def __post_init__(self) -> None:
-        if self.epochs < 1:
-            raise ValueError(f"train.epochs must be an integer >= 1, got {self.epochs}")
-        if not self.lr > 0:
-            raise ValueError(f"train.lr must be > 0, got {self.lr}")
-        if self.weight_decay < 0:
-            raise ValueError(f"train.weight_decay must be >= 0, got {self.weight_decay}")
+        integer("train.epochs", self.epochs, 1)
+        number("train.lr", self.lr, 0, low_open=True)
+        number("train.weight_decay", self.weight_decay, 0)
         for key in ("patience", "log_every", "threads", "checkpoint_every"):
-            if getattr(self, key) < 0:
-                raise ValueError(f"train.{key} must be an integer >= 0, got {getattr(self, key)}")
+            integer(f"train.{key}", getattr(self, key), 0)

@@ -20,7 +20,6 @@ The replay of the channel's noise and RCL's message log-probability: :mod:`dcomm
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Final, Optional
 
@@ -37,6 +36,7 @@ from dcomm.tasks.gridnav.dynamics import NUM_ACTIONS
 from dcomm.rl.comm import Communication, Topology
 from dcomm.rl.keys import ACTION, GROUP, LOGITS, MESSAGE, MSG_LOG_PROB, OBS, VALUE
 from dcomm.rl.policy import CommAgent, MessageCategorical
+from dcomm.validate import integer, number, one_of
 
 
 MESSAGE_FROM: Final[tuple[str, ...]] = ("observation", "goal")  # the values of model.message_from
@@ -59,21 +59,12 @@ class CommModelConfig:
     receiver_offset: float = 0.5
 
     def __post_init__(self) -> None:
-        if self.message_from not in MESSAGE_FROM:
-            raise ValueError(f"model.message_from must be one of {', '.join(MESSAGE_FROM)}; got {self.message_from!r}")
+        one_of("model.message_from", self.message_from, MESSAGE_FROM)
         for key in ("message_size", "conv1", "conv2", "hidden", "critic_hidden"):
-            value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"model.{key} must be an integer >= 1, got {value}")
-        if isinstance(self.receiver_offset, bool) or not isinstance(self.receiver_offset, (int, float)) \
-                or not math.isfinite(self.receiver_offset):
-            raise ValueError(f"model.receiver_offset must be a finite float, got {self.receiver_offset}")
+            integer(f"model.{key}", getattr(self, key), 1)
+        number("model.receiver_offset", self.receiver_offset)
         for key in ("sender_gain", "receiver_gain"):
-            value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
-                math.isfinite(value) and value > 0
-            ):
-                raise ValueError(f"model.{key} must be a finite float > 0, got {value}")
+            number(f"model.{key}", getattr(self, key), 0, low_open=True)
 
 
 def message_length(channel: Channel, cfg: CommModelConfig) -> int:

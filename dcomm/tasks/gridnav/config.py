@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 from dcomm.rl.config import check_message_entropy
+from dcomm.validate import number
 
 
 
@@ -19,8 +20,7 @@ class GridNavTaskConfig:
     stop_at_target: bool = False
 
     def __post_init__(self) -> None:
-        if not self.target_ratio >= 1.0:
-            raise ValueError(f"task.target_ratio must be a float >= 1, got {self.target_ratio}")
+        number("task.target_ratio", self.target_ratio, 1)
 
     @staticmethod
     def check(objs: Mapping[str, Any]) -> None:

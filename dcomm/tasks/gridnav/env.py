@@ -10,7 +10,6 @@ one group ``"agents"`` of 2 agents).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import torch
@@ -22,6 +21,7 @@ from torchrl.envs import EnvBase
 from dcomm.registry import register_config
 from dcomm.rl.keys import GROUP
 from dcomm.tasks.gridnav.dynamics import NUM_ACTIONS, NUM_AGENTS, RewardWeights, manhattan, observe_plain, step_plain
+from dcomm.validate import integer, number
 
 
 
@@ -41,17 +41,11 @@ class GridNavConfig:
 
     def __post_init__(self) -> None:
         for key, low in (("size", 2), ("max_steps", 1), ("num_envs", 1)):
-            value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                raise ValueError(f"env.{key} must be an integer >= {low}, got {value}")
+            integer(f"env.{key}", getattr(self, key), low)
         if self.agents != NUM_AGENTS:
             raise ValueError(f"env.agents must be 2 (only 2 robots are supported), got {self.agents}")
         for key in ("w_progress", "w_step", "w_stay"):
-            value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
-                math.isfinite(value) and value >= 0
-            ):
-                raise ValueError(f"env.{key} must be a finite float >= 0, got {value}")
+            number(f"env.{key}", getattr(self, key), 0)
 
     @property
     def weights(self) -> RewardWeights:

@@ -3,13 +3,13 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, Final, Optional
 
 from dcomm.registry import register_config
 from dcomm.rl.comm import TOPOLOGIES
 from dcomm.rl.config import check_message_entropy
+from dcomm.validate import integer, number, one_of
 
 SCENARIO_NAMES: Final[tuple[str, ...]] = ("simple_reference", "simple_speaker_listener")
 
@@ -31,12 +31,9 @@ class VmasConfig:
         return set() if values.get("comm") else {"comm"}
 
     def __post_init__(self) -> None:
-        if self.scenario not in SCENARIO_NAMES:
-            raise ValueError(f"env.scenario must be one of {', '.join(SCENARIO_NAMES)}; got {self.scenario!r}")
+        one_of("env.scenario", self.scenario, SCENARIO_NAMES)
         for key in ("num_envs", "max_steps"):
-            value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"env.{key} must be an integer >= 1, got {value}")
+            integer(f"env.{key}", getattr(self, key), 1)
         if isinstance(self.comm, bool) or not isinstance(self.comm, int) or self.comm < 0 or self.comm == 1:
             raise ValueError(f"env.comm must be 0 (off) or an integer >= 2 (symbols of the env's own "
                              f"communication), got {self.comm}")
@@ -60,19 +57,13 @@ class MlpCommModelConfig:
 
     def __post_init__(self) -> None:
         for key in ("message_size", "hidden", "critic_hidden"):
-            value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"model.{key} must be an integer >= 1, got {value}")
-        if self.topology is not None and self.topology not in TOPOLOGIES:
-            raise ValueError(f"model.topology must be one of {', '.join(TOPOLOGIES)} (or null); got {self.topology!r}")
+            integer(f"model.{key}", getattr(self, key), 1)
+        one_of("model.topology", self.topology, TOPOLOGIES, null=True)
         if (self.topology == "graph") != (self.edges is not None):
             raise ValueError("model.edges ([[sender, receiver], ...]) goes with model.topology=graph, and only with it")
-        for key in ("sender_gain", "receiver_gain", "receiver_offset"):
-            value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"model.{key} must be a finite float, got {value}")
-        if not (self.sender_gain > 0 and self.receiver_gain > 0):
-            raise ValueError("model.sender_gain and model.receiver_gain must be > 0")
+        for key in ("sender_gain", "receiver_gain"):
+            number(f"model.{key}", getattr(self, key), 0, low_open=True)
+        number("model.receiver_offset", self.receiver_offset)
 
 
 @dataclass
