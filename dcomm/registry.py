@@ -36,13 +36,27 @@ PLUGINS_ENV = "DCOMM_PLUGINS"
 ENTRY_POINTS = "dcomm.plugins"
 
 
-@dataclass
 class Entry(Generic[T]):
-    """One registered option: its name, class (None for a config-only option) and config dataclass."""
+    """One registered option: its name, class (None for a config-only option) and config dataclass.
 
-    name: str
-    cls: type[T] | None
-    config: type
+    A class may be registered by its dotted path (``"pkg.module:Class"``, :meth:`Registry.register_lazy`):
+    it is imported the first time :attr:`cls` is read, so a process imports only the components it uses
+    (a Cora run never imports the RL stack, a grid agent never imports PyG)."""
+
+    def __init__(self, name: str, cls: type[T] | None, config: type, path: str | None = None) -> None:
+        self.name, self._cls, self.config, self.path = name, cls, config, path
+
+    @property
+    def cls(self) -> type[T] | None:
+        if self._cls is None and self.path:
+            module, _, attr = self.path.partition(":")
+            loaded = importlib.import_module(module)  # its @register fills this entry
+            if self._cls is None:
+                self._cls = getattr(loaded, attr)
+        return self._cls
+
+    def __repr__(self) -> str:
+        return f"Entry({self.name!r}, {self._cls or self.path!r}, {self.config.__qualname__})"
 
 
 @dataclass
@@ -61,12 +75,25 @@ class Registry(Generic[T]):
 
         return deco
 
+    def register_lazy(self, name: str, config: type, path: str) -> None:
+        """Register the class at ``path`` (``"pkg.module:Class"``) under ``name`` without importing it;
+        the module's own :meth:`register` fills the entry when it is imported."""
+        old = self.entries.get(name)
+        if old is not None and (old.path != path or old.config is not config):
+            raise ValueError(f"{self.group} {name!r} is registered already (by {old.path or old.config.__module__})")
+        if old is None:
+            self.entries[name] = Entry(name, None, config, path)
+
     def add(self, name: str, cls: type[T] | None, config: type) -> None:
         old = self.entries.get(name)
-        if old is not None and (old.cls, old.config) != (cls, config):
+        if old is not None and old.path and old._cls is None and cls is not None and old.config is config \
+                and old.path == f"{cls.__module__}:{cls.__qualname__}":
+            old._cls = cls  # the lazy entry's class, now imported
+        elif old is not None and (old.cls, old.config) != (cls, config):
             owner = old.cls or old.config
             raise ValueError(f"{self.group} {name!r} is registered already (by {owner.__module__}.{owner.__qualname__})")
-        self.entries[name] = Entry(name, cls, config)
+        else:
+            self.entries[name] = Entry(name, cls, config)
         if cls is not None:
             cls.registry_name = name  # type: ignore[attr-defined]
 

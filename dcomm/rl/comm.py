@@ -27,7 +27,7 @@ Example::
 
 from __future__ import annotations
 
-from typing import Final, Optional, Sequence
+from typing import Optional, Sequence
 
 import torch
 from tensordict import NestedKey, TensorDictBase
@@ -38,9 +38,8 @@ from dcomm.channels import Channel
 from dcomm.channels.transceiver import Transceiver
 from dcomm.link.faults import FaultConfig, LinkFaults, torch_uniform
 from dcomm.link.frames import arrives
-from dcomm.rl.keys import REPLAYED, group_keys
+from dcomm.rl.keys import REPLAYED, TOPOLOGIES, group_keys
 
-TOPOLOGIES: Final[tuple[str, ...]] = ("pairs", "all", "graph")
 
 
 class Topology:

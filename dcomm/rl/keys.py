@@ -7,6 +7,8 @@ from typing import Final
 
 GROUP: Final = "agents"
 
+#: who hears whom (:class:`dcomm.rl.comm.Topology`)
+TOPOLOGIES: Final[tuple[str, ...]] = ("pairs", "all", "graph")
 #: drawn at collection, replayed by the loss
 REPLAYED: Final[tuple[str, ...]] = ("msg_noise", "msg_intact")
 
@@ -35,4 +37,4 @@ LOSS_KEYS: Final = dict(reward=(GROUP, "reward"), done=(GROUP, "done"), terminat
                         advantage=(GROUP, "advantage"), value_target=(GROUP, "value_target"))
 
 __all__ = ["ACTION", "GROUP", "LOGITS", "LOSS_KEYS", "MESSAGE", "MSG_BITS", "MSG_LOG_PROB", "MSG_NOISE", "MSG_SYMBOLS",
-           "OBS", "RECEIVED", "REPLAYED", "REPLAYED_KEYS", "VALUE", "group_keys"]
+           "OBS", "RECEIVED", "REPLAYED", "REPLAYED_KEYS", "TOPOLOGIES", "VALUE", "group_keys"]

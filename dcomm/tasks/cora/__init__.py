@@ -1,7 +1,24 @@
-"""Cora: a GAT whose neighbours exchange only channel messages; accuracy against bits per edge."""
+"""Cora: a GAT whose neighbours exchange only channel messages; accuracy against bits per edge.
+
+Importing the package registers the task's configs and, by path, its Task class (imported when a run
+builds it); the other names are imported on first use."""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
 
 from dcomm.tasks.cora.config import CoraTaskConfig, CoraTrainConfig
-from dcomm.tasks.cora.task import EVAL_SEED, CoraTask, EarlyStopping, EvalResult, evaluate, measure_bits, train_epoch
+import dcomm.gnn.config  # noqa: F401  (registers model=gat)
+from dcomm.registry import TASKS
 
-__all__ = ["EVAL_SEED", "CoraTask", "CoraTaskConfig", "CoraTrainConfig", "EarlyStopping", "EvalResult", "evaluate",
-           "measure_bits", "train_epoch"]
+TASKS.register_lazy("cora", CoraTaskConfig, "dcomm.tasks.cora.task:CoraTask")
+
+_HOME = {"EVAL_SEED": "dcomm.tasks.cora.task", "CoraTask": "dcomm.tasks.cora.task", "EarlyStopping": "dcomm.tasks.cora.task", "EvalResult": "dcomm.tasks.cora.task", "evaluate": "dcomm.tasks.cora.task", "measure_bits": "dcomm.tasks.cora.task", "train_epoch": "dcomm.tasks.cora.task"}
+__all__ = sorted([*_HOME, 'CoraTaskConfig', 'CoraTrainConfig'])
+
+
+def __getattr__(name: str) -> Any:
+    if name in _HOME:
+        return getattr(importlib.import_module(_HOME[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

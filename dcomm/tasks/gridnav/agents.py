@@ -20,8 +20,7 @@ The replay of the channel's noise and RCL's message log-probability: :mod:`dcomm
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Final, Optional
+from typing import Optional
 
 import torch
 from tensordict.nn import TensorDictModule
@@ -31,40 +30,11 @@ from torchrl.modules import ProbabilisticActor
 from dcomm.channels import Channel
 from dcomm.channels.transceiver import Transceiver
 from dcomm.link.faults import FaultConfig
-from dcomm.registry import register_config
+from dcomm.tasks.gridnav.config import MESSAGE_FROM, CommModelConfig  # noqa: F401  (re-exported)
 from dcomm.tasks.gridnav.dynamics import NUM_ACTIONS
 from dcomm.rl.comm import Communication, Topology
 from dcomm.rl.keys import ACTION, GROUP, LOGITS, MESSAGE, MSG_LOG_PROB, OBS, VALUE
 from dcomm.rl.policy import CommAgent, MessageCategorical
-from dcomm.validate import integer, number, one_of
-
-
-MESSAGE_FROM: Final[tuple[str, ...]] = ("observation", "goal")  # the values of model.message_from
-
-
-@register_config("model", "ffcomm")
-@dataclass
-class CommModelConfig:
-    """Schema of ``conf/model/ffcomm.yaml``."""
-
-    name: str
-    message_size: int
-    conv1: int
-    conv2: int
-    hidden: int
-    critic_hidden: int
-    sender_gain: float
-    receiver_gain: float
-    message_from: str = "observation"  # one of MESSAGE_FROM (a str for OmegaConf)
-    receiver_offset: float = 0.5
-
-    def __post_init__(self) -> None:
-        one_of("model.message_from", self.message_from, MESSAGE_FROM)
-        for key in ("message_size", "conv1", "conv2", "hidden", "critic_hidden"):
-            integer(f"model.{key}", getattr(self, key), 1)
-        number("model.receiver_offset", self.receiver_offset)
-        for key in ("sender_gain", "receiver_gain"):
-            number(f"model.{key}", getattr(self, key), 0, low_open=True)
 
 
 def message_length(channel: Channel, cfg: CommModelConfig) -> int:

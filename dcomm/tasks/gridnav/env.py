@@ -10,7 +10,6 @@ one group ``"agents"`` of 2 agents).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -18,38 +17,10 @@ from torch import Tensor
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from dcomm.registry import register_config
+from dcomm.tasks.gridnav.config import GridNavConfig
 from dcomm.rl.keys import GROUP
-from dcomm.tasks.gridnav.dynamics import NUM_ACTIONS, NUM_AGENTS, RewardWeights, manhattan, observe_plain, step_plain
-from dcomm.validate import integer, number
+from dcomm.tasks.gridnav.dynamics import NUM_ACTIONS, NUM_AGENTS, manhattan, observe_plain, step_plain
 
-
-
-@register_config("env", "gridnav")
-@dataclass
-class GridNavConfig:
-    """Schema of ``conf/env/gridnav.yaml`` (defaults live in the YAML)."""
-
-    name: str
-    size: int
-    agents: int
-    max_steps: int
-    num_envs: int
-    w_progress: float
-    w_step: float
-    w_stay: float
-
-    def __post_init__(self) -> None:
-        for key, low in (("size", 2), ("max_steps", 1), ("num_envs", 1)):
-            integer(f"env.{key}", getattr(self, key), low)
-        if self.agents != NUM_AGENTS:
-            raise ValueError(f"env.agents must be 2 (only 2 robots are supported), got {self.agents}")
-        for key in ("w_progress", "w_step", "w_stay"):
-            number(f"env.{key}", getattr(self, key), 0)
-
-    @property
-    def weights(self) -> RewardWeights:
-        return RewardWeights(float(self.w_progress), float(self.w_step), float(self.w_stay))
 
 
 class GridNavEnv(EnvBase):

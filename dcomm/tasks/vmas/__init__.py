@@ -1,8 +1,25 @@
 """VMAS tasks (``simple_reference``, ``simple_speaker_listener``) whose agents talk only through a dcomm
-channel (TorchRL, A2C/PPO). VMAS itself is imported only when a run builds its env."""
+channel (TorchRL, A2C/PPO). VMAS itself is imported only when a run builds its env.
 
+Importing the package registers the task's configs and, by path, its Task class (imported when a run
+builds it); the other names are imported on first use."""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from dcomm.rl.config import A2CTrainConfig  # noqa: F401  (registers train=a2c)
 from dcomm.tasks.vmas.config import MlpCommModelConfig, VmasConfig, VmasTaskConfig
-from dcomm.tasks.vmas.task import EVAL_SEED_OFFSET, FIELDS, VmasTask, evaluate, expand_done, make_env
+from dcomm.registry import TASKS
 
-__all__ = ["EVAL_SEED_OFFSET", "FIELDS", "MlpCommModelConfig", "VmasConfig", "VmasTask", "VmasTaskConfig",
-           "evaluate", "expand_done", "make_env"]
+TASKS.register_lazy("vmas", VmasTaskConfig, "dcomm.tasks.vmas.task:VmasTask")
+
+_HOME = {"EVAL_SEED_OFFSET": "dcomm.tasks.vmas.task", "FIELDS": "dcomm.tasks.vmas.task", "VmasTask": "dcomm.tasks.vmas.task", "evaluate": "dcomm.tasks.vmas.task", "expand_done": "dcomm.tasks.vmas.task", "make_env": "dcomm.tasks.vmas.task"}
+__all__ = sorted([*_HOME, 'MlpCommModelConfig', 'VmasConfig', 'VmasTaskConfig'])
+
+
+def __getattr__(name: str) -> Any:
+    if name in _HOME:
+        return getattr(importlib.import_module(_HOME[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

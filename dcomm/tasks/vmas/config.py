@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from typing import Any, Final, Optional
 
 from dcomm.registry import register_config
-from dcomm.rl.comm import TOPOLOGIES
+from dcomm.rl.keys import TOPOLOGIES
 from dcomm.rl.config import check_message_entropy
 from dcomm.validate import integer, number, one_of
 
