@@ -117,6 +117,8 @@ def test_a_task_trains_resumes_reports_and_executes_through_its_protocol(name, t
     own = {p.name for p in (tmp_path / "report").glob("*.csv")} - {"runs.csv", "arms.csv", f"{name}_metrics.csv"}
     if cls.report is not None:  # the task's own tables, beside the generic every-metric CSV
         assert own and all(f"]({t})" in page for t in own)
+    if cls.execution is not None:  # scored under faults by the score its run recorded
+        assert f"robustness_{name}.csv" in own
 
 
 def _executes(run_dir: Path, tmp_path: Path) -> None:

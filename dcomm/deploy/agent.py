@@ -103,6 +103,8 @@ class AgentEnd:
             u = self.codec.encode(a)[0]
             eps = self._noise(self.index, step)
             sent = (self.channel(u) if eps is None else self.channel(u, eps=eps)).sent
+        if not self.receivers:  # nobody hears this agent: it computes its step's features and sends nothing
+            return {}
         packed = iter(pack_many(self.channel, step, sent[active]))  # frames of the active slots only
         frames = [next(packed) if a else b"" for a in active.tolist()]
         sizes = [len(f) for f in frames if f]

@@ -40,6 +40,22 @@ def read(run_path: Path, file: str = FILE) -> Optional[list[dict[str, Any]]]:
         return None
 
 
+def recorded_score(arms: Sequence[Arm]) -> Optional[Robustness]:
+    """The score ``dcomm-robustness`` recorded in the first measured run's ``robustness.json``
+    (``score``: key, label, what), for a task whose report module names none; None if no run says."""
+    for a in arms:
+        for run in a.finished:
+            for file, _ in RECEIVERS:
+                path = run.path / file
+                if path.is_file():
+                    try:
+                        score = json.loads(path.read_text()).get("score") or {}
+                        return str(score["key"]), str(score["label"]), str(score["what"])
+                    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+                        continue
+    return None
+
+
 def _series(arm: Arm, file: str = FILE) -> dict[tuple[str, float], list[dict[str, Any]]]:
     out: dict[tuple[str, float], list[dict[str, Any]]] = {}
     for run in arm.finished:

@@ -19,7 +19,7 @@ from typing import Optional, Sequence
 
 from dcomm.report.arms import Arm
 from dcomm.report.collect import Run, Sweep
-from dcomm.report.fault_figures import Robustness, fig_robustness, robustness_table
+from dcomm.report.fault_figures import Robustness, fig_robustness, recorded_score, robustness_table
 from dcomm.report.figures import Figure, Style, fig_curves
 from dcomm.report.tables import Table, metrics_table
 
@@ -97,7 +97,7 @@ def task_sections(task: str, arms: Sequence[Arm], ctx: Context) -> Sections:
         tables, figures = module.sections(mine, ctx)
         out.tables += tables
         out.figures += figures
-    score = getattr(module, "ROBUSTNESS", None)
+    score = getattr(module, "ROBUSTNESS", None) or recorded_score(mine)
     if score is not None:
         t = robustness_table(mine, task, score)
         out.tables += [t] if t is not None else []
