@@ -27,7 +27,7 @@ from dcomm.rl.keys import MSG_NOISE
 from dcomm.rl.policy import FreshNoise
 from dcomm.runner import run
 from dcomm.tasks.gridnav import (FIELDS, A2CTrainConfig, GridNavTask, GridNavTaskConfig, build, entropy_bits, evaluate, update,
-                                 vocabulary_bits, wire_bits)
+                                 vocabulary_bits, message_code_bits)
 
 from grid_configs import SIZE, env_cfg, model_cfg
 
@@ -106,7 +106,7 @@ def test_evaluation_records_each_messages_predecessor():
     n1 = min(16, len(sym) - 16)
     known = {tuple(r) for r in sym[:16].tolist()}
     assert all(tuple(r) in known for r in prev[16:16 + n1].tolist())
-    bits = wire_bits(channel, sym, sym, prev, prev)
+    bits = message_code_bits(channel, sym, sym, prev, prev)
     assert bits["repeat_rate"] == float((sym == prev).all(1).float().mean())
     assert bits["huffman_repeat_bits_per_message"] > 0
 
@@ -126,7 +126,7 @@ def test_wire_bits_encode_for_real_and_fit_on_held_out_messages():
     vocab = torch.randint(0, 2, (20, 10), generator=g)
     fit, test = vocab[torch.randint(0, 20, (500,), generator=g)], vocab[torch.randint(0, 20, (300,), generator=g)]
     test[0] = 1 - vocab[0]  # most likely unseen: escaped
-    out = wire_bits(DiscreteChannel(2), fit, test)  # the alphabet comes from the channel now
+    out = message_code_bits(DiscreteChannel(2), fit, test)  # the alphabet comes from the channel now
     book = MessageCodebook.fit(fit, 2)
     assert out["huffman_bits_per_message"] == 8 * len(book.encode(test)) / 300
     assert out["framed_bits_per_message"] == 8 * len(encode_stream(test, 2)) / 300

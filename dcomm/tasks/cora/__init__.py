@@ -14,8 +14,12 @@ from dcomm.registry import TASKS
 
 TASKS.register_lazy("cora", CoraTaskConfig, "dcomm.tasks.cora.task:CoraTask")
 
-_HOME = {"EVAL_SEED": "dcomm.tasks.cora.task", "CoraTask": "dcomm.tasks.cora.task", "EarlyStopping": "dcomm.tasks.cora.task", "EvalResult": "dcomm.tasks.cora.task", "evaluate": "dcomm.tasks.cora.task", "measure_bits": "dcomm.tasks.cora.task", "train_epoch": "dcomm.tasks.cora.task"}
-__all__ = sorted([*_HOME, 'CoraTaskConfig', 'CoraTrainConfig'])
+_HOME = {
+    **dict.fromkeys(("EVAL_SEED", "CoraTask", "EarlyStopping", "EvalResult", "evaluate", "measure_bits", "train_epoch"),
+                    "dcomm.tasks.cora.task"),
+}
+__all__ = ["CoraTask", "CoraTaskConfig", "CoraTrainConfig", "EVAL_SEED", "EarlyStopping", "EvalResult", "evaluate",
+           "measure_bits", "train_epoch"]
 
 
 def __getattr__(name: str) -> Any:

@@ -14,8 +14,14 @@ from dcomm.registry import TASKS
 
 TASKS.register_lazy("gridnav", GridNavTaskConfig, "dcomm.tasks.gridnav.task:GridNavTask")
 
-_HOME = {"EpisodeStats": "dcomm.tasks.gridnav.evaluation", "entropy_bits": "dcomm.tasks.gridnav.evaluation", "evaluate": "dcomm.tasks.gridnav.evaluation", "vocabulary_bits": "dcomm.tasks.gridnav.evaluation", "wire_bits": "dcomm.tasks.gridnav.evaluation", "EVAL_SEED_OFFSET": "dcomm.tasks.gridnav.task", "FIELDS": "dcomm.tasks.gridnav.task", "GridNavTask": "dcomm.tasks.gridnav.task", "build": "dcomm.tasks.gridnav.task", "update": "dcomm.tasks.gridnav.task"}
-__all__ = sorted([*_HOME, 'A2CTrainConfig', 'CommModelConfig', 'GridNavConfig', 'GridNavTaskConfig'])
+_HOME = {
+    **dict.fromkeys(("EpisodeStats", "entropy_bits", "evaluate", "vocabulary_bits", "message_code_bits"),
+                    "dcomm.tasks.gridnav.evaluation"),
+    **dict.fromkeys(("EVAL_SEED_OFFSET", "FIELDS", "GridNavTask", "build", "update"), "dcomm.tasks.gridnav.task"),
+}
+__all__ = ["A2CTrainConfig", "CommModelConfig", "EVAL_SEED_OFFSET", "EpisodeStats", "FIELDS", "GridNavConfig",
+           "GridNavTask", "GridNavTaskConfig", "build", "entropy_bits", "evaluate", "update", "vocabulary_bits",
+           "message_code_bits"]
 
 
 def __getattr__(name: str) -> Any:

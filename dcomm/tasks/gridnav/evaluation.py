@@ -118,7 +118,7 @@ def evaluate(env: GridNavEnv, actor, exploration: ExplorationType, comm=None) ->
     return out
 
 
-def wire_bits(channel: Channel, fit: torch.Tensor, test: torch.Tensor, fit_previous: Optional[torch.Tensor] = None,
+def message_code_bits(channel: Channel, fit: torch.Tensor, test: torch.Tensor, fit_previous: Optional[torch.Tensor] = None,
               test_previous: Optional[torch.Tensor] = None) -> dict[str, float]:
     """Bits per message on ``test`` messages ``(messages, n)``: ``framed_bits_per_message``, the
     channel's own framed stream (:meth:`Channel.wire_bits`), and ``huffman_bits_per_message``, the

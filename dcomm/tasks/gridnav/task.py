@@ -27,7 +27,7 @@ from dcomm.rl.onpolicy import OnPolicyTask, make_loss, update
 from dcomm.tasks.base import Objects
 from dcomm.rl.config import A2CTrainConfig
 from dcomm.tasks.gridnav.config import GridNavTaskConfig
-from dcomm.tasks.gridnav.evaluation import EpisodeStats, entropy_bits, evaluate, wire_bits
+from dcomm.tasks.gridnav.evaluation import EpisodeStats, entropy_bits, evaluate, message_code_bits
 
 EVAL_SEED_OFFSET = 10_000  # final evaluation episodes come from env seed (seed + offset)
 FIT_SEED_OFFSET = 20_000  # held-out episodes that the message code is fitted on
@@ -131,7 +131,7 @@ class GridNavTask(OnPolicyTask):
                              ExplorationType.RANDOM, self.comm) for r in range(FIT_ROUNDS)]
             fit, fit_prev = torch.cat([f["symbols"] for f in fits]), torch.cat([f["previous"] for f in fits])
             test, test_prev = sample.pop("symbols"), sample.pop("previous")
-            sample.update(wire_bits(self.channel, fit, test, fit_prev, test_prev))
+            sample.update(message_code_bits(self.channel, fit, test, fit_prev, test_prev))
             sample.update(entropy_bits(self.channel, fit, test, fit_prev, test_prev))
         return {
             "message_size": self.comm.n, "lam": self.loss_cfg.lam, "algo": self.train.algo,

@@ -15,8 +15,12 @@ from dcomm.registry import TASKS
 
 TASKS.register_lazy("vmas", VmasTaskConfig, "dcomm.tasks.vmas.task:VmasTask")
 
-_HOME = {"EVAL_SEED_OFFSET": "dcomm.tasks.vmas.task", "FIELDS": "dcomm.tasks.vmas.task", "VmasTask": "dcomm.tasks.vmas.task", "evaluate": "dcomm.tasks.vmas.task", "expand_done": "dcomm.tasks.vmas.task", "make_env": "dcomm.tasks.vmas.task"}
-__all__ = sorted([*_HOME, 'MlpCommModelConfig', 'VmasConfig', 'VmasTaskConfig'])
+_HOME = {
+    **dict.fromkeys(("EVAL_SEED_OFFSET", "FIELDS", "VmasTask", "evaluate", "expand_done", "make_env"),
+                    "dcomm.tasks.vmas.task"),
+}
+__all__ = ["EVAL_SEED_OFFSET", "FIELDS", "MlpCommModelConfig", "VmasConfig", "VmasTask", "VmasTaskConfig",
+           "evaluate", "expand_done", "make_env"]
 
 
 def __getattr__(name: str) -> Any:
