@@ -6,8 +6,7 @@ command checks its arguments before torch is imported.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from dcomm.lazy import lazy_names
 
 __version__ = "0.1.0"
 _HOME = {
@@ -19,8 +18,4 @@ _HOME = {
 }
 __all__ = sorted(_HOME)
 
-
-def __getattr__(name: str) -> Any:
-    if name in _HOME:
-        return getattr(importlib.import_module(_HOME[name]), name)
-    raise AttributeError(f"module 'dcomm' has no attribute {name!r}")
+__getattr__ = lazy_names(__name__, _HOME)

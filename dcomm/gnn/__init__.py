@@ -5,15 +5,10 @@ importing PyG."""
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from dcomm.lazy import lazy_names
 
 _HOME = {"ChannelGATConv": "dcomm.gnn.conv", "EdgeMessages": "dcomm.gnn.conv", "ChannelGAT": "dcomm.gnn.model",
          "GATConfig": "dcomm.gnn.config"}
 __all__ = sorted(_HOME)
 
-
-def __getattr__(name: str) -> Any:
-    if name in _HOME:
-        return getattr(importlib.import_module(_HOME[name]), name)
-    raise AttributeError(f"module 'dcomm.gnn' has no attribute {name!r}")
+__getattr__ = lazy_names(__name__, _HOME)

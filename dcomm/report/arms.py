@@ -160,6 +160,19 @@ class Arm:
         return [(r.curve[x], r.curve[column]) for r in self.runs if x in r.curve and column in r.curve]
 
 
+UNKNOWN_TASK = "?"  # the task of arms whose runs do not say
+
+
+def task_of(arm: Arm) -> str:
+    """The arm's task name, :data:`UNKNOWN_TASK` where its runs do not say."""
+    return arm.task or UNKNOWN_TASK
+
+
+def of_task(arms: Iterable[Arm], task: str) -> list[Arm]:
+    """The arms of ``task`` (:func:`task_of`), in their order."""
+    return [a for a in arms if task_of(a) == task]
+
+
 def series_key(arm: Arm) -> str:
     """The arm's effective config without the penalty weight and its schedule: the arms of one
     curve of Table 3 / Fig. 6."""

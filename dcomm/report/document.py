@@ -15,7 +15,7 @@ import subprocess
 from pathlib import Path
 from typing import Any, Optional
 
-from dcomm.report.arms import Arm, group, key_rank
+from dcomm.report.arms import Arm, group, key_rank, task_of
 from dcomm.report.collect import Collection, Run, age, public_overrides, public_value
 from dcomm.report.figures import Figure, palette
 from dcomm.report.provenance import markdown as provenance_md
@@ -185,7 +185,7 @@ def _fig_md(f: Figure, out: Path) -> list[str]:
 
 
 def _tasks(arms: list[Arm]) -> list[str]:
-    return list(dict.fromkeys(a.task or "?" for a in arms))
+    return list(dict.fromkeys(task_of(a) for a in arms))
 
 
 def build_report(col: Collection, out: Path, title: Optional[str] = None) -> Path:
@@ -234,7 +234,7 @@ def build_report(col: Collection, out: Path, title: Optional[str] = None) -> Pat
            + ".", "",
            "| arm | task | overrides (first run) | finished seeds | unfinished | merged |", "|---|---|---|---|---|---|"]
     for a in arms:
-        md.append(f"| {a.label} | {a.task or '?'} | `{' '.join(a.overrides) or '(none recorded)'}` | "
+        md.append(f"| {a.label} | {task_of(a)} | `{' '.join(a.overrides) or '(none recorded)'}` | "
                   f"{' '.join(str(r.seed) for r in a.finished) or '–'} | {len(a.unfinished) or ''} | "
                   f"{len(a.duplicates) or ''} |")
     path = out / "report.md"

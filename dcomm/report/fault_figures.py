@@ -15,7 +15,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from dcomm.report.arms import Arm  # noqa: E402
+from dcomm.report.arms import Arm, of_task  # noqa: E402
 from dcomm.report.figures import Figure, Style  # noqa: E402
 from dcomm.report.stats import mean_ci  # noqa: E402
 from dcomm.report.tables import Table  # noqa: E402
@@ -78,7 +78,7 @@ def robustness_table(arms: Sequence[Arm], task: str, score: Robustness) -> Optio
     """The task's ``score`` and the erased fraction per arm, fault kind and rate."""
     key, name, what = score
     rows = []
-    for arm, file, suffix in _lines([a for a in arms if a.task == task]):
+    for arm, file, suffix in _lines(of_task(arms, task)):
         for (kind, rate), got in sorted(_series(arm, file).items()):
             s = mean_ci([g[key] for g in got])
             rows.append({"arm": arm.label + suffix, "fault": kind, "rate": rate, "seeds": s.n, key: s.mean, f"{key}_ci95": s.ci,
@@ -99,7 +99,7 @@ def fig_robustness(arms: Sequence[Arm], task: str, score: Robustness, out: Path,
                    styles: Optional[dict[str, Style]] = None) -> Optional[Figure]:
     """A panel per fault kind: the task's ``score`` against the rate, a line per arm."""
     key, name, _ = score
-    lines = _lines([a for a in arms if a.task == task])
+    lines = _lines(of_task(arms, task))
     if not lines:
         return None
     rows = math.ceil(len(lines) / 2)  # the legend, two entries a row, under the panels

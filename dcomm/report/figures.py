@@ -20,7 +20,7 @@ from matplotlib.colors import to_rgb  # noqa: E402
 from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter  # noqa: E402
 import numpy as np  # noqa: E402
 
-from dcomm.report.arms import Arm, series_key  # noqa: E402
+from dcomm.report.arms import Arm, of_task, series_key  # noqa: E402
 from dcomm.report.stats import Band, band  # noqa: E402
 from dcomm.report.tables import is_timing  # noqa: E402
 
@@ -189,7 +189,7 @@ MAX_PANELS = 12
 
 def fig_curves(task: str, arms: Sequence[Arm], out: Path, styles: Optional[dict] = None) -> Optional[Figure]:
     """Any task: every numeric train.csv column (timings aside) against the file's first column."""
-    mine = [a for a in arms if (a.task or "?") == task]
+    mine = of_task(arms, task)
     x, cols = None, {}
     for a in mine:
         for r in a.runs:

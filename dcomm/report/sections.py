@@ -17,7 +17,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import Optional, Sequence
 
-from dcomm.report.arms import Arm
+from dcomm.report.arms import Arm, of_task
 from dcomm.report.collect import Run, Sweep
 from dcomm.report.fault_figures import Robustness, fig_robustness, recorded_score, robustness_table
 from dcomm.report.figures import Figure, Style, fig_curves
@@ -90,7 +90,7 @@ def upgrade(run: Run) -> None:
 
 def task_sections(task: str, arms: Sequence[Arm], ctx: Context) -> Sections:
     """The tables and figures of one task's arms (those of ``arms`` with ``task``; ``"?"``: unknown)."""
-    mine = [a for a in arms if (a.task or "?") == task]
+    mine = of_task(arms, task)
     module = report_module(task)
     out = Sections()
     if module is not None:

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Optional
 
-from dcomm.report.arms import Arm, is_number, key_rank
+from dcomm.report.arms import Arm, is_number, key_rank, of_task
 from dcomm.report.stats import Summary
 
 # keys of metrics.json that describe a run rather than measure it
@@ -138,7 +138,7 @@ def fmt_auto(s: Summary) -> str:
 
 def metrics_table(task: str, arms: list[Arm]) -> Optional[Table]:
     """Every numeric metric of a task's arms, mean ± 95% t-CI over seeds: what any task gets."""
-    mine = [a for a in arms if (a.task or "?") == task]
+    mine = of_task(arms, task)
     keys = numeric_metrics(mine)
     if not mine:
         return None

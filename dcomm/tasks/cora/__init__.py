@@ -5,9 +5,7 @@ builds it); the other names are imported on first use."""
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
-
+from dcomm.lazy import lazy_names
 from dcomm.tasks.cora.config import CoraTaskConfig, CoraTrainConfig
 import dcomm.gnn.config  # noqa: F401  (registers model=gat)
 from dcomm.registry import TASKS
@@ -21,8 +19,4 @@ _HOME = {
 __all__ = ["CoraTask", "CoraTaskConfig", "CoraTrainConfig", "EVAL_SEED", "EarlyStopping", "EvalResult", "evaluate",
            "measure_bits", "train_epoch"]
 
-
-def __getattr__(name: str) -> Any:
-    if name in _HOME:
-        return getattr(importlib.import_module(_HOME[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_names(__name__, _HOME)

@@ -5,9 +5,7 @@ builds it); the other names are imported on first use."""
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
-
+from dcomm.lazy import lazy_names
 from dcomm.rl.config import A2CTrainConfig
 from dcomm.tasks.gridnav.config import CommModelConfig, GridNavConfig, GridNavTaskConfig
 from dcomm.registry import TASKS
@@ -23,8 +21,4 @@ __all__ = ["A2CTrainConfig", "CommModelConfig", "EVAL_SEED_OFFSET", "EpisodeStat
            "GridNavTask", "GridNavTaskConfig", "build", "entropy_bits", "evaluate", "update", "vocabulary_bits",
            "message_code_bits"]
 
-
-def __getattr__(name: str) -> Any:
-    if name in _HOME:
-        return getattr(importlib.import_module(_HOME[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_names(__name__, _HOME)

@@ -6,9 +6,7 @@ builds it); the other names are imported on first use."""
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
-
+from dcomm.lazy import lazy_names
 from dcomm.rl.config import A2CTrainConfig  # noqa: F401  (registers train=a2c)
 from dcomm.tasks.vmas.config import MlpCommModelConfig, VmasConfig, VmasTaskConfig
 from dcomm.registry import TASKS
@@ -22,8 +20,4 @@ _HOME = {
 __all__ = ["EVAL_SEED_OFFSET", "FIELDS", "MlpCommModelConfig", "VmasConfig", "VmasTask", "VmasTaskConfig",
            "evaluate", "expand_done", "make_env"]
 
-
-def __getattr__(name: str) -> Any:
-    if name in _HOME:
-        return getattr(importlib.import_module(_HOME[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_names(__name__, _HOME)
