@@ -72,10 +72,11 @@ class Trained(ABC):
     def task(self) -> str:
         return self.objs["task"].name
 
-    def check(self, opts: Options, apart: bool) -> None:
-        """Refuse, in one line, every option given that does not apply to this run."""
-        for name in sorted(opts.given - self.options):
-            raise DeployError(f"{name} does not apply to a task={self.task} run (it takes: "
+    def check(self, given: frozenset[str]) -> None:
+        """Refuse, in one line, the first option of ``given`` (command-line names) that does not apply."""
+        unusable = sorted(given - self.options)
+        if unusable:
+            raise DeployError(f"{unusable[0]} does not apply to a task={self.task} run (it takes: "
                               f"{', '.join(o for o in OPTIONS if o in self.options) or 'no options'})")
 
     @abstractmethod
@@ -88,8 +89,8 @@ class Trained(ABC):
 
     @abstractmethod
     def robustness(self, faults: FaultConfig, *, episodes: int, seed: int) -> dict[str, Any]:
-        """One row of ``robustness.json``: :attr:`score`'s key and what else the task reports, plus
-        ``erased_fraction``."""
+        """One evaluation under ``faults``: :attr:`score`'s key and what else the task reports for
+        ``robustness.json``, plus the counts ``erased`` and ``received`` of messages."""
 
     @abstractmethod
     def summary(self, out: Mapping[str, Any]) -> str:
@@ -120,9 +121,10 @@ def run_objects(path: str | Path) -> dict[str, Any]:
             entry = REGISTRIES[group][values["name"]]
             known = {f.name for f in dataclasses.fields(entry.config)}
             objs[group] = entry.config(**{k: v for k, v in values.items() if k in known})
-        objs["task"]
     except (ValueError, KeyError, TypeError) as exc:
         raise DeployError(f"{info_file}: unreadable config ({exc})") from exc
+    if "task" not in objs:
+        raise DeployError(f"{info_file}: unreadable config (no task)")
     return objs
 
 

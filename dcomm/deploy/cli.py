@@ -77,7 +77,7 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser, apart: bool)
 
     opts = _options(args, parser)
     run = load_run(args.run_dir)
-    run.check(opts, apart)
+    run.check(opts.given)
     out = run.deploy(opts) if apart else run.evaluate(opts)
     return out, run.summary(out)
 

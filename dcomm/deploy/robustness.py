@@ -33,18 +33,19 @@ def measure(run_dir: Path, *, episodes: int, seed: int, flips: Sequence[float] =
             erases: Sequence[float] = ERASES, hold: bool = False, log=None) -> dict[str, Any]:
     """The rows of ``robustness.json`` (with ``hold``: ``robustness_hold.json``) for one run; the run
     scores itself (:meth:`dcomm.deploy.base.Trained.robustness`), and ``score`` names the key."""
-    from dcomm.deploy.base import DeployError, load_run
+    from dcomm.deploy.base import load_run
     from dcomm.link.faults import FaultConfig
 
     run = load_run(run_dir)
-    if hold and "--hold" not in run.options:
-        raise DeployError(f"--hold does not apply to a task={run.task} run")
+    run.check(frozenset({"--hold"} if hold else ()))
     settings = [("none", 0.0, FaultConfig(hold=hold))]
     settings += [("flip", p, FaultConfig(flip=p, hold=hold)) for p in flips]
     settings += [("erase", p, FaultConfig(erase=p, hold=hold)) for p in erases]
     rows = []
     for kind, rate, faults in settings:
         row = {"rate": rate, **run.robustness(faults, episodes=episodes, seed=seed)}
+        erased, received = row.pop("erased"), row.pop("received")
+        row["erased_fraction"] = erased / max(received, 1)
         rows += [{"fault": k, **row} for k in (("flip", "erase") if kind == "none" else (kind,))]
         if log is not None:
             log(f"{run_dir}: {faults.label()}: {run.score.label} {row[run.score.key]:.4f}, "

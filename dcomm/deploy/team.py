@@ -63,8 +63,7 @@ class TeamRun(Trained):
         out = evaluate(self, episodes=episodes, seed=seed, faults=faults)
         row = {"mean_return": out["mean_return"], "frame_bits_per_message": out["frame_bits_per_message"]}
         row[self.score.key] = out[self.score.key]
-        row["erased_fraction"] = out["erased"] / max(out["received"], 1)
-        return row
+        return {**row, "erased": out["erased"], "received": out["received"]}
 
     def summary(self, out: Mapping[str, Any]) -> str:
         reference = f", return/reference {out['return_over_oracle']:.3f}" if "return_over_oracle" in out else ""

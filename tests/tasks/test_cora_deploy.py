@@ -78,6 +78,10 @@ def test_cora_options_are_one_line_errors(trained_cora, tmp_path, capsys):  # no
     with pytest.raises(SystemExit):
         deploy_main([path, "--out", str(tmp_path / "o.json"), "--partitions", "0"])
     assert "argument --partitions: must be >= 1, got 0" in capsys.readouterr().err
+    from dcomm.deploy.robustness import main as robustness_main
+
+    assert robustness_main([path, "--hold"]) == 2  # the same rule as dcomm-deploy's options
+    assert "--hold does not apply to a task=cora run (it takes: --flip," in capsys.readouterr().err
     assert eval_main([path, "--out", str(tmp_path / "e.json"), "--partitions", "4"]) == 0
     assert json.loads((tmp_path / "e.json").read_text())["partitions"] == 4
 

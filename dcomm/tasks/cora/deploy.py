@@ -33,6 +33,7 @@ from dcomm.link.faults import FaultConfig, link_seed
 from dcomm.link.frames import body_bytes, pack_many, unpack
 
 
+FAULTS_IN_ONE_PROCESS = "faults on a Cora run apply to every link in one process: dcomm-eval without --partitions"
 SCORE = Score("test_acc", "test accuracy",
               "faults on every link of both layers, under the evaluations' dither; test accuracy")
 
@@ -61,21 +62,18 @@ class GraphRun(Trained):
     def evaluate(self, opts: Options) -> dict[str, Any]:
         if opts.faults.active:
             if opts.partitions not in (None, 1):
-                raise DeployError("faults on a Cora run apply to every link in one process: dcomm-eval without "
-                                  "--partitions")
+                raise DeployError(FAULTS_IN_ONE_PROCESS)
             return evaluate_faults(self, faults=opts.faults, seed=opts.seed)
         return evaluate_graph(self, partitions=self._parts(opts, False), partitioner=opts.partitioner)
 
     def deploy(self, opts: Options) -> dict[str, Any]:
         if opts.faults.active:
-            raise DeployError("faults on a Cora run apply to every link in one process: dcomm-eval without "
-                              "--partitions")
+            raise DeployError(FAULTS_IN_ONE_PROCESS)
         return deploy_graph(self, partitions=self._parts(opts, True), partitioner=opts.partitioner)
 
     def robustness(self, faults: FaultConfig, *, episodes: int, seed: int) -> dict[str, Any]:
         out = evaluate_faults(self, faults=faults, seed=seed)
-        return {"test_acc": out["test_acc"], "val_acc": out["val_acc"],
-                "erased_fraction": out["erased"] / max(out["received"], 1)}
+        return {key: out[key] for key in ("test_acc", "val_acc", "erased", "received")}
 
     def summary(self, out: Mapping[str, Any]) -> str:
         return (f"{out['partitions']} partition(s), test accuracy {out['test_acc']:.4f}, {out['cut_links']} cut "
