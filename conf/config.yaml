@@ -7,6 +7,7 @@ defaults:
   - train: cora         # optimizer and schedule
   - env: null           # RL environment (task=gridnav selects env: gridnav)
   - faults: none        # faults on every link in training: none | bsc (faults.flip=p) | freed
+  - teacher: null       # graph task: distil a trained teacher's predictions (teacher=real)
   # task comes after the groups it may override (Hydra reads a defaults list bottom-up):
   # task=gridnav selects env: gridnav, model: ffcomm, train: a2c
   - task: cora          # what is learned: cora (GAT on a citation graph) | gridnav (two robots, RL)

@@ -155,4 +155,18 @@ def effective_config(config: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     return out
 
 
-__all__ = ["CONF_DIR", "ConfigError", "RUN_KEYS", "effective_config", "register_schemas", "to_objects"]
+def compose_objects(overrides: list[str]) -> dict[str, Any]:
+    """The objects of ``dcomm <overrides>`` (:func:`to_objects`); no run is started. Inside a running
+    Hydra app (a job composing another config, e.g. a teacher) it composes through the app's Hydra."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    register_schemas()
+    if GlobalHydra.instance().is_initialized():
+        return to_objects(compose("config", overrides=overrides))
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        return to_objects(compose("config", overrides=overrides))
+
+
+__all__ = ["CONF_DIR", "ConfigError", "RUN_KEYS", "compose_objects", "effective_config", "register_schemas",
+           "to_objects"]

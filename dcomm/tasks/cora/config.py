@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from dcomm.registry import register_config
@@ -72,3 +72,35 @@ class CoraTrainConfig:
         number("train.weight_decay", self.weight_decay, 0)
         for key in ("patience", "log_every", "threads", "checkpoint_every"):
             integer(f"train.{key}", getattr(self, key), 0)
+
+
+@register_config("teacher", "real")
+@dataclass
+class TeacherConfig:
+    """Schema of ``conf/teacher/real.yaml``: distillation from a trained teacher (``teacher=real``).
+
+    The student's loss gains ``weight * T^2 * KL(p_T || q_T)``, averaged over every node of the graph, where
+    ``p_T`` is the teacher's softmax at temperature ``T`` (the mean over ``ensemble`` teachers) and ``q_T``
+    the student's. A teacher is the run ``dcomm <overrides> seed=S`` on the student's task and data, for
+    ``S`` = the student's seed, then ``S + 1000``, ... (:mod:`dcomm.tasks.cora.distill`)."""
+
+    name: str = "real"
+    weight: float = 1.0
+    temperature: float = 2.0
+    ensemble: int = 1
+    overrides: list[str] = field(default_factory=lambda: ["channel=real"])
+
+    @staticmethod
+    def irrelevant_keys(values: Mapping[str, Any]) -> set[str]:
+        """At ``weight = 0`` the teacher is never trained: the run is the one without ``teacher``."""
+        return set() if values.get("weight") else {"name", "weight", "temperature", "ensemble", "overrides"}
+
+    def __post_init__(self) -> None:
+        number("teacher.weight", self.weight, 0)
+        number("teacher.temperature", self.temperature, 0, low_open=True)
+        integer("teacher.ensemble", self.ensemble, 1)
+        bad = [o for o in self.overrides if not isinstance(o, str) or "=" not in o
+               or o.split("=", 1)[0].lstrip("+~").split(".")[0] in ("teacher", "seed", "task", "data")]
+        if bad:
+            raise ValueError(f"teacher.overrides: each must be 'group=option' or 'group.key=value' outside teacher, "
+                             f"seed, task and data (the student's own); got {bad[0]!r}")

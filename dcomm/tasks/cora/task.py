@@ -16,6 +16,7 @@ from dcomm.bits.huffman import MessageCodebook
 from dcomm.registry import TASKS
 from dcomm.tasks.base import Objects, Task
 from dcomm.tasks.cora.config import CoraTaskConfig
+from dcomm.tasks.cora.distill import Distillation, teacher_probs
 
 EVAL_SEED = 12345  # evaluations replay one draw of the channel's randomness, so epochs are comparable
 
@@ -49,11 +50,17 @@ def _accuracy(logits: torch.Tensor, y: torch.Tensor, mask: torch.Tensor) -> floa
 
 
 @torch.no_grad()
-def evaluate(model: ChannelGAT, data, channel: Channel) -> EvalResult:
-    """Eval-mode forward under the channel's fixed replay draw (the global RNG is left untouched)."""
+def eval_logits(model: ChannelGAT, data, channel: Channel) -> torch.Tensor:
+    """Eval-mode logits ``(N, classes)`` under the channel's fixed replay draw."""
     model.eval()
     with channel.replay(EVAL_SEED):
-        logits = model(data.x, data.edge_index)
+        return model(data.x, data.edge_index)
+
+
+@torch.no_grad()
+def evaluate(model: ChannelGAT, data, channel: Channel) -> EvalResult:
+    """Eval-mode forward under the channel's fixed replay draw (the global RNG is left untouched)."""
+    logits = eval_logits(model, data, channel)
     loss = float(F.cross_entropy(logits[data.val_mask], data.y[data.val_mask]))
     return EvalResult(
         loss, *(_accuracy(logits, data.y, m) for m in (data.val_mask, data.test_mask, data.train_mask))
@@ -110,14 +117,20 @@ def measure_bits(model: ChannelGAT, data, channel: Channel) -> dict[str, float]:
 
 
 def train_epoch(model: ChannelGAT, opt: torch.optim.Optimizer, data, lam: float,
-                rate: float = 0.0) -> tuple[float, float, float, float]:
-    """One full-batch Adam step, then the priors' update; returns (loss, task loss, penalty, rate).
+                rate: float = 0.0, distill: Optional[Distillation] = None) -> tuple[float, ...]:
+    """One full-batch Adam step, then the priors' update; returns (loss, task loss, penalty, rate), and
+    the distillation term last when there is one.
 
     A term whose weight is 0 is logged but kept out of the graph."""
     model.train()
     opt.zero_grad()
     logits = model(data.x, data.edge_index)
     loss = task_loss = F.cross_entropy(logits[data.train_mask], data.y[data.train_mask])
+    extra = []
+    if distill is not None:
+        term = distill(logits)
+        loss = loss + distill.weight * term
+        extra.append(term.item())
     terms = []
     for weight, term in ((lam, model.penalty), (rate, model.rate)):
         if weight:
@@ -130,7 +143,23 @@ def train_epoch(model: ChannelGAT, opt: torch.optim.Optimizer, data, lam: float,
     loss.backward()
     opt.step()
     model.update_priors()
-    return loss.item(), task_loss.item(), terms[0], terms[1]
+    return (loss.item(), task_loss.item(), terms[0], terms[1], *extra)
+
+
+def train_selected(objs: Objects, seed: int) -> dict[str, Any]:
+    """Train the run of ``objs`` at ``seed`` in this process, as the runner would (a teacher,
+    :mod:`dcomm.tasks.cora.distill`): its selected model's eval-mode logits ``(N, classes)`` and scores.
+    The global random state is left as it was."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        task = CoraTask.from_config(objs, seed)
+        while not task.finished:
+            task.train_iteration()
+        best = task.best
+        task.model.load_state_dict(best["state"])
+        logits = eval_logits(task.model, task.data, task.channel)
+    return {"logits": logits, "val_acc": best["val_acc"], "test_acc": best["test_acc"], "best_epoch": best["epoch"],
+            "epochs_run": task.epoch}
 
 
 @TASKS.register("cora", CoraTaskConfig)
@@ -152,9 +181,13 @@ class CoraTask(Task):
     summary_keys = ("val_acc", "test_acc", "expected_bits_per_edge", "payload_bits_per_edge", "framed_bits_per_edge",
                     "entropy_bits_per_edge")
 
-    def __init__(self, objs: Objects, data, channel: Channel, model: ChannelGAT, opt: torch.optim.Optimizer) -> None:
+    def __init__(self, objs: Objects, data, channel: Channel, model: ChannelGAT, opt: torch.optim.Optimizer,
+                 distill: Optional[Distillation] = None) -> None:
         self.cfg, self.loss_cfg, self.train_cfg = objs["task"], objs["loss"], objs["train"]
         self.data, self.channel, self.model, self.opt = data, channel, model, opt
+        self.distill = distill
+        if distill is not None:
+            self.fields = [*type(self).fields, "distill"]
         self.epoch = 0
         self.best: dict[str, Any] = {"val_acc": -1.0, "epoch": 0}
         self.stopper = EarlyStopping(self.train_cfg.patience)
@@ -164,11 +197,15 @@ class CoraTask(Task):
     def from_config(cls, objs: Objects, seed: int) -> "CoraTask":
         data_cfg = objs["data"]
         data = load_planetoid(objs["task"].dataset, data_cfg.root, data_cfg.seed_dir, data_cfg.verify)[0]
+        teacher = objs.get("teacher")
+        distill = None
+        if teacher is not None and teacher.weight:
+            distill = Distillation(teacher_probs(objs, seed, train_selected), teacher.weight, teacher.temperature)
         channel = build_channel(objs["channel"])
         model = ChannelGAT(data.num_features, int(data.y.max()) + 1, channel, objs["model"], objs.get("faults"))
         train = objs["train"]
         opt = torch.optim.Adam(model.parameters(), lr=train.lr, weight_decay=train.weight_decay)
-        return cls(objs, data, channel, model, opt)
+        return cls(objs, data, channel, model, opt, distill)
 
     @property
     def iteration(self) -> int:
@@ -192,8 +229,9 @@ class CoraTask(Task):
     def train_iteration(self) -> dict[str, Any]:
         self.epoch += 1
         epoch, progress = self.epoch, self.epoch - 1
-        loss, task_loss, penalty, rate = train_epoch(self.model, self.opt, self.data, self.loss_cfg.weight(progress),
-                                                     self.loss_cfg.rate_weight(progress))
+        loss, task_loss, penalty, rate, *distill = train_epoch(
+            self.model, self.opt, self.data, self.loss_cfg.weight(progress), self.loss_cfg.rate_weight(progress),
+            self.distill)
         ev = evaluate(self.model, self.data, self.channel)
         # Model selection and early stopping count only epochs trained at the full lambda
         # (after loss.delay + loss.ramp), so a delayed penalty cannot select an unpenalized model.
@@ -204,7 +242,7 @@ class CoraTask(Task):
         if full and self.stopper.stop(ev):
             self.stopped = True
         return dict(epoch=epoch, loss=loss, task_loss=task_loss, penalty=penalty, rate=rate, train_acc=ev.train_acc,
-                    val_loss=ev.loss, val_acc=ev.val_acc, test_acc=ev.test_acc)
+                    val_loss=ev.loss, val_acc=ev.val_acc, test_acc=ev.test_acc, **dict(zip(["distill"], distill)))
 
     def postfix(self) -> dict[str, float]:
         return {"best": self.best["val_acc"]}

@@ -32,6 +32,8 @@ class GridNavTaskConfig:
         if loss is not None and getattr(loss, "rate", 0.0):
             raise ValueError("loss.rate is not used by task=gridnav (its entropy-coded bits are measured "
                              "under priors fitted on held-out episodes); set loss.rate=0")
+        if objs.get("teacher") is not None:
+            raise ValueError("teacher= distils a graph model's predictions; task=gridnav has no teacher")
         check_message_entropy(objs)
 
 

@@ -81,6 +81,8 @@ class VmasTaskConfig:
         if env is not None and getattr(env, "comm", 0) and channel is not None and channel.name != "none":
             raise ValueError(f"env.comm={env.comm} is the env's own communication, a reference arm: "
                              f"use it with channel=none (got channel={channel.name})")
+        if objs.get("teacher") is not None:
+            raise ValueError("teacher= distils a graph model's predictions; task=vmas has no teacher")
         check_message_entropy(objs)
 
 
