@@ -52,6 +52,7 @@ def register_schemas() -> None:
 # What each config group is, for ``dcomm --help`` (conf/hydra/help/dcomm.yaml: ${dcomm_groups:}).
 GROUP_HELP = {"task": "what is learned", "channel": "how messages travel", "loss": "task loss + lam x length",
               "model": "sender/receiver network", "train": "optimizer and schedule", "env": "RL environment", "faults": "link faults in training",
+              "teacher": "distillation target (graph task)",
               "arm": "named key combination", "logger": "run tracking", "launcher": "how sweep jobs run",
               "experiment": "sweep preset"}
 
