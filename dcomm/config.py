@@ -135,21 +135,27 @@ def to_objects(cfg: DictConfig) -> dict[str, Any]:
     return out
 
 
+def irrelevant_keys(group: str, values: Mapping[str, Any]) -> set[str]:
+    """The keys of a group's ``values`` that change nothing there, as its config dataclass names them
+    (``irrelevant_keys(values)``, e.g. the penalty schedule at ``lam = 0``); empty if it names none."""
+    load_plugins()  # the config dataclasses name their irrelevant keys
+    reg = REGISTRIES.get(group)
+    entry = reg.entries.get(values.get("name")) if reg is not None else None
+    hook = getattr(entry.config, "irrelevant_keys", None) if entry is not None else None
+    return set(hook(values)) if hook is not None else set()
+
+
 def effective_config(config: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     """What a run's results depend on: each group's values (a plain dict of the composed config, or of
     :func:`to_objects`' dataclasses) without :data:`RUN_KEYS` and without the keys its config
     dataclass names in ``irrelevant_keys(values)`` (e.g. the penalty schedule at ``lam = 0``).
     Top-level scalars (``seed``), :data:`NOT_RESULTS` groups and groups left with no key are left out."""
-    load_plugins()  # the config dataclasses name their irrelevant keys
     out: dict[str, dict[str, Any]] = {}
     for group, values in config.items():
         if group in NOT_RESULTS or not isinstance(values, Mapping):
             continue
         values = dict(values)
-        reg = REGISTRIES.get(group)
-        entry = reg.entries.get(values.get("name")) if reg is not None else None
-        hook = getattr(entry.config, "irrelevant_keys", None) if entry is not None else None
-        drop = set(RUN_KEYS) | (set(hook(values)) if hook is not None else set())
+        drop = set(RUN_KEYS) | irrelevant_keys(group, values)
         kept = {k: v for k, v in values.items() if k not in drop}
         if kept or not drop:  # a group all of whose keys change nothing (a perfect link) is left out
             out[group] = kept
@@ -169,5 +175,5 @@ def compose_objects(overrides: list[str]) -> dict[str, Any]:
         return to_objects(compose("config", overrides=overrides))
 
 
-__all__ = ["CONF_DIR", "ConfigError", "RUN_KEYS", "compose_objects", "effective_config", "register_schemas",
-           "to_objects"]
+__all__ = ["CONF_DIR", "ConfigError", "RUN_KEYS", "compose_objects", "effective_config", "irrelevant_keys",
+           "register_schemas", "to_objects"]

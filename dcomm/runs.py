@@ -93,7 +93,11 @@ def _package_versions() -> tuple[tuple[str, str], ...]:
 
 
 def identity(config: Mapping[str, Any]) -> dict[str, Any]:
-    """``config`` without the :data:`IGNORED` keys (dotted paths)."""
+    """``config`` without the :data:`IGNORED` keys (dotted paths) and without the keys a group's config
+    names as changing nothing at its values (:func:`dcomm.config.irrelevant_keys`): a key added with a
+    default that changes nothing leaves earlier runs the same config."""
+    from dcomm.config import irrelevant_keys
+
     out = json.loads(json.dumps(config, default=str))
     for key in IGNORED:
         *path, leaf = key.split(".")
@@ -102,6 +106,10 @@ def identity(config: Mapping[str, Any]) -> dict[str, Any]:
             node = node.get(part) if isinstance(node, dict) else None
         if isinstance(node, dict):
             node.pop(leaf, None)
+    for group, values in out.items():
+        if isinstance(values, dict):
+            for key in irrelevant_keys(group, values):
+                values.pop(key, None)
     return out
 
 

@@ -101,3 +101,13 @@ def test_search_root_and_sweep_group():
     assert search_root("/abs/run") == (None, 0)
     assert sweep_group("outputs/sweeps/cora_levels") == "cora_levels"
     assert sweep_group("outputs/sweeps/2026-01-02/10-11-12") == "2026-01-02_10-11-12"
+
+
+def test_identity_drops_what_a_group_names_irrelevant():
+    """A key added later with a default that changes nothing (its config's ``irrelevant_keys``) does not
+    make earlier runs another config: a relaunched sweep skips them."""
+    loss = {"name": "length", "lam": 0.0, "delay": 0, "ramp": 0}
+    before, after = {**_config(), "loss": loss}, {**_config(), "loss": {**loss, "rate": 0.0, "delay": 100}}
+    assert identity(before) == identity(after)
+    assert config_diff(identity(before), identity({**after, "loss": {**loss, "rate": 0.1}})) == \
+        ["loss.delay", "loss.ramp", "loss.rate"]

@@ -374,12 +374,12 @@ def test_cora_penalty_jobs():
 
 def test_cora_wire_jobs():
     jobs, arms = _preset_jobs("cora_wire")
-    assert len(jobs) == 4 * 5
-    assert all(s == list(range(5)) for s in _seeds(jobs).values())
-    assert [_cora(o) for o in arms.values()] == [("real", None, 8, 8, 1, 0.0, 0, 0)] + [
-        ("discrete", 4, 4, 8, 1, 0.0, 100, 100)] * 3
+    assert len(jobs) == 2 * 20
+    assert all(s == list(range(20)) for s in _seeds(jobs).values())
+    assert [_cora(o) for o in arms.values()] == [("real", None, 8, 8, 1, 0.0, 0, 0),
+                                                 ("discrete", 4, 4, 8, 1, 0.0, 100, 100)]
     assert [(o["model"].prior, o["loss"].rate, o["model"].receiver_offset) for o in list(arms.values())[1:]] == [
-        ("side", 0.15, 0.5), ("side", 0.15, 0.0), ("side", 0.0, 0.5)]
+        ("side", 0.15, 0.5)]
 
 
 def test_grid_channels_jobs():
