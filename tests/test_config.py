@@ -61,7 +61,7 @@ def test_every_group_becomes_its_registered_dataclass(compose_cfg):
 
 @pytest.mark.parametrize("override, message", [
     ("channel.levels=1", "channel.levels must be an integer >= 2, got 1"),
-    ("task.dataset=Nope", "task.dataset must be one of Cora, CiteSeer, PubMed; got 'Nope'"),
+    ("task.dataset=Nope", "task.dataset must be one of Cora, CiteSeer, PubMed, synthetic; got 'Nope'"),
     ("train.epochs=0", "train.epochs must be an integer >= 1, got 0"),
     ("model.dropout=1.0", "model.dropout must lie in [0, 1), got 1.0"),
     ("logger.mode=cloud", "logger.mode must be one of offline, online, disabled; got 'cloud'"),

@@ -99,3 +99,15 @@ def test_faults_on_every_link_are_seeded_and_a_perfect_link_is_the_run_itself(tr
     assert 0.45 < half[0]["erased"] / half[0]["received"] < 0.55
     everything = evaluate_faults(run, faults=FaultConfig(flip=0.5), seed=0)
     assert everything["erased"] == everything["received"]  # no frame of a few bytes survives p = 0.5
+
+
+def test_a_synthetic_graph_with_a_split_drawn_by_the_run_seed_deploys_as_it_trained(trained_cora):  # noqa: F811
+    """The deploy rebuilds the graph and the split from the run's config and seed (dcomm.graphs.build)."""
+    path = trained_cora("task.dataset=synthetic", "task.split.kind=random", "task.split.train_per_class=10",
+                        "task.synthetic.nodes=300", "task.synthetic.classes=3", "task.synthetic.features=16")
+    run, metrics = load_run(path), json.loads((path / "metrics.json").read_text())
+    assert metrics["seed"] == 1 and metrics["dataset"] == "synthetic" and run.data.num_nodes == 300
+    one = evaluate_graph(run, partitions=1)
+    assert (one["test_acc"], one["val_acc"]) == (metrics["test_acc"], metrics["val_acc"])
+    split = evaluate_graph(run, partitions=3, partitioner="metis")
+    assert split["predictions_sha256"] == one["predictions_sha256"] and split["cut_links"] > 0

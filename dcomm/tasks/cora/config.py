@@ -2,31 +2,45 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any, Mapping
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Optional
 
+from dcomm.graphs.config import SplitConfig, SyntheticConfig, check_source, graph_name, irrelevant_graph_keys
 from dcomm.registry import register_config
-from dcomm.validate import integer, number, one_of
-
-DATASETS = ("Cora", "CiteSeer", "PubMed")
+from dcomm.validate import integer, number
 
 
 @dataclass
 class CoraTaskConfig:
-    """Schema of ``conf/task/cora.yaml``."""
+    """Schema of ``conf/task/cora.yaml``: the graph (``dataset``, ``loader``, ``synthetic``) and its
+    ``split`` (:mod:`dcomm.graphs.config`)."""
 
     name: str
     dataset: str
+    loader: Optional[str] = None
+    synthetic: SyntheticConfig = field(default_factory=SyntheticConfig)
+    split: SplitConfig = field(default_factory=SplitConfig)
 
     def __post_init__(self) -> None:
-        one_of("task.dataset", self.dataset, DATASETS)
+        check_source(self)
+
+    @staticmethod
+    def irrelevant_keys(values: Mapping[str, Any]) -> set[str]:
+        """The graph keys that change nothing (:func:`dcomm.graphs.config.irrelevant_graph_keys`)."""
+        return irrelevant_graph_keys(values)
+
+    @property
+    def graph(self) -> str:
+        """The graph's name in metrics: the dataset, or the loader's path."""
+        return graph_name(self)
 
     def prepare(self, data: Any, processed: bool) -> None:
-        """Pre-flight: copy and verify the raw files (``processed``: also let PyG process them, once,
-        before parallel jobs would each do it); raises :class:`dcomm.data.DataError`."""
-        from dcomm.data import load_planetoid, prepare_raw
+        """Pre-flight: copy and verify a Planetoid dataset's raw files (``processed``: also let PyG
+        process them, once, before parallel jobs would each do it), or import the loader; raises
+        :class:`dcomm.data.DataError`."""
+        from dcomm.graphs.build import prepare_graph
 
-        (load_planetoid if processed else prepare_raw)(self.dataset, data.root, data.seed_dir, data.verify)
+        prepare_graph(self, data, processed)
 
     @staticmethod
     def check(objs: Mapping[str, Any]) -> None:

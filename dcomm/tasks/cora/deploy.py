@@ -93,12 +93,27 @@ def load_graph_model(path: Path, objs: dict[str, Any], features: int, classes: i
     return model.eval(), channel
 
 
-def load(path: Path, objs: dict[str, Any]) -> GraphRun:
-    """The run with its graph (the dataset read from the run's ``data`` config)."""
-    from dcomm.data import load_planetoid
+def run_seed(path: Path) -> int:
+    """The seed the run in ``path`` trained with (its ``metrics.json``, else its ``run_info.json``)."""
+    for name, keys in (("metrics.json", ("seed",)), ("run_info.json", ("config", "seed"))):
+        try:
+            value: Any = json.loads((path / name).read_text())
+            for key in keys:
+                value = value[key]
+            return int(value)
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+    raise DeployError(f"{path}: no seed in metrics.json or run_info.json (a random split needs it)")
 
-    data_cfg = objs["data"]
-    data = load_planetoid(objs["task"].dataset, data_cfg.root, data_cfg.seed_dir, data_cfg.verify)[0]
+
+def load(path: Path, objs: dict[str, Any]) -> GraphRun:
+    """The run with its graph, built from the run's ``task`` and ``data`` config as training built it
+    (:func:`dcomm.graphs.build.build_graph`; the run's seed for a random split seeded by it)."""
+    from dcomm.graphs.build import build_graph
+
+    task = objs["task"]
+    seed = run_seed(path) if task.split.kind == "random" and task.split.seed is None else 0
+    data = build_graph(task, objs["data"], seed)
     model, channel = load_graph_model(path, objs, data.num_features, int(data.y.max()) + 1)
     return GraphRun(path, objs, model, channel, data)
 

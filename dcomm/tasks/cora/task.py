@@ -9,9 +9,9 @@ import torch
 import torch.nn.functional as F
 
 from dcomm.channels import Channel, build_channel
-from dcomm.data import load_planetoid
 from dcomm.bits.ans import information_bits
 from dcomm.gnn import ChannelGAT
+from dcomm.graphs.build import build_graph
 from dcomm.bits.huffman import MessageCodebook
 from dcomm.registry import TASKS
 from dcomm.tasks.base import Objects, Task
@@ -162,8 +162,7 @@ class CoraTask(Task):
 
     @classmethod
     def from_config(cls, objs: Objects, seed: int) -> "CoraTask":
-        data_cfg = objs["data"]
-        data = load_planetoid(objs["task"].dataset, data_cfg.root, data_cfg.seed_dir, data_cfg.verify)[0]
+        data = build_graph(objs["task"], objs["data"], seed)
         channel = build_channel(objs["channel"])
         model = ChannelGAT(data.num_features, int(data.y.max()) + 1, channel, objs["model"], objs.get("faults"))
         train = objs["train"]
@@ -221,7 +220,7 @@ class CoraTask(Task):
     def final_metrics(self) -> dict[str, Any]:
         best = dict(self.best)
         self.model.load_state_dict(best.pop("state"))
-        return {"dataset": self.cfg.dataset, "lam": self.loss_cfg.lam, "best_epoch": best["epoch"],
+        return {"dataset": self.cfg.graph, "lam": self.loss_cfg.lam, "best_epoch": best["epoch"],
                 "epochs_run": self.epoch, "val_acc": best["val_acc"], "test_acc": best["test_acc"],
                 **measure_bits(self.model, self.data, self.channel)}
 
