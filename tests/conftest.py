@@ -31,7 +31,7 @@ REPO = Path(__file__).resolve().parents[1]
 # (pytest-xdist, a file per worker) starts the heaviest modules first, so that no worker is left running
 # one long module at the end while the other idles; a module not listed counts 0.3 s per test.
 MODULE_SECONDS = {"test_launchers.py": 45, "test_plugins.py": 35, "test_runner.py": 30, "test_sweeps.py": 30,
-                  "test_sweeper_plugin.py": 20, "test_tracking.py": 15, "test_cli.py": 12}
+                  "test_sweeper_plugin.py": 20, "test_tracking.py": 15, "test_cli.py": 12, "test_user_graph.py": 8}
 
 # CI runs the same hypothesis examples every time (a failure there is reproducible, never luck);
 # a local run explores new ones.
