@@ -9,7 +9,7 @@ defaults:
   - faults: none        # faults on every link in training: none | bsc (faults.flip=p) | freed
   # task comes after the groups it may override (Hydra reads a defaults list bottom-up):
   # task=gridnav selects env: gridnav, model: ffcomm, train: a2c
-  - task: cora          # what is learned: cora (GAT on a citation graph) | gridnav (two robots, RL)
+  - task: cora          # what is learned: cora (GAT on a graph: citation, synthetic or your own) | gridnav (two robots, RL)
   - arm: null           # a named combination of keys, e.g. arm=m2_wide (presets list their arms as keys)
   - logger: wandb       # tracking: wandb (CSV + wandb, offline) | tensorboard (CSV + TensorBoard) | csv
   - launcher: local     # how sweep jobs run: local (one after another) | joblib | ray | slurm
