@@ -1,0 +1,213 @@
+r"""What every channel layer shares: its links, the channel on them, their accounting and their hooks.
+
+A message-passing layer computes a message per edge :math:`j \to i` from the sender's features. In a
+channel layer the edges that join two different nodes are *links*: the sender's message crosses the
+channel and the receiver only sees the reconstruction,
+
+.. math::
+    \hat x_{j \to i} = r\big(\mathrm{channel}(e(x_j))\big) \quad (j \ne i), \qquad
+    \hat x_{i \to i} = r\big(e_{\mathrm{own}}(x_i)\big),
+
+where :math:`e` and :math:`r` are the sender and receiver ends of a
+:class:`~dcomm.channels.transceiver.Transceiver` and a self-loop reads the node's own value without the
+channel, at no cost. In a bipartite layer (``x`` a pair) sources and targets are different nodes, so
+every edge is a link. :class:`ChannelLinks` is the mixin that does this for
+:class:`~dcomm.gnn.conv.ChannelGATConv`, :class:`~dcomm.gnn.gcn.ChannelGCNConv` and
+:class:`~dcomm.gnn.sage.ChannelSAGEConv`: their ``message`` hooks call :meth:`ChannelLinks.transmit`
+on the per-edge messages ``x_j``; after each forward :attr:`ChannelLinks.messages` holds an
+:class:`EdgeMessages`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Literal, Optional
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from dcomm.bits.priors import Prior
+from dcomm.channels import Channel, Transmission
+from dcomm.channels.transceiver import Transceiver
+from dcomm.link.faults import FaultConfig, LinkFaults, torch_uniform
+from dcomm.link.frames import arrives
+
+DitherScope = Literal["edge", "node"]
+
+
+@dataclass
+class EdgeMessages:
+    """What one forward pass sent over the real (non-self-loop) edges of a layer.
+
+    :attr:`penalty` is the differentiable length penalty averaged over edges and elements
+    (computed on first use, so a run without penalty does not pay for it);
+    ``expected_bits`` and ``payload_bits`` are per edge (summed over the message elements);
+    ``sent`` (what crossed the wire: symbols, or values of a real-valued channel, ``(E, ...)``) is
+    kept in eval mode only, for wire encoding (:meth:`Channel.wire_bits`). With a ``prior``,
+    :attr:`rate` is the differentiable expected entropy-coded bits per element under it (or under
+    ``rate_prior``), averaged like the penalty, and :meth:`update_prior` fits the priors to these messages.
+    """
+
+    channel: Channel
+    sender: Tensor  # the penalty's input on the real edges
+    expected_bits: Optional[Tensor]
+    payload_bits: Optional[Tensor]
+    elements: int
+    sent: Optional[Tensor] = None
+    prior: Optional[Prior] = None
+    value: Optional[Tensor] = None  # the channel's output (what the receiver rebuilt), for the rate
+    eps: Optional[Tensor] = None  # the shared randomness, for a prior that codes given the dither
+    context: Optional[Tensor] = None  # each receiver's own sender output, for a prior that needs it
+    rate_prior: Optional[Prior] = None  # what the rate term trains against, if not the coder's prior
+
+    @property
+    def penalty(self) -> Tensor:
+        if not self.sender.numel():
+            return self.sender.new_zeros(())
+        return self.channel.penalty(self.sender).mean()
+
+    @property
+    def rate(self) -> Tensor:
+        prior = self.rate_prior or self.prior
+        if prior is None or not self.sender.numel():
+            return self.sender.new_zeros(())
+        return prior.rate(self.channel, self.sender, self.value, self.context).mean()
+
+    def update_prior(self) -> None:
+        if self.sender.numel():
+            for prior in (self.prior, self.rate_prior):
+                if prior is not None:
+                    prior.update(self.channel, self.sender, self.context)
+
+    def prior_table(self) -> Tensor:
+        """The coder's probabilities for :attr:`sent` (eval mode): ``(n, M)`` or ``(E, n, M)``."""
+        assert self.prior is not None
+        return self.prior.tables(self.eps, self.context)
+
+
+def check_link_channel(channel: Channel, dither: str, layer: str) -> None:
+    """Raise ``ValueError`` for a channel the layer cannot train through (no gradient to the sender) or
+    an unknown dither scope; ``layer`` names the model in the message (``"the GAT"``)."""
+    if not channel.differentiable and channel.input_kind == "logit":
+        raise ValueError(f"channel {channel.label()!r} has no gradient; {layer} needs a differentiable channel")
+    if dither not in ("edge", "node"):
+        raise ValueError(f"dither must be 'edge' or 'node', got {dither!r}")
+
+
+class ChannelLinks:
+    r"""Mixin of a PyG ``MessagePassing`` layer whose per-edge messages cross a channel.
+
+    The layer calls :meth:`init_links` after its own ``__init__``, sets :attr:`_bipartite` in its
+    ``forward`` and calls :meth:`transmit` on ``x_j`` in its ``message`` hook (the edge-list path:
+    a layer whose PyG class fuses message and aggregation sets ``fuse = False``).
+
+    Attributes:
+        channel: the channel every link uses; ``codec`` its :class:`~dcomm.channels.transceiver.Transceiver`.
+        dither: ``"edge"`` (each link its own dither) or ``"node"`` (one dithered message per sender,
+            broadcast to all its links; channels without a shared dither draw per link).
+        messages: the :class:`EdgeMessages` of the last forward.
+        link_eps: execution hook (:mod:`dcomm.tasks.cora.deploy`): the links' shared noise ``(L, ...)``.
+        link_values: execution hook: ``(rows, values)`` of links whose received values replace what
+            the channel computed here.
+        faults: bit flips and erasures on every link's frame (:mod:`dcomm.link.faults`); a link whose
+            frame arrives changed is erased and its receiver reads what decodes to zero.
+        fault_uniform: the faults' uniform draws (None: torch's generator); ``erased``: links erased
+            in the last forward.
+    """
+
+    channel: Channel
+    codec: Transceiver
+    training: bool
+
+    def init_links(self, channel: Channel, message_shape: tuple[int, ...], *, dither: DitherScope = "edge",
+                   sender_gain: float = 1.0, bias_gain: float = 1.0, bias_init: float = 0.0,
+                   receiver_gain: float = 1.0, receiver_offset: float = 0.5, prior: str = "factorized",
+                   prior_decay: float = 0.9, prior_contexts: int = 8, rate_prior: Optional[str] = None,
+                   faults: Optional[FaultConfig] = None) -> None:
+        """Set up the codec over messages of ``message_shape`` (per edge) and the hooks; the
+        arguments are the layer's (see :class:`~dcomm.channels.transceiver.Transceiver`)."""
+        self.channel = channel
+        self.dither = dither
+        self.codec = Transceiver(channel, sender_gain=sender_gain, bias_shape=message_shape, bias_gain=bias_gain,
+                                 bias_init=bias_init, receiver_gain=receiver_gain, receiver_offset=receiver_offset,
+                                 prior_shape=message_shape, prior=prior, prior_decay=prior_decay,
+                                 prior_contexts=prior_contexts, rate_prior=rate_prior)
+        self.messages: Optional[EdgeMessages] = None
+        self.link_eps: Optional[Tensor] = None
+        self.link_values: Optional[tuple[Tensor, Tensor]] = None
+        self.faults = faults if faults is not None and faults.active else None
+        self.fault_uniform: Optional[Callable[[int], np.ndarray]] = None
+        self.erased = 0
+        self._bipartite = False
+
+    def _eps(self, shape: torch.Size, src: Tensor, device: torch.device) -> Optional[Tensor]:
+        """One shared draw per sender, gathered onto its links (``dither="node"``), else None."""
+        if self.dither == "edge":
+            return None
+        num_nodes = int(src.max()) + 1 if src.numel() else 0
+        eps = self.channel.shared_noise(torch.Size((num_nodes,)) + shape[1:], device)
+        return None if eps is None else eps[src]
+
+    def transmit(self, x_j: Tensor, dst: Tensor, src: Tensor) -> Tensor:
+        """Send every link's message through the channel; a self-loop reads its own value.
+
+        Args:
+            x_j: the senders' pre-activations per edge, ``(E, *message_shape)``.
+            dst, src: each edge's receiver and sender, ``(E,)``.
+
+        Returns:
+            what each edge's receiver reads, decoded, ``(E, *message_shape)``.
+        """
+        u, own = self.codec.encode(x_j)
+        if self._bipartite:  # source and target nodes are different sets: every edge is a link
+            link = torch.ones_like(src, dtype=torch.bool)
+        else:
+            link = src != dst
+        n = int(link.sum())
+        prefix = bool(link[:n].all())  # the PyG layers append their self-loops: links are a prefix, no gather
+        u_link, src_link = (u[:n], src[:n]) if prefix else (u[link], src[link])
+        eps = self.link_eps if self.link_eps is not None else self._eps(u_link.shape, src_link, u.device)
+        sent = self.channel(u_link, eps)
+        value = sent.value
+        if self.link_values is not None:  # links whose values arrived from elsewhere (dcomm.tasks.cora.deploy)
+            rows, received = self.link_values
+            value = value.index_put((rows,), received)
+        if self.faults is not None:  # an erased link reads as zeros at the receiver end
+            ok = arrives(self.channel, sent.sent, LinkFaults(self.faults, uniform=self.fault_uniform or torch_uniform))
+            value = torch.where(ok.view(-1, *[1] * (value.dim() - 1)).to(value.device), value,
+                                value.new_tensor(self.codec.silent))
+            self.erased = int((~ok).sum())
+        if prefix:
+            xhat = torch.cat([value, own[n:]])  # a self-loop reads its own value
+        else:
+            xhat = own.clone()
+            xhat[link] = value
+        self.messages = self._account(u_link, sent, self._context(u, src, dst, link, n, prefix))
+        return self.codec.decode(xhat)
+
+    def _context(self, u: Tensor, src: Tensor, dst: Tensor, link: Tensor, n: int, prefix: bool) -> Optional[Tensor]:
+        """Each link's receiver's own sender output (from its self-loop), if the prior needs it."""
+        if not any(p.needs_context for p in self.codec.priors):
+            return None
+        if self._bipartite:
+            raise ValueError("model.prior=side needs each receiver's own message: not for bipartite layers")
+        loops = ~link
+        own = u.new_zeros((int(dst.max()) + 1 if dst.numel() else 0, *u.shape[1:]))
+        own[src[loops]] = u[loops].detach()
+        return own[dst[:n] if prefix else dst[link]]
+
+    def _account(self, u: Tensor, sent: Transmission, context: Optional[Tensor] = None) -> EdgeMessages:
+        elements = sent.value[0].numel() if sent.value.shape[0] else 0
+        if self.training:  # bits are measured at evaluation; keep the training step lean
+            return EdgeMessages(self.channel, u, None, None, elements, prior=self.codec.prior, value=sent.value,
+                                eps=sent.eps, context=context, rate_prior=self.codec.rate_prior)
+        with torch.no_grad():
+            expected = self.channel.expected_bits(u).flatten(1).sum(-1)  # per link (no link: empty)
+            payload = self.channel.payload_bits(sent).flatten(1).sum(-1)
+        return EdgeMessages(self.channel, u, expected, payload, elements, sent.sent.detach(), self.codec.prior,
+                            sent.value.detach(), None if sent.eps is None else sent.eps.detach(), context,
+                            self.codec.rate_prior)
+
+
+__all__ = ["ChannelLinks", "DitherScope", "EdgeMessages", "check_link_channel"]
