@@ -7,8 +7,9 @@ from __future__ import annotations
 
 from dcomm.lazy import lazy_names
 
-_HOME = {"ChannelGATConv": "dcomm.gnn.conv", "EdgeMessages": "dcomm.gnn.conv", "ChannelGAT": "dcomm.gnn.model",
-         "GATConfig": "dcomm.gnn.config"}
+_HOME = {"ChannelGATConv": "dcomm.gnn.conv", "ChannelGCNConv": "dcomm.gnn.gcn", "ChannelSAGEConv": "dcomm.gnn.sage",
+         "ChannelLinks": "dcomm.gnn.links", "EdgeMessages": "dcomm.gnn.links",
+         "ChannelGAT": "dcomm.gnn.model", "GATConfig": "dcomm.gnn.config"}
 __all__ = sorted(_HOME)
 
 __getattr__ = lazy_names(__name__, _HOME)
