@@ -34,13 +34,18 @@ def test_the_builtin_groups_and_options():
     builtin = {g: names for g, names in builtin.items() if names}  # a plugin's own group has no YAML here
     assert builtin == {"channel": ["bernoulli", "discrete", "gumbel", "none", "real"], "task": ["cora", "gridnav", "vmas"],
                        "logger": ["csv", "tensorboard", "wandb"], "loss": ["length"], "train": ["a2c", "cora"],
-                       "model": ["ffcomm", "gat", "mlpcomm"], "env": ["gridnav", "vmas"],
+                       "model": ["ffcomm", "gat", "gcn", "mlpcomm", "sage"], "env": ["gridnav", "vmas"],
                        "faults": ["bsc", "freed", "none"]}
     assert (CHANNELS, TASKS, LOGGERS) == (registry("channel"), registry("task"), registry("logger"))
     assert all(CHANNELS[n].cls is not None for n in CHANNELS) and all(TASKS[n].cls is not None for n in TASKS)
 
 
-CONTEXT = {"faults": ("task=gridnav",)}  # the task an option needs beside the default one (cora)
+# the task an option (or every option of a group) needs beside the default one (cora, which trains graph models)
+CONTEXT = {"faults": ("task=gridnav",), "model=ffcomm": ("task=gridnav",), "model=mlpcomm": ("task=vmas",)}
+
+
+def _context(group: str, name: str) -> tuple[str, ...]:
+    return CONTEXT.get(f"{group}={name}", CONTEXT.get(group, ()))
 
 
 @pytest.mark.parametrize("group, name", OPTIONS, ids=[f"{g}={n}" for g, n in OPTIONS])
@@ -48,7 +53,7 @@ def test_each_option_composes_from_its_yaml_into_its_dataclass(compose_cfg, grou
     entry = REGISTRIES[group][name]
     yaml = CONF_DIR / group / f"{name}.yaml"
     assert yaml.is_file() or _has_defaults(entry.config), f"{group}/{name}: no YAML and no defaults to stand for it"
-    cfg = compose_cfg(f"{group}={name}", *CONTEXT.get(group, ()))
+    cfg = compose_cfg(f"{group}={name}", *_context(group, name))
     objs = to_objects(cfg)  # builds every group's dataclass: its checks ran on the YAML's values
     obj = objs[group]
     assert type(obj) is entry.config and obj.name == name
@@ -71,10 +76,10 @@ def test_dataclass_defaults_equal_the_yaml_values(compose_cfg, group, name):
     defaults = {f.name: f.default for f in dataclasses.fields(config) if f.default is not dataclasses.MISSING}
     defaults.update({f.name: f.default_factory() for f in dataclasses.fields(config)
                      if f.default_factory is not dataclasses.MISSING})
-    composed = dataclasses.asdict(to_objects(compose_cfg(f"{group}={name}", *CONTEXT.get(group, ())))[group])
+    composed = dataclasses.asdict(to_objects(compose_cfg(f"{group}={name}", *_context(group, name)))[group])
     assert {k: composed[k] for k in defaults} == defaults
     if _has_defaults(config):
-        assert config() == to_objects(compose_cfg(f"{group}={name}", *CONTEXT.get(group, ())))[group]
+        assert config() == to_objects(compose_cfg(f"{group}={name}", *_context(group, name)))[group]
 
 
 # -- registering -----------------------------------------------------------------------------------

@@ -15,7 +15,8 @@ from torch_geometric.nn import GATConv
 from dcomm.bench import compose_objects
 from dcomm.channels import DiscreteChannel, GumbelChannel, RealChannel
 from dcomm.data import load_planetoid
-from dcomm.gnn.model import ChannelGAT, GATConfig
+from dcomm.gnn.config import GATConfig
+from dcomm.gnn.model import ChannelGAT
 from dcomm.memory import describe, keep_freed_memory
 
 

@@ -69,3 +69,85 @@ def test_discrete_gat_learns_cora(cora):
     pred = model(cora.x, cora.edge_index).argmax(-1)
     acc = float((pred[cora.val_mask] == cora.y[cora.val_mask]).float().mean())
     assert acc > 0.7
+
+
+# -- GCN and GraphSAGE (conf/model/gcn.yaml, sage.yaml) -----------------------------------------------------
+def _layers_cfg(name, **kw):
+    from dcomm.gnn import GCNConfig, SAGEConfig
+
+    base = dict(name=name, hidden=8, dropout=0.5, dither="edge", sender_gain=10.0, bias_gain=20.0, bias_init=0.0,
+                receiver_gain=1.0, receiver_offset=0.0)
+    if name == "sage":
+        return SAGEConfig(**{**base, "message_size": 4, **kw})
+    return GCNConfig(**{**base, **kw})
+
+
+@pytest.mark.parametrize("name, bad, message", [
+    ("gcn", dict(hidden=0), "model.hidden must be an integer >= 1, got 0"),
+    ("gcn", dict(dither="x"), "model.dither must be one of edge, node; got 'x'"),
+    ("sage", dict(message_size=0), "model.message_size must be null or an integer >= 1, got 0"),
+    ("sage", dict(dropout=1.0), "model.dropout must lie in [0, 1), got 1.0"),
+    ("sage", dict(prior="side"), "model.prior=side needs each receiver's own message, which model=sage does not "
+                                 "send (its mean has no self-loops); use factorized or dithered"),
+])
+def test_gcn_and_sage_config_ranges(name, bad, message):
+    with pytest.raises(ValueError) as exc:
+        _layers_cfg(name, **bad)
+    assert str(exc.value) == message
+
+
+def test_a_key_of_another_model_is_a_one_line_error(dcomm_main, assert_one_line_error):
+    proc = dcomm_main("model=gcn", "model.heads=4")
+    assert proc.returncode == 2
+    assert_one_line_error(proc, "model.heads", "GCNConfig")
+
+
+def test_each_config_builds_its_model_and_the_gat_is_built_as_before():
+    from dcomm.gnn import ChannelGCN, ChannelSAGE
+
+    torch.manual_seed(0)
+    direct = ChannelGAT(12, 3, RealChannel(), _cfg())
+    torch.manual_seed(0)
+    built = _cfg().build(12, 3, RealChannel())
+    assert type(built) is ChannelGAT and list(built.state_dict()) == list(direct.state_dict())
+    assert all(torch.equal(v, built.state_dict()[k]) for k, v in direct.state_dict().items())
+    assert type(_layers_cfg("gcn").build(12, 3, RealChannel())) is ChannelGCN
+    assert type(_layers_cfg("sage").build(12, 3, RealChannel())) is ChannelSAGE
+
+
+@pytest.mark.parametrize("name, elements", [("gcn", [8, 3]), ("sage", [4, 4])])
+def test_gcn_and_sage_layers_share_the_channel_and_account_like_the_gat(name, elements):
+    ch = DiscreteChannel(16)
+    model = _layers_cfg(name).build(12, 3, ch)
+    for conv in (model.conv1, model.conv2):
+        assert conv.channel is ch and conv.codec.channel is ch
+        assert (conv.codec.sender_gain, conv.codec.bias_gain) == (10.0, 20.0)
+    g = torch.Generator().manual_seed(0)
+    x, ei = torch.randn(30, 12, generator=g), torch.randint(0, 30, (2, 90), generator=g)
+    model.eval()
+    assert model(x, ei).shape == (30, 3)
+    assert [m.elements for m in model.messages()] == elements
+    pen = [m.penalty for m in model.messages()]
+    torch.testing.assert_close(model.penalty(), (elements[0] * pen[0] + elements[1] * pen[1]) / sum(elements))
+    model.update_priors()  # fitted like the GAT's
+    assert model.conv1.codec.prior.updates == 1
+
+
+@pytest.mark.parametrize("name", ["gcn", "sage"])
+def test_discrete_gcn_and_sage_learn_cora(cora, name):
+    """60 epochs of each layer's small model (M=16, a centred receiver) classify Cora far above chance
+    (1/7) and above what a node's own features give (no messages)."""
+    cfg = _layers_cfg(name, hidden=16, message_size=16, receiver_offset=0.5,
+                      receiver_gain=4.0) if name == "sage" else _layers_cfg(name, hidden=16, receiver_offset=0.5)
+    torch.manual_seed(0)
+    model = cfg.build(cora.num_features, 7, DiscreteChannel(16))
+    opt = torch.optim.Adam(model.parameters(), lr=0.01, weight_decay=5e-4)
+    for _ in range(60):
+        model.train()
+        opt.zero_grad()
+        F.cross_entropy(model(cora.x, cora.edge_index)[cora.train_mask], cora.y[cora.train_mask]).backward()
+        opt.step()
+    model.eval()
+    pred = model(cora.x, cora.edge_index).argmax(-1)
+    acc = float((pred[cora.val_mask] == cora.y[cora.val_mask]).float().mean())
+    assert acc > 0.65

@@ -74,6 +74,20 @@ def test_schedule_longer_than_training_is_a_config_error(objs):
     objs("train.epochs=150", "loss.lam=0", "loss.delay=100", "loss.ramp=100")  # no penalty: fine
 
 
+def test_a_model_that_is_not_a_graph_model_is_a_config_error(objs):
+    with pytest.raises(ConfigError, match=r"task=cora trains a graph model \(model=gat \| gcn \| sage\); "
+                                          r"got model=ffcomm"):
+        objs("model=ffcomm")
+
+
+@pytest.mark.parametrize("model, elements", [("gcn", 16 + 7), ("sage", 16 + 16)])
+def test_gcn_and_sage_runs_train_and_count_their_links_like_the_gat(tmp_path, objs, model, elements):
+    m = run(objs(f"model={model}", "train.epochs=2", "channel.levels=16"), tmp_path / "r", seed=0)
+    assert m["edges"] == 10556 and m["elements_per_edge"] == elements
+    assert m["framed_bits_per_edge"] == pytest.approx(2 * m["payload_bits_per_edge"] + elements, abs=0.05)
+    assert m["config"]["model"]["name"] == model and "entropy_bits_per_edge" in m
+
+
 def test_saved_model_reproduces_the_selected_epoch(tmp_path, objs):
     o = objs("train.epochs=6", "channel.levels=4")
     m = run(o, tmp_path / "r", seed=1)

@@ -20,7 +20,9 @@ from deploy_runs import trained_cora  # noqa: F401  (the module-scoped short Cor
 SLOW = pytest.mark.slow  # `make test-slow`: the other channels, each its own short training run
 RUNS = [("channel=discrete", "channel.levels=4"),
         pytest.param(("channel=discrete", "model.dither=node"), marks=SLOW),
-        pytest.param(("channel=real",), marks=SLOW), pytest.param(("channel=gumbel", "channel.levels=4"), marks=SLOW)]
+        pytest.param(("channel=real",), marks=SLOW), pytest.param(("channel=gumbel", "channel.levels=4"), marks=SLOW),
+        ("model=gcn", "channel=discrete", "channel.levels=4"), ("model=sage", "channel=discrete", "channel.levels=4"),
+        pytest.param(("model=sage", "channel=real"), marks=SLOW)]
 
 
 def test_owners_are_contiguous_blocks_or_metis_parts():
@@ -35,7 +37,8 @@ def test_owners_are_contiguous_blocks_or_metis_parts():
         owners(10, 2, ring, "random")
 
 
-@pytest.mark.parametrize("overrides", RUNS, ids=["discrete-4", "discrete-node", "real", "gumbel-4"])
+@pytest.mark.parametrize("overrides", RUNS, ids=["discrete-4", "discrete-node", "real", "gumbel-4", "gcn-discrete-4",
+                                                 "sage-discrete-4", "sage-real"])
 def test_every_split_predicts_what_the_whole_graph_predicts(trained_cora, overrides):  # noqa: F811
     path = trained_cora(*overrides)
     run, metrics = load_run(path), json.loads((path / "metrics.json").read_text())
@@ -86,11 +89,12 @@ def test_cora_options_are_one_line_errors(trained_cora, tmp_path, capsys):  # no
     assert json.loads((tmp_path / "e.json").read_text())["partitions"] == 4
 
 
-def test_faults_on_every_link_are_seeded_and_a_perfect_link_is_the_run_itself(trained_cora):  # noqa: F811
+@pytest.mark.parametrize("model", ["gat", "gcn", "sage"])
+def test_faults_on_every_link_are_seeded_and_a_perfect_link_is_the_run_itself(trained_cora, model):  # noqa: F811
     from dcomm.tasks.cora.deploy import evaluate_faults
     from dcomm.link.faults import FaultConfig
 
-    path = trained_cora("channel=discrete", "channel.levels=4")
+    path = trained_cora(*(() if model == "gat" else (f"model={model}",)), "channel=discrete", "channel.levels=4")
     run, metrics = load_run(path), json.loads((path / "metrics.json").read_text())
     perfect = evaluate_faults(run, faults=FaultConfig(), seed=0)
     assert perfect["test_acc"] == metrics["test_acc"] and perfect["erased"] == 0

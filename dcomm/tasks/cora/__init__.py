@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dcomm.lazy import lazy_names
 from dcomm.tasks.cora.config import CoraTaskConfig, CoraTrainConfig
-import dcomm.gnn.config  # noqa: F401  (registers model=gat)
+import dcomm.gnn.config  # noqa: F401  (registers model=gat, gcn, sage)
 from dcomm.registry import TASKS
 
 TASKS.register_lazy("cora", CoraTaskConfig, "dcomm.tasks.cora.task:CoraTask")

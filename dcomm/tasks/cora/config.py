@@ -30,12 +30,18 @@ class CoraTaskConfig:
 
     @staticmethod
     def check(objs: Mapping[str, Any]) -> None:
-        """Cross-group rules: a delayed penalty must reach its full weight before the last epoch; the
-        rate term and the dithered prior need a channel that can carry them."""
+        """Cross-group rules: the model is a graph model (its config builds it); a delayed penalty must
+        reach its full weight before the last epoch; the rate term and the dithered prior need a channel
+        that can carry them."""
         from dcomm.channels import build_channel
         from dcomm.bits.priors import build_prior
+        from dcomm.registry import registry
 
         model, loss, cfg = objs.get("model"), objs.get("loss"), objs.get("channel")
+        if model is not None and not callable(getattr(model, "build", None)):
+            graphs = [n for n, e in registry("model").entries.items() if callable(getattr(e.config, "build", None))]
+            raise ValueError(f"task=cora trains a graph model (model={' | '.join(graphs)}); "
+                             f"got model={getattr(model, 'name', model)}")
         faults = objs.get("faults")
         if faults is not None:
             faults.check_training(rl=False)

@@ -1,13 +1,13 @@
 """A Cora run split into ``P`` partitions, one process each: messages on cut edges cross as frames.
 
 Every partition holds the model, the graph's edges (the shared topology), the shared seed, and the
-features of its own nodes only (METIS parts of the graph, or contiguous blocks of node ids). Per GAT layer it computes the
-messages of its nodes' out-links, sends those on cut links to the partitions that own the
-receivers (one frame per link, :mod:`dcomm.link.frames`, in link order), and runs the layer with the
-values it rebuilt from the frames it got in place of the links it could not compute
-(:attr:`~dcomm.gnn.conv.ChannelGATConv.link_values`). The channel's noise is the one the run's
-evaluations use (the replay draw of ``EVAL_SEED``), captured once per layer
-(:attr:`~dcomm.gnn.conv.ChannelGATConv.link_eps`), so every partition's logits are those of the
+features of its own nodes only (METIS parts of the graph, or contiguous blocks of node ids). Per layer
+(of the GAT, GCN or GraphSAGE) it computes the messages of its nodes' out-links, sends those on cut
+links to the partitions that own the receivers (one frame per link, :mod:`dcomm.link.frames`, in link
+order), and runs the layer with the values it rebuilt from the frames it got in place of the links it
+could not compute (:attr:`~dcomm.gnn.links.ChannelLinks.link_values`). The channel's noise is the one
+the run's evaluations use (the replay draw of ``EVAL_SEED``), captured once per layer
+(:attr:`~dcomm.gnn.links.ChannelLinks.link_eps`), so every partition's logits are those of the
 whole graph in one process, and so are the predictions.
 """
 
@@ -22,7 +22,6 @@ from typing import Any, ClassVar, Mapping
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 from torch import Tensor
 from torch_geometric.utils import remove_self_loops
 
@@ -81,12 +80,11 @@ class GraphRun(Trained):
 
 
 def load_graph_model(path: Path, objs: dict[str, Any], features: int, classes: int) -> tuple[Any, Any]:
-    """The run's GAT (parameters loaded, eval mode) and channel, for ``features`` inputs and ``classes``."""
+    """The run's graph model (parameters loaded, eval mode) and channel, for ``features`` inputs and ``classes``."""
     from dcomm.channels import build_channel
-    from dcomm.gnn import ChannelGAT
 
     channel = build_channel(objs["channel"])
-    model = ChannelGAT(features, classes, channel, objs["model"])
+    model = objs["model"].build(features, classes, channel)
     state = load_checkpoint(path / MODEL_FILE, objs["task"].name)
     model.load_state_dict(state["model"])
     channel.set_state(state["channel"])
@@ -173,9 +171,9 @@ class PartitionEnd:
             conv.link_eps, conv.link_values = None, None
 
     def hidden(self, out: Tensor) -> Tensor:
-        """The second layer's input from the first's output (ELU; eval-mode dropout is the identity),
-        zero off this partition."""
-        return F.elu(out) * self.local.unsqueeze(-1)
+        """The second layer's input from the first's output (the model's activation, e.g. the GAT's ELU;
+        eval-mode dropout is the identity), zero off this partition."""
+        return self.model.activation(out) * self.local.unsqueeze(-1)
 
 
 def _result(run: GraphRun, logits: Tensor, owner: Tensor, stats: list[dict[str, int]], pids: list[int],

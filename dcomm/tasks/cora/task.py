@@ -165,7 +165,7 @@ class CoraTask(Task):
         data_cfg = objs["data"]
         data = load_planetoid(objs["task"].dataset, data_cfg.root, data_cfg.seed_dir, data_cfg.verify)[0]
         channel = build_channel(objs["channel"])
-        model = ChannelGAT(data.num_features, int(data.y.max()) + 1, channel, objs["model"], objs.get("faults"))
+        model = objs["model"].build(data.num_features, int(data.y.max()) + 1, channel, objs.get("faults"))
         train = objs["train"]
         opt = torch.optim.Adam(model.parameters(), lr=train.lr, weight_decay=train.weight_decay)
         return cls(objs, data, channel, model, opt)
