@@ -201,7 +201,7 @@ class CoraTask(Task):
         if teacher is not None and teacher.weight:
             distill = Distillation(teacher_probs(objs, seed, train_selected), teacher.weight, teacher.temperature)
         channel = build_channel(objs["channel"])
-        model = ChannelGAT(data.num_features, int(data.y.max()) + 1, channel, objs["model"], objs.get("faults"))
+        model = objs["model"].build(data.num_features, int(data.y.max()) + 1, channel, objs.get("faults"))
         train = objs["train"]
         opt = torch.optim.Adam(model.parameters(), lr=train.lr, weight_decay=train.weight_decay)
         return cls(objs, data, channel, model, opt, distill)
