@@ -15,7 +15,7 @@ import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Optional
 
 import torch
 import torch.nn.functional as F
@@ -28,11 +28,16 @@ SEED_STRIDE = 1000  # teacher i of an ensemble trains with seed S + i * SEED_STR
 CACHE_FORMAT = 1
 
 
-def teacher_objects(objs: Objects, seed: int) -> Objects:
-    """The teacher's config objects: ``teacher.overrides`` on the defaults, the student's task and data."""
+def teacher_objects(objs: Objects, seed: int, student_seed: Optional[int] = None) -> Objects:
+    """The teacher's config objects: ``teacher.overrides`` on the defaults, the student's task and data.
+    A random split seeded by the run (``task.split.seed=null``) is the student's: drawn with
+    ``student_seed``, so no teacher of an ensemble has trained on the student's test nodes."""
     teacher = objs["teacher"]
     out = compose_objects([*teacher.overrides, f"seed={seed}"])
-    out["task"], out["data"] = objs["task"], objs["data"]
+    task, split = objs["task"], getattr(objs["task"], "split", None)
+    if student_seed is not None and split is not None and split.kind == "random" and split.seed is None:
+        task = dataclasses.replace(task, split=dataclasses.replace(split, seed=student_seed))
+    out["task"], out["data"] = task, objs["data"]
     out.pop("teacher", None)
     return out
 
@@ -68,7 +73,7 @@ def teacher_probs(objs: Objects, seed: int, train: Trainer) -> Tensor:
     """The distillation target ``(N, classes)``: the ensemble's mean softmax at ``teacher.temperature``."""
     cfg = objs["teacher"]
     seeds = [seed + i * SEED_STRIDE for i in range(cfg.ensemble)]
-    probs = [F.softmax(teacher_logits(teacher_objects(objs, s), s, train)["logits"] / cfg.temperature, dim=-1)
+    probs = [F.softmax(teacher_logits(teacher_objects(objs, s, seed), s, train)["logits"] / cfg.temperature, dim=-1)
              for s in seeds]
     return torch.stack(probs).mean(0)
 

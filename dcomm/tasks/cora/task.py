@@ -1,4 +1,4 @@
-"""The Cora task: full-batch GAT training, model selection by validation accuracy, bits measured on the wire."""
+"""The graph task: full-batch training of a GNN with channels, model selection by validation accuracy, bits measured on the wire."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import torch.nn.functional as F
 
 from dcomm.channels import Channel, build_channel
 from dcomm.bits.ans import information_bits
-from dcomm.gnn import ChannelGAT
+from dcomm.gnn import ChannelGNN
 from dcomm.graphs.build import build_graph
 from dcomm.bits.huffman import MessageCodebook
 from dcomm.registry import TASKS
@@ -50,7 +50,7 @@ def _accuracy(logits: torch.Tensor, y: torch.Tensor, mask: torch.Tensor) -> floa
 
 
 @torch.no_grad()
-def eval_logits(model: ChannelGAT, data, channel: Channel) -> torch.Tensor:
+def eval_logits(model: ChannelGNN, data, channel: Channel) -> torch.Tensor:
     """Eval-mode logits ``(N, classes)`` under the channel's fixed replay draw."""
     model.eval()
     with channel.replay(EVAL_SEED):
@@ -58,7 +58,7 @@ def eval_logits(model: ChannelGAT, data, channel: Channel) -> torch.Tensor:
 
 
 @torch.no_grad()
-def evaluate(model: ChannelGAT, data, channel: Channel) -> EvalResult:
+def evaluate(model: ChannelGNN, data, channel: Channel) -> EvalResult:
     """Eval-mode forward under the channel's fixed replay draw (the global RNG is left untouched)."""
     logits = eval_logits(model, data, channel)
     loss = float(F.cross_entropy(logits[data.val_mask], data.y[data.val_mask]))
@@ -68,7 +68,7 @@ def evaluate(model: ChannelGAT, data, channel: Channel) -> EvalResult:
 
 
 @torch.no_grad()
-def measure_bits(model: ChannelGAT, data, channel: Channel) -> dict[str, float]:
+def measure_bits(model: ChannelGNN, data, channel: Channel) -> dict[str, float]:
     """Bits per edge, summed over both layers, in the vocabulary of ``docs/bits.md`` (every stream is
     decoded and checked; no code or prior is fitted on the messages it counts):
 
@@ -116,7 +116,7 @@ def measure_bits(model: ChannelGAT, data, channel: Channel) -> dict[str, float]:
     return out
 
 
-def train_epoch(model: ChannelGAT, opt: torch.optim.Optimizer, data, lam: float,
+def train_epoch(model: ChannelGNN, opt: torch.optim.Optimizer, data, lam: float,
                 rate: float = 0.0, distill: Optional[Distillation] = None) -> tuple[float, ...]:
     """One full-batch Adam step, then the priors' update; returns (loss, task loss, penalty, rate), and
     the distillation term last when there is one.
@@ -164,7 +164,7 @@ def train_selected(objs: Objects, seed: int) -> dict[str, Any]:
 
 @TASKS.register("cora", CoraTaskConfig)
 class CoraTask(Task):
-    """Node classification on a Planetoid graph by a :class:`~dcomm.gnn.ChannelGAT`.
+    """Node classification on a graph (:mod:`dcomm.graphs`) by a :class:`~dcomm.gnn.ChannelGNN` (``model=gat|gcn|sage``).
 
     One iteration is one epoch: a training step, then an evaluation. The selected model is the one
     of best validation accuracy among epochs trained at the full penalty weight (after
@@ -181,7 +181,7 @@ class CoraTask(Task):
     summary_keys = ("val_acc", "test_acc", "expected_bits_per_edge", "payload_bits_per_edge", "framed_bits_per_edge",
                     "entropy_bits_per_edge")
 
-    def __init__(self, objs: Objects, data, channel: Channel, model: ChannelGAT, opt: torch.optim.Optimizer,
+    def __init__(self, objs: Objects, data, channel: Channel, model: ChannelGNN, opt: torch.optim.Optimizer,
                  distill: Optional[Distillation] = None) -> None:
         self.cfg, self.loss_cfg, self.train_cfg = objs["task"], objs["loss"], objs["train"]
         self.data, self.channel, self.model, self.opt = data, channel, model, opt

@@ -97,3 +97,13 @@ def test_config_rules(objs, compose):
         objs("teacher=real", "teacher.temperature=0")
     with pytest.raises(ConfigError, match="no teacher"):
         compose("task=gridnav", "teacher=real")
+
+
+def test_every_teacher_trains_on_the_students_random_split(objs):
+    """``task.split.seed=null`` seeds the split by the run: an ensemble's teachers (other seeds) keep the
+    student's split, so none has trained on the student's test nodes."""
+    student = objs("task.dataset=synthetic", "task.split.kind=random", "task.synthetic.nodes=300", "teacher=real",
+                   TEACHER, "teacher.ensemble=2")
+    other = distill.teacher_objects(student, 3 + distill.SEED_STRIDE, 3)
+    assert other["task"].split.seed == 3 and student["task"].split.seed is None
+    assert distill.teacher_objects(student, 3, 3)["task"] == other["task"]
