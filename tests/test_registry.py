@@ -35,7 +35,7 @@ def test_the_builtin_groups_and_options():
     assert builtin == {"channel": ["bernoulli", "discrete", "gumbel", "none", "real"], "task": ["cora", "gridnav", "vmas"],
                        "logger": ["csv", "tensorboard", "wandb"], "loss": ["length"], "train": ["a2c", "cora"],
                        "model": ["ffcomm", "gat", "gcn", "mlpcomm", "sage"], "env": ["gridnav", "vmas"],
-                       "faults": ["bsc", "freed", "none"]}
+                       "faults": ["bsc", "freed", "none"], "teacher": ["real"]}
     assert (CHANNELS, TASKS, LOGGERS) == (registry("channel"), registry("task"), registry("logger"))
     assert all(CHANNELS[n].cls is not None for n in CHANNELS) and all(TASKS[n].cls is not None for n in TASKS)
 
@@ -68,13 +68,17 @@ def test_each_option_composes_from_its_yaml_into_its_dataclass(compose_cfg, grou
         assert values[key] == value, f"{group}/{name}.yaml: {key}"
 
 
+def _plain(value):
+    return dataclasses.asdict(value) if dataclasses.is_dataclass(value) else value
+
+
 @pytest.mark.parametrize("group, name", OPTIONS, ids=[f"{g}={n}" for g, n in OPTIONS])
 def test_dataclass_defaults_equal_the_yaml_values(compose_cfg, group, name):
     """A default in a config dataclass (all of a channel's, a few of the others') must be what the
     YAML says too: code that builds the dataclass without the YAML gets the same run."""
     config = REGISTRIES[group][name].config
     defaults = {f.name: f.default for f in dataclasses.fields(config) if f.default is not dataclasses.MISSING}
-    defaults.update({f.name: f.default_factory() for f in dataclasses.fields(config)
+    defaults.update({f.name: _plain(f.default_factory()) for f in dataclasses.fields(config)
                      if f.default_factory is not dataclasses.MISSING})
     composed = dataclasses.asdict(to_objects(compose_cfg(f"{group}={name}", *_context(group, name)))[group])
     assert {k: composed[k] for k in defaults} == defaults
