@@ -3,7 +3,7 @@
 defaults:
   - channel: discrete   # how messages travel: real | discrete | gumbel | bernoulli | none
   - loss: length        # task loss + lam * length penalty
-  - model: gat          # the network that sends and receives
+  - model: gat          # the network that sends and receives: gat | gcn | sage (graph task), ffcomm, mlpcomm (RL)
   - train: cora         # optimizer and schedule
   - env: null           # RL environment (task=gridnav selects env: gridnav)
   - faults: none        # faults on every link in training: none | bsc (faults.flip=p) | freed

@@ -13,10 +13,10 @@ hydra:
     dir: outputs/sweeps/cora_screen
   sweeper:
     arms:
-      - channel=real
-      - arm=wire_best
       - arm=wire_best teacher=real teacher.weight=1,0.3 teacher.temperature=2
       - arm=wire_best teacher=real teacher.weight=1 teacher.temperature=4
-      - arm=wire_best teacher=real teacher.weight=1 teacher.temperature=2 loss.rate=0.25
+      - arm=wire_best teacher=real teacher.weight=1 teacher.temperature=2,4 loss.rate=0.25
+      - arm=wire_best
+      - channel=real
     params:
       seed: range(10,13)
