@@ -46,6 +46,19 @@ def number(key: str, value: Any, low: Optional[float] = None, high: Optional[flo
     return float(value)
 
 
+def integers(key: str, value: Any, low: int = 0, *, length: Optional[int] = None, also: Iterable[int] = ()) -> list[int]:
+    """``list(value)`` if it is a list (or tuple) of ints each ``>= low`` or one of ``also``
+    (``length``: exactly that many)."""
+    also = tuple(also)
+    ok = isinstance(value, (list, tuple)) and (length is None or len(value) == length) and all(
+        not isinstance(v, bool) and isinstance(v, int) and (v >= low or v in also) for v in value)
+    if not ok:
+        what = f"a list of {length} integers" if length is not None else "a list of integers"
+        extra = f" or {' or '.join(map(str, also))}" if also else ""
+        raise ValueError(f"{key} must be {what}, each >= {low}{extra}, got {value!r}")
+    return list(value)
+
+
 def probability(key: str, value: Any) -> float:
     """``float(value)`` if it is a finite number in ``[0, 1]``."""
     return number(key, value, 0, 1)
@@ -59,4 +72,4 @@ def one_of(key: str, value: T, options: Iterable[Any], *, null: bool = False) ->
     return value
 
 
-__all__ = ["integer", "number", "one_of", "probability"]
+__all__ = ["integer", "integers", "number", "one_of", "probability"]

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from dcomm.validate import integer, number, one_of, probability
+from dcomm.validate import integer, integers, number, one_of, probability
 
 
 def _message(check, *args, **kwargs) -> str:
@@ -36,6 +36,22 @@ def test_integer_accepts_ints_in_range():
 ])
 def test_integer_refuses(args, kwargs, message):
     assert _message(integer, *args, **kwargs) == message
+
+
+def test_integers_accepts_lists_of_ints_in_range_or_named_values():
+    assert integers("k", [10, 10], 1, length=2) == [10, 10] and integers("k", (3, -1), 1, also=(-1,)) == [3, -1]
+    assert integers("k", []) == []
+
+
+@pytest.mark.parametrize("args, kwargs, message", [
+    (("train.fanout", [10], 1), {"length": 2, "also": (-1,)},
+     "train.fanout must be a list of 2 integers, each >= 1 or -1, got [10]"),
+    (("k", [1, 0], 1), {}, "k must be a list of integers, each >= 1, got [1, 0]"),
+    (("k", [1, True]), {}, "k must be a list of integers, each >= 0, got [1, True]"),
+    (("k", 5), {}, "k must be a list of integers, each >= 0, got 5"),
+])
+def test_integers_refuses(args, kwargs, message):
+    assert _message(integers, *args, **kwargs) == message
 
 
 def test_number_accepts_finite_ints_and_floats_within_bounds():

@@ -1,9 +1,10 @@
-# Full-batch Adam as in the GAT paper: early stopping with patience, model selection by val accuracy.
+# Adam as in the GAT paper (full-batch by default, or on sampled mini-batches: train.batch), early stopping
+# with patience, model selection by val accuracy (always on the full graph).
 defaults:
   - cora_schema
   - _self_
 name: cora
-epochs: 1000            # most full-batch training epochs
+epochs: 1000            # most training epochs (full-batch: a step; train.batch: a pass over the training nodes)
 patience: 100           # stop when neither val accuracy nor val loss improved for this many epochs (0: never)
 lr: 0.005               # Adam learning rate
 weight_decay: 5.0e-4    # L2 on all parameters
@@ -11,3 +12,8 @@ log_every: 50           # progress line every N epochs (0: quiet)
 threads: 0              # torch CPU threads (0: torch's default)
 checkpoint_every: 50    # save checkpoint.pt (model, optimizer, RNG, early stopping) every N epochs (0: never);
                         # `resume=true` (single run) or relaunching a sweep continues from it
+batch: null             # null: full-batch; N: mini-batches of N training nodes (the loss is on them), each on
+                        # the subgraph PyG's NeighborLoader samples around them (dcomm/tasks/cora/minibatch.py)
+fanout: [10, 10]        # train.batch: neighbours sampled per node, first of each batch node, then of each of
+                        # those (-1: all); one entry per layer of the two-layer model
+batch_seed: null        # train.batch: seeds the batches' order and neighbour draws; null: the run's seed

@@ -1,5 +1,6 @@
 """Graphs for node classification: Planetoid datasets, a seeded synthetic homophilous graph, a user's
-own graph by import path, and their splits; :func:`build_graph` makes one from a task's config.
+own graph by import path, and their splits; :func:`build_graph` makes one from a task's config, and
+:func:`neighbor_loader` samples mini-batches of it.
 
 The names are imported on first use (PEP 562): ``dcomm.graphs.config`` holds the config keys and
 imports no torch."""
@@ -15,6 +16,7 @@ _HOME = {
     **dict.fromkeys(("edge_homophily", "homophilous_graph"), "dcomm.graphs.synthetic"),
     **dict.fromkeys(("apply_split", "check_masks", "random_split"), "dcomm.graphs.splits"),
     **dict.fromkeys(("check_graph", "load_user_graph", "resolve_loader"), "dcomm.graphs.loader"),
+    **dict.fromkeys(("TorchNeighborSampler", "neighbor_loader"), "dcomm.graphs.sampling"),
 }
 __all__ = sorted(_HOME)
 

@@ -7,7 +7,7 @@ from typing import Any, Mapping, Optional
 
 from dcomm.graphs.config import SplitConfig, SyntheticConfig, check_source, graph_name, irrelevant_graph_keys
 from dcomm.registry import register_config
-from dcomm.validate import integer, number
+from dcomm.validate import integer, integers, number
 
 
 @dataclass
@@ -66,6 +66,10 @@ class CoraTaskConfig:
                 raise ValueError(f"loss.rate needs a channel whose symbols a prior can model; "
                                  f"channel {channel.label()!r} has none")
         train = objs.get("train")
+        teacher = objs.get("teacher")
+        if isinstance(train, CoraTrainConfig) and train.batch is not None and teacher is not None and teacher.weight:
+            raise ValueError("teacher distils every node's prediction in one full-batch term: "
+                             "train.batch must be null with a teacher")
         if isinstance(train, CoraTrainConfig) and loss is not None and (loss.lam or loss.rate) \
                 and loss.delay + loss.ramp >= train.epochs:
             raise ValueError(f"loss.delay + loss.ramp ({loss.delay + loss.ramp}) must be < train.epochs "
@@ -75,7 +79,12 @@ class CoraTaskConfig:
 @register_config("train", "cora")
 @dataclass
 class CoraTrainConfig:
-    """Schema of ``conf/train/cora.yaml``."""
+    """Schema of ``conf/train/cora.yaml``.
+
+    ``batch`` null trains full-batch; a number trains on mini-batches of that many training (seed)
+    nodes, each on the subgraph PyG's ``NeighborLoader`` samples around them with ``fanout[h]``
+    in-neighbours per node at hop ``h`` from the seeds (``-1``: all), in an order and with draws seeded
+    by ``batch_seed`` (null: the run's seed) (:mod:`dcomm.tasks.cora.minibatch`)."""
 
     name: str
     epochs: int
@@ -85,6 +94,9 @@ class CoraTrainConfig:
     log_every: int
     threads: int
     checkpoint_every: int
+    batch: Optional[int] = None
+    fanout: list[int] = field(default_factory=lambda: [10, 10])
+    batch_seed: Optional[int] = None
 
     def __post_init__(self) -> None:
         integer("train.epochs", self.epochs, 1)
@@ -92,6 +104,14 @@ class CoraTrainConfig:
         number("train.weight_decay", self.weight_decay, 0)
         for key in ("patience", "log_every", "threads", "checkpoint_every"):
             integer(f"train.{key}", getattr(self, key), 0)
+        integer("train.batch", self.batch, 1, null=True)
+        self.fanout = integers("train.fanout", self.fanout, 1, length=2, also=(-1,))  # one per layer
+        integer("train.batch_seed", self.batch_seed, 0, null=True)
+
+    @staticmethod
+    def irrelevant_keys(values: Mapping[str, Any]) -> set[str]:
+        """Full-batch (``batch`` null) samples nothing: the run is the one from before mini-batches."""
+        return set() if values.get("batch") is not None else {"batch", "fanout", "batch_seed"}
 
 
 @register_config("teacher", "real")

@@ -1,4 +1,5 @@
-"""The graph task: full-batch training of a GNN with channels, model selection by validation accuracy, bits measured on the wire."""
+"""The graph task: full-batch (or mini-batch: :mod:`dcomm.tasks.cora.minibatch`) training of a GNN with channels,
+model selection by validation accuracy, bits measured on the wire."""
 
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ from dcomm.registry import TASKS
 from dcomm.tasks.base import Objects, Task
 from dcomm.tasks.cora.config import CoraTaskConfig
 from dcomm.tasks.cora.distill import Distillation, teacher_probs
+from dcomm.tasks.cora import minibatch
 
 EVAL_SEED = 12345  # evaluations replay one draw of the channel's randomness, so epochs are comparable
 
@@ -166,7 +168,9 @@ def train_selected(objs: Objects, seed: int) -> dict[str, Any]:
 class CoraTask(Task):
     """Node classification on a graph (:mod:`dcomm.graphs`) by a :class:`~dcomm.gnn.ChannelGNN` (``model=gat|gcn|sage``).
 
-    One iteration is one epoch: a training step, then an evaluation. The selected model is the one
+    One iteration is one epoch: a training step (or, with ``train.batch``, a pass over the training
+    nodes in sampled mini-batches, :mod:`dcomm.tasks.cora.minibatch`), then an evaluation on the whole
+    graph. The selected model is the one
     of best validation accuracy among epochs trained at the full penalty weight (after
     ``loss.delay + loss.ramp``); early stopping (``train.patience``) counts only those epochs too.
     """
@@ -182,12 +186,14 @@ class CoraTask(Task):
                     "entropy_bits_per_edge")
 
     def __init__(self, objs: Objects, data, channel: Channel, model: ChannelGNN, opt: torch.optim.Optimizer,
-                 distill: Optional[Distillation] = None) -> None:
+                 distill: Optional[Distillation] = None, batches: Optional[minibatch.MiniBatches] = None) -> None:
         self.cfg, self.loss_cfg, self.train_cfg = objs["task"], objs["loss"], objs["train"]
         self.data, self.channel, self.model, self.opt = data, channel, model, opt
-        self.distill = distill
+        self.distill, self.batches = distill, batches
         if distill is not None:
             self.fields = [*type(self).fields, "distill"]
+        if batches is not None:
+            self.fields = [*type(self).fields, *minibatch.FIELDS]
         self.epoch = 0
         self.best: dict[str, Any] = {"val_acc": -1.0, "epoch": 0}
         self.stopper = EarlyStopping(self.train_cfg.patience)
@@ -204,7 +210,11 @@ class CoraTask(Task):
         model = objs["model"].build(data.num_features, int(data.y.max()) + 1, channel, objs.get("faults"))
         train = objs["train"]
         opt = torch.optim.Adam(model.parameters(), lr=train.lr, weight_decay=train.weight_decay)
-        return cls(objs, data, channel, model, opt, distill)
+        batches = None
+        if getattr(train, "batch", None) is not None:
+            batch_seed = seed if train.batch_seed is None else train.batch_seed
+            batches = minibatch.MiniBatches(data, train.batch, train.fanout, batch_seed)
+        return cls(objs, data, channel, model, opt, distill, batches)
 
     @property
     def iteration(self) -> int:
@@ -228,9 +238,16 @@ class CoraTask(Task):
     def train_iteration(self) -> dict[str, Any]:
         self.epoch += 1
         epoch, progress = self.epoch, self.epoch - 1
-        loss, task_loss, penalty, rate, *distill = train_epoch(
-            self.model, self.opt, self.data, self.loss_cfg.weight(progress), self.loss_cfg.rate_weight(progress),
-            self.distill)
+        extra: dict[str, Any] = {}
+        if self.batches is not None:
+            stats = minibatch.train_minibatch_epoch(self.model, self.opt, self.batches, self.loss_cfg.weight(progress),
+                                                    self.loss_cfg.rate_weight(progress))
+            loss, task_loss, penalty, rate, distill = stats.loss, stats.task_loss, stats.penalty, stats.rate, []
+            extra = stats.extra()
+        else:
+            loss, task_loss, penalty, rate, *distill = train_epoch(
+                self.model, self.opt, self.data, self.loss_cfg.weight(progress), self.loss_cfg.rate_weight(progress),
+                self.distill)
         ev = evaluate(self.model, self.data, self.channel)
         # Model selection and early stopping count only epochs trained at the full lambda
         # (after loss.delay + loss.ramp), so a delayed penalty cannot select an unpenalized model.
@@ -241,7 +258,8 @@ class CoraTask(Task):
         if full and self.stopper.stop(ev):
             self.stopped = True
         return dict(epoch=epoch, loss=loss, task_loss=task_loss, penalty=penalty, rate=rate, train_acc=ev.train_acc,
-                    val_loss=ev.loss, val_acc=ev.val_acc, test_acc=ev.test_acc, **dict(zip(["distill"], distill)))
+                    val_loss=ev.loss, val_acc=ev.val_acc, test_acc=ev.test_acc, **dict(zip(["distill"], distill)),
+                    **extra)
 
     def postfix(self) -> dict[str, float]:
         return {"best": self.best["val_acc"]}
@@ -263,9 +281,12 @@ class CoraTask(Task):
                 **measure_bits(self.model, self.data, self.channel)}
 
     def state_dict(self) -> dict[str, Any]:
-        return {"epoch": self.epoch, "model": self.model.state_dict(), "optimizer": self.opt.state_dict(),
-                "best": self.best, "stopper": (self.stopper.wait, self.stopper.best_acc, self.stopper.best_loss),
-                "channel": self.channel.get_state()}
+        state = {"epoch": self.epoch, "model": self.model.state_dict(), "optimizer": self.opt.state_dict(),
+                 "best": self.best, "stopper": (self.stopper.wait, self.stopper.best_acc, self.stopper.best_loss),
+                 "channel": self.channel.get_state()}
+        if self.batches is not None:  # the batches' order and neighbour draws go on from here
+            state["batches"] = self.batches.state_dict()
+        return state
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         self.model.load_state_dict(state["model"])
@@ -273,6 +294,8 @@ class CoraTask(Task):
         self.best, self.epoch = state["best"], int(state["epoch"])
         self.stopper.wait, self.stopper.best_acc, self.stopper.best_loss = state["stopper"]
         self.channel.set_state(state["channel"])
+        if self.batches is not None:
+            self.batches.load_state_dict(state["batches"])
 
     def model_state(self) -> dict[str, Any]:
         """The selected model (best validation epoch at the full lambda) and the channel's state."""
