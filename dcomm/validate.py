@@ -46,7 +46,8 @@ def number(key: str, value: Any, low: Optional[float] = None, high: Optional[flo
     return float(value)
 
 
-def integers(key: str, value: Any, low: int = 0, *, length: Optional[int] = None, also: Iterable[int] = ()) -> list[int]:
+def integers(key: str, value: Any, low: int = 0, *, length: Optional[int] = None,
+             also: Iterable[int] = ()) -> list[int]:
     """``list(value)`` if it is a list (or tuple) of ints each ``>= low`` or one of ``also``
     (``length``: exactly that many)."""
     also = tuple(also)

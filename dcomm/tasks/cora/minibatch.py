@@ -78,7 +78,8 @@ class MiniBatches:
         self.generator.set_state(state["generator"])
 
 
-def batch_objective(model: ChannelGNN, batch: Data, lam: float, rate: float = 0.0) -> tuple[Tensor, float, float, float]:
+def batch_objective(model: ChannelGNN, batch: Data, lam: float,
+                    rate: float = 0.0) -> tuple[Tensor, float, float, float]:
     """The training loss of one batch (a forward in the model's mode): ``(loss, task loss, penalty,
     rate)``, the loss a differentiable scalar. As in :func:`~dcomm.tasks.cora.task.train_epoch`, a term
     whose weight is 0 is reported but kept out of the graph."""
@@ -130,4 +131,4 @@ def train_minibatch_epoch(model: ChannelGNN, opt: torch.optim.Optimizer, batches
     return EpochStats(loss_, task_, penalty_, rate_, count, edges_, bits_)
 
 
-__all__ = ["EpochStats", "FIELDS", "MiniBatches", "batch_objective", "sampled_edge_bits", "train_minibatch_epoch"]
+__all__ = ["FIELDS", "EpochStats", "MiniBatches", "batch_objective", "sampled_edge_bits", "train_minibatch_epoch"]

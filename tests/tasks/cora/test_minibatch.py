@@ -104,7 +104,7 @@ def test_one_batch_of_every_neighbour_equals_a_full_batch_step(objs, model, ever
 def test_the_same_seed_gives_the_same_mini_batch_run_and_another_batch_seed_another(tmp_path, objs):
     a = run(objs(*MB, "train.epochs=3"), tmp_path / "a", seed=0)
     b = run(objs(*MB, "train.epochs=3"), tmp_path / "b", seed=0)
-    c = run(objs(*MB, "train.epochs=3", "train.batch_seed=7"), tmp_path / "c", seed=0)
+    run(objs(*MB, "train.epochs=3", "train.batch_seed=7"), tmp_path / "c", seed=0)
     text = {k: (tmp_path / k / "train.csv").read_text() for k in "abc"}
     assert text["a"] == text["b"] and text["a"] != text["c"]
     drop = ("train_seconds", "config")
