@@ -374,12 +374,15 @@ def test_cora_penalty_jobs():
 
 def test_cora_wire_jobs():
     jobs, arms = _preset_jobs("cora_wire")
-    assert len(jobs) == 2 * 20
+    assert len(jobs) == 4 * 20
     assert all(s == list(range(20)) for s in _seeds(jobs).values())
-    assert [_cora(o) for o in arms.values()] == [("real", None, 8, 8, 1, 0.0, 0, 0),
-                                                 ("discrete", 4, 4, 8, 1, 0.0, 100, 100)]
+    assert [_cora(o) for o in arms.values()] == [("real", None, 8, 8, 1, 0.0, 0, 0)] + [
+        ("discrete", 4, 4, 8, 1, 0.0, 100, 100)] * 3
     assert [(o["model"].prior, o["loss"].rate, o["model"].receiver_offset) for o in list(arms.values())[1:]] == [
-        ("side", 0.15, 0.5)]
+        ("side", 0.15, 0.5), ("side", 0.35, 0.5), ("side", 0.5, 0.5)]
+    teachers = [o.get("teacher") for o in arms.values()]
+    assert teachers[:2] == [None, None] and all((t.weight, t.temperature, t.overrides) == (1.0, 4.0, ["channel=real"])
+                                                for t in teachers[2:])
 
 
 def test_grid_channels_jobs():
