@@ -13,8 +13,8 @@ hydra:
   sweeper:
     arms:
       - channel=real
-      - arm=wire_best
       - arm=wire_distill
+      - arm=wire_best
       - arm=wire_distill loss.rate=0.5
     params:
       seed: range(20)
