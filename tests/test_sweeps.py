@@ -379,7 +379,7 @@ def test_cora_wire_jobs():
     assert [_cora(o) for o in arms.values()] == [("real", None, 8, 8, 1, 0.0, 0, 0)] + [
         ("discrete", 4, 4, 8, 1, 0.0, 100, 100)] * 3
     assert [(o["model"].prior, o["loss"].rate, o["model"].receiver_offset) for o in list(arms.values())[1:]] == [
-        ("side", 0.35, 0.5), ("side", 0.15, 0.5), ("side", 0.5, 0.5)]
+        ("side", 0.35, 0.5), ("side", 0.15, 0.5), ("side", 0.25, 0.5)]
     teachers = [o.get("teacher") for o in arms.values()]
     assert teachers[0] is None and teachers[2] is None
     assert all((t.weight, t.temperature, t.overrides) == (1.0, 4.0, ["channel=real"]) for t in teachers[1::2][:1] + teachers[3:])
