@@ -6,6 +6,8 @@ The test tree mirrors the package (``tests/channels/test_discrete.py`` tests ``d
 
 from __future__ import annotations
 
+import contextlib
+import io
 import logging
 import os
 import subprocess
@@ -143,39 +145,76 @@ def _restore_logging(state: list[tuple]) -> None:
         lg.propagate, lg.disabled = propagate, disabled
 
 
+def _call_main(mp: pytest.MonkeyPatch, cwd: Path, argv: list[str], readouterr) -> subprocess.CompletedProcess:
+    """:func:`dcomm.cli.main` with ``argv`` in ``cwd``; ``mp`` records the environment variables main sets
+    and the working directory (undone with it), Hydra's job logging is undone here; ``readouterr()``
+    returns and clears what was printed."""
+    from dcomm.cli import main
+    from dcomm.tracking import TELEMETRY_OFF
+
+    cwd.mkdir(parents=True, exist_ok=True)
+    for key in TELEMETRY_OFF:  # main() sets them where unset; keep this process's environment as it was
+        mp.setenv(key, "")  # (recorded, so that monkeypatch restores or removes it)
+        mp.delenv(key)
+    mp.chdir(cwd)
+    mp.setattr(sys, "argv", argv)
+    readouterr()
+    logs = _logging_state()
+    code: int | str | None = 0
+    try:
+        main()  # an error must end in sys.exit, never in an exception (a traceback)
+    except SystemExit as exc:
+        code = exc.code
+    finally:
+        _restore_logging(logs)
+    out, err = readouterr()
+    return subprocess.CompletedProcess(argv, 0 if code is None else code, out, err)
+
+
 @pytest.fixture
 def dcomm_main(tmp_path, monkeypatch, capsys):
     """``dcomm_main(*args)``: :func:`dcomm.cli.main` in-process, in ``tmp/cwd``, as the ``dcomm`` command runs
     it (an error of the pre-flight or of a job, ``--help``, a run or sweep on the local launcher); returns a
     CompletedProcess-like result (exit code 0 where main returns). What Hydra's job logging configured
     (a run's log file, its console handler) and the environment variables main sets are undone."""
-    from dcomm.cli import main
-    from dcomm.tracking import TELEMETRY_OFF
 
     def call(*args: str, run_dir: bool = True) -> subprocess.CompletedProcess:
-        cwd = tmp_path / "cwd"
-        cwd.mkdir(exist_ok=True)
-        for key in TELEMETRY_OFF:  # main() sets them where unset; keep this process's environment as it was
-            monkeypatch.setenv(key, "")  # (recorded, so that monkeypatch restores or removes it)
-            monkeypatch.delenv(key)
-        monkeypatch.chdir(cwd)
         argv = ["dcomm", *args]
         if run_dir:
             argv.append(f"hydra.run.dir={tmp_path}/run")
         if not any(a.startswith("data.root=") for a in args):
             argv.append(f"data.root={tmp_path}/data")
-        monkeypatch.setattr(sys, "argv", argv)
-        capsys.readouterr()
-        logs = _logging_state()
-        code: int | str | None = 0
-        try:
-            main()  # an error must end in sys.exit, never in an exception (a traceback)
-        except SystemExit as exc:
-            code = exc.code
-        finally:
-            _restore_logging(logs)
-        out, err = capsys.readouterr()
-        return subprocess.CompletedProcess(argv, 0 if code is None else code, out, err)
+        return _call_main(monkeypatch, tmp_path / "cwd", argv, capsys.readouterr)
+
+    return call
+
+
+class _Output:
+    """What was printed while :meth:`redirect` was active (a module-scoped capsys)."""
+
+    def __init__(self) -> None:
+        self.out, self.err = io.StringIO(), io.StringIO()
+
+    def readouterr(self) -> tuple[str, str]:
+        got = self.out.getvalue(), self.err.getvalue()
+        for buf in (self.out, self.err):
+            buf.seek(0)
+            buf.truncate()
+        return got
+
+
+@pytest.fixture(scope="session")
+def dcomm_main_in():
+    """``dcomm_main_in(cwd, *args)``: :func:`dcomm.cli.main` in-process like ``dcomm_main``, for a module-scoped
+    fixture that shares one real run or sweep between tests: in ``cwd``, with ``args`` as given (no run
+    dir or data root added), output captured in memory, the call's environment and working directory
+    restored after it."""
+
+    def call(cwd: Path, *args: str) -> subprocess.CompletedProcess:
+        output = _Output()
+        with pytest.MonkeyPatch.context() as mp, contextlib.redirect_stdout(output.out), \
+                contextlib.redirect_stderr(output.err):
+            return _call_main(mp, cwd, ["dcomm", *args], output.readouterr)
 
     return call
 

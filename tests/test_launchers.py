@@ -1,7 +1,9 @@
 """Launchers end to end: the same real 4-job Cora sweep under local, joblib, Ray and an Optuna study.
 
-Each sweep is a ``dcomm -m`` subprocess (a few seconds of imports each); the jobs train 2 epochs, CSV logs only.
-Same seed, same metrics on CPU: joblib's and Ray's jobs must equal the local launcher's exactly.
+The local reference sweep runs in-process (:func:`dcomm.cli.main`, the local launcher runs its jobs in the
+calling process anyway); joblib, Ray and Optuna sweeps are ``dcomm -m`` subprocesses (a few seconds of
+imports each). The jobs train 2 epochs of a 2-head GAT, CSV logs only. Same seed, same metrics on CPU:
+joblib's and Ray's jobs must equal the local launcher's exactly.
 The Ray and Optuna sweeps are ``slow`` (``make test-slow``); ``make test`` keeps the joblib one.
 """
 
@@ -26,7 +28,7 @@ from dcomm.config import register_schemas
 
 REPO = Path(__file__).resolve().parents[1]
 JOBS = ["channel=discrete", "channel.levels=16,8", "seed=0,1", "train.epochs=2", "train.patience=0", "train.threads=1",
-        "train.log_every=0", "logger=csv"]
+        "train.log_every=0", "logger=csv", "model.heads=2"]
 LOOPBACK = {"127.0.0.1", "::1", "::ffff:127.0.0.1"}
 
 
@@ -67,10 +69,11 @@ def data_args(tmp_path_factory, seed_dir) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def local_metrics(tmp_path_factory, data_args) -> dict[str, dict]:
-    """The reference: the sweep with Hydra's basic launcher (also processes Cora once under data.root)."""
+def local_metrics(tmp_path_factory, data_args, dcomm_main_in) -> dict[str, dict]:
+    """The reference: the sweep with Hydra's basic launcher, in-process (also processes Cora once under data.root)."""
     tmp = tmp_path_factory.mktemp("local")
-    _sweep(tmp / "cwd", "-m", "launcher=local", *JOBS, *data_args, f"hydra.sweep.dir={tmp / 'sweep'}")
+    proc = dcomm_main_in(tmp / "cwd", "-m", "launcher=local", *JOBS, *data_args, f"hydra.sweep.dir={tmp / 'sweep'}")
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert _launchers(tmp / "sweep") == ["BasicLauncher"] * 4
     return _metrics(tmp / "sweep")
 
@@ -161,10 +164,14 @@ def test_joblib_n_jobs_may_count_from_the_cores():
 # -- real sweeps ----------------------------------------------------------------------------------------
 def test_local_sweep_runs_the_four_jobs(local_metrics):
     assert sorted(local_metrics) == [
-        "0_channel.levels=16,channel=discrete,seed=0,train.epochs=2,train.log_every=0,train.patience=0,train.threads=1",
-        "1_channel.levels=16,channel=discrete,seed=1,train.epochs=2,train.log_every=0,train.patience=0,train.threads=1",
-        "2_channel.levels=8,channel=discrete,seed=0,train.epochs=2,train.log_every=0,train.patience=0,train.threads=1",
-        "3_channel.levels=8,channel=discrete,seed=1,train.epochs=2,train.log_every=0,train.patience=0,train.threads=1",
+        "0_channel.levels=16,channel=discrete,model.heads=2,seed=0,train.epochs=2,train.log_every=0,train.patience=0,"
+        "train.threads=1",
+        "1_channel.levels=16,channel=discrete,model.heads=2,seed=1,train.epochs=2,train.log_every=0,train.patience=0,"
+        "train.threads=1",
+        "2_channel.levels=8,channel=discrete,model.heads=2,seed=0,train.epochs=2,train.log_every=0,train.patience=0,"
+        "train.threads=1",
+        "3_channel.levels=8,channel=discrete,model.heads=2,seed=1,train.epochs=2,train.log_every=0,train.patience=0,"
+        "train.threads=1",
     ]
     assert [(m["levels"], m["seed"], m["epochs_run"]) for m in local_metrics.values()] == [
         (16, 0, 2), (16, 1, 2), (8, 0, 2), (8, 1, 2)]
