@@ -1,9 +1,14 @@
 """Extending dcomm without editing it: a channel in one module and a task in one package plus its YAML,
-both outside ``dcomm/`` (``examples/``), loaded through ``DCOMM_PLUGINS``, trained by the real ``dcomm``
-command on Cora, gridnav and the new task, checkpointed and resumed by the runner, and reported."""
+both outside ``dcomm/`` (``examples/``), loaded through ``DCOMM_PLUGINS``, trained by the ``dcomm`` command
+on Cora, gridnav and the new task, checkpointed and resumed by the runner, and reported.
+
+The trainings call the command's entry point in-process (:func:`dcomm.cli.main`, the plugins on
+``sys.path`` and in ``DCOMM_PLUGINS``, unloaded again afterwards); the real console script loads the
+plugins in a fresh process in :func:`test_help_lists_plugin_options`."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import subprocess
@@ -25,20 +30,51 @@ def _env(plugins: str) -> dict[str, str]:
             "DCOMM_PLUGINS": plugins}
 
 
-def _dcomm(tmp: Path, seed_dir: Path, plugins: str, *args: str) -> subprocess.CompletedProcess:
-    cmd = [str(BIN / "dcomm"), *args, "train.threads=1", "logger=csv", "progress=false",
-           f"data.root={tmp / 'data'}", f"data.seed_dir={seed_dir}"]
-    return subprocess.run(cmd, cwd=tmp, env=_env(plugins), capture_output=True, text=True, timeout=300)
+def _args(tmp: Path, seed_dir: Path, *args: str) -> list[str]:
+    return [*args, "train.threads=1", "logger=csv", "progress=false", f"data.root={tmp / 'data'}",
+            f"data.seed_dir={seed_dir}"]
 
 
 def _metrics(run: Path) -> dict:
     return json.loads((run / "metrics.json").read_text())
 
 
+@contextlib.contextmanager
+def _examples_unloaded():
+    """The example plugins imported in-process within it are gone after it: their modules, registry entries, YAML
+    folders and ConfigStore options (other tests in this process compare option lists with conf/)."""
+    from hydra.core.config_store import ConfigStore
+
+    import dcomm.registry as registry
+
+    before = set(sys.modules)
+    try:
+        yield
+    finally:
+        new = [m for m in set(sys.modules) - before
+               if str(getattr(sys.modules[m], "__file__", None) or "").startswith(str(EXAMPLES))]
+        roots = {m.split(".")[0] for m in new}
+        repo = ConfigStore.instance().repo
+        for group, reg in registry.REGISTRIES.items():
+            for name, entry in list(reg.entries.items()):
+                if any(o is not None and o.__module__.split(".")[0] in roots for o in (entry.cls, entry.config)):
+                    del reg.entries[name]
+                    for key in (f"{name}_schema.yaml", f"{name}.yaml"):
+                        repo.get(group, {}).pop(key, None)
+        for path in list(registry.CONFIG_DIRS):
+            if EXAMPLES.resolve() in path.parents:
+                for option in path.glob("*/*.yaml"):
+                    repo.get(option.parent.name, {}).pop(option.name, None)
+                registry.CONFIG_DIRS.remove(path)
+        registry._loaded.difference_update(roots)
+        for name in new:
+            sys.modules.pop(name, None)
+
+
 @pytest.fixture(scope="module")
-def plugin_runs(tmp_path_factory, seed_dir) -> Path:
+def plugin_runs(tmp_path_factory, seed_dir, dcomm_main_in) -> Path:
     """The example channel on Cora and gridnav, the example task on the discrete channel (a 2-job
-    sweep, seeds 0 and 1), all under one folder."""
+    sweep, seeds 0 and 1), all under one folder; ``dcomm`` in-process with ``DCOMM_PLUGINS`` set."""
     root = tmp_path_factory.mktemp("plugins")
     runs = {
         "cora_sr": ["channel=stochround", "channel.levels=4", "train.epochs=20", f"hydra.run.dir={root}/cora_sr"],
@@ -46,9 +82,12 @@ def plugin_runs(tmp_path_factory, seed_dir) -> Path:
         "relay": ["-m", "task=relay", "channel=discrete", "channel.levels=4", "seed=0,1",
                   f"hydra.sweep.dir={root}/relay"],
     }
-    for name, args in runs.items():
-        proc = _dcomm(root, seed_dir, "stochastic_rounding,relay_task", *args)
-        assert proc.returncode == 0, f"{name}:\n{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}"
+    with pytest.MonkeyPatch.context() as mp, _examples_unloaded():
+        mp.syspath_prepend(str(EXAMPLES))
+        mp.setenv("DCOMM_PLUGINS", "stochastic_rounding,relay_task")
+        for name, args in runs.items():
+            proc = dcomm_main_in(root, *_args(root, seed_dir, *args))
+            assert proc.returncode == 0, f"{name}:\n{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}"
     return root
 
 
@@ -93,32 +132,9 @@ def test_plugin_task_learns_and_is_recorded(plugin_runs):
 
 @pytest.fixture
 def unload_examples():
-    """The example plugins a test imports in-process are gone after it: their modules, registry entries, YAML
-    folders and ConfigStore options (other tests in this process compare option lists with conf/)."""
-    from hydra.core.config_store import ConfigStore
-
-    import dcomm.registry as registry
-
-    before = set(sys.modules)
-    yield
-    new = [m for m in set(sys.modules) - before
-           if str(getattr(sys.modules[m], "__file__", None) or "").startswith(str(EXAMPLES))]
-    roots = {m.split(".")[0] for m in new}
-    repo = ConfigStore.instance().repo
-    for group, reg in registry.REGISTRIES.items():
-        for name, entry in list(reg.entries.items()):
-            if any(o is not None and o.__module__.split(".")[0] in roots for o in (entry.cls, entry.config)):
-                del reg.entries[name]
-                for key in (f"{name}_schema.yaml", f"{name}.yaml"):
-                    repo.get(group, {}).pop(key, None)
-    for path in list(registry.CONFIG_DIRS):
-        if EXAMPLES.resolve() in path.parents:
-            for option in path.glob("*/*.yaml"):
-                repo.get(option.parent.name, {}).pop(option.name, None)
-            registry.CONFIG_DIRS.remove(path)
-    registry._loaded.difference_update(roots)
-    for name in new:
-        sys.modules.pop(name, None)
+    """The example plugins a test imports in-process are gone after it (:func:`_examples_unloaded`)."""
+    with _examples_unloaded():
+        yield
 
 
 def test_plugin_task_resumes_bit_for_bit(tmp_path, monkeypatch, unload_examples):
