@@ -1,9 +1,10 @@
 """The dcomm sweeper plugin (hydra_plugins/dcomm_sweeper) and ``dcomm --help``.
 
-In-process: packaging, the job batches the sweeper hands a launcher, a bad arm line and ``--help``
-(:func:`dcomm.cli.main`). As subprocesses (each imports torch, a few seconds): discovery in the installed
-environment, and a real tiny multirun of a preset and its relaunch (``--help`` as a real command with
-plugins: test_plugins.py).
+In-process: packaging, the job batches the sweeper hands a launcher, a real tiny multirun of a preset and
+its relaunch, a bad arm line and ``--help`` (:func:`dcomm.cli.main`, the entry point of the command: Hydra
+finds the sweeper by the same plugin scan). As a subprocess: discovery in the installed environment
+(``--help`` as a real command with plugins: test_plugins.py; the real command's sweeps: test_launchers.py,
+test_tracking.py, test_runner.py; the parallel launchers through this sweeper, slow, below).
 """
 
 from __future__ import annotations
@@ -130,14 +131,14 @@ LEVELS_JOBS = [
 
 def test_tiny_cora_levels_multirun_and_its_relaunch(tmp_path, seed_dir, dcomm_main):
     sweep = tmp_path / "sweep"
-    args = ["experiment=cora_levels", "train.epochs=2", 'hydra.sweeper.params.seed="range(1)"',
+    args = ["experiment=cora_levels", "train.epochs=1", 'hydra.sweeper.params.seed="range(1)"',
             f"hydra.sweep.dir={sweep}", f"data.root={tmp_path / 'data'}", f"data.seed_dir={seed_dir}", "logger=csv",
             "train.threads=1", "train.patience=0", "train.log_every=0", "progress=false"]
-    proc = _dcomm(tmp_path / "cwd", *args)
+    proc = dcomm_main(*args, run_dir=False)
     out = proc.stdout + proc.stderr
     assert proc.returncode == 0, out
     assert "Traceback" not in out
-    common = "experiment=cora_levels,seed=0,train.epochs=2,train.log_every=0,train.patience=0,train.threads=1"
+    common = "experiment=cora_levels,seed=0,train.epochs=1,train.log_every=0,train.patience=0,train.threads=1"
     expected = [name.format(common=common) for name in LEVELS_JOBS]
     assert sorted(p.name for p in sweep.iterdir() if p.is_dir()) == sorted(expected)
     ran = []
