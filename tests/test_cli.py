@@ -1,9 +1,10 @@
 """The ``dcomm`` command: one-line errors, a tiny run, a sweep pre-flight.
 
 A mistake in the command line, config or data is one stderr line (``dcomm: error: ...``), a non-zero
-exit code and nothing written. Most cases call :func:`dcomm.cli.main` in-process (the same entry point,
-a fraction of a second each); a few run the real command as a subprocess (imports, interpreter and
-stderr as a user sees them: a few seconds each).
+exit code and nothing written. Most cases, and the tiny run, call :func:`dcomm.cli.main` in-process (the
+same entry point, a fraction of a second each); a few run the real command as a subprocess (imports,
+interpreter and stderr as a user sees them: a few seconds each). Whole runs of the real command as a
+subprocess: test_tracking.py (wandb offline, no network), test_launchers.py (joblib), test_runner.py (SIGKILL).
 """
 
 from __future__ import annotations
@@ -92,8 +93,9 @@ def test_plugin_that_does_not_import_is_one_line(tmp_path, dcomm_main, monkeypat
 
 
 # -- a tiny successful run ---------------------------------------------------------------------
-def test_tiny_run_writes_metrics_and_train_csv(tmp_path, seed_dir, dcomm):
-    proc = dcomm("train.epochs=3", "channel=discrete", "channel.levels=4", f"data.seed_dir={seed_dir}")
+def test_tiny_run_writes_metrics_and_train_csv(tmp_path, seed_dir, dcomm_main):
+    proc = dcomm_main("train.epochs=3", "channel=discrete", "channel.levels=4", "model.heads=2",
+                      f"data.seed_dir={seed_dir}")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "Traceback" not in proc.stdout + proc.stderr
     run = tmp_path / "run"
