@@ -114,6 +114,14 @@ def test_a_holding_receiver_reads_an_erased_message_as_the_last_intact_one(train
     assert held_any  # some erased slot read a message it had heard before, not zeros
     one = evaluate(r, episodes=12, seed=4, faults=FaultConfig(erase=0.5, hold=True))
     assert one["faults"] == "erase=0.5, receiver holds"
+
+
+@pytest.mark.slow  # two agent processes (seconds of imports each); make test checks one process per agent
+# against one process in test_deploy_in_processes_equals_eval_in_one[discrete-perfect], and the holding
+# receiver, the same AgentEnd in both, in test_a_holding_receiver_reads_an_erased_message_as_the_last_intact_one
+def test_deploy_with_a_holding_receiver_equals_eval_in_one(trained):
+    r = load_run(trained("channel=discrete"))
+    one = evaluate(r, episodes=12, seed=4, faults=FaultConfig(erase=0.5, hold=True))
     many = deploy(r, episodes=12, seed=4, faults=FaultConfig(erase=0.5, hold=True))
     for key in ("episodes", "actions_sha256", "erased", "received"):
         assert many[key] == one[key], key
