@@ -18,7 +18,7 @@ GRID = ["task=gridnav", "env.size=4", "env.num_envs=8", "env.max_steps=10", "tra
 VMAS = ["task=vmas", "env.num_envs=8", "env.max_steps=6", "train.steps_per_update=3", "train.env_steps=96",
         "train.eval_every=48", "train.threads=1", "model.hidden=16", "model.critic_hidden=16",
         "model.message_size=3", "logger=csv"]
-CORA = ["task=cora", "train.epochs=8", "train.threads=1", "logger=csv"]
+CORA = ["task=cora", "train.epochs=8", "model.heads=2", "train.threads=1", "logger=csv"]
 
 
 def _runs(tmp_path_factory, base: Callable[[tuple[str, ...]], list[str]], seed: int) -> Callable[..., Path]:

@@ -32,7 +32,7 @@ def objs(compose, seed_dir):
 
 
 def test_same_seed_gives_identical_metrics(tmp_path, objs):
-    o = objs("train.epochs=4", "channel.levels=8")
+    o = objs("train.epochs=4", "channel.levels=8", "model.heads=2")
     a = run(o, tmp_path / "a", seed=3)
     b = run(o, tmp_path / "b", seed=3)
     c = run(o, tmp_path / "c", seed=4)
@@ -58,7 +58,7 @@ def test_bits_accounting_is_consistent(tmp_path, objs):
 
 
 def test_delayed_penalty_selects_among_epochs_at_full_lambda(tmp_path, objs):
-    o = objs("train.epochs=8", "train.patience=0", "loss.lam=0.1", "loss.delay=3", "loss.ramp=2")
+    o = objs("train.epochs=8", "train.patience=0", "loss.lam=0.1", "loss.delay=3", "loss.ramp=2", "model.heads=2")
     m = run(o, tmp_path / "r", seed=0)
     rows = (tmp_path / "r" / "train.csv").read_text().splitlines()[1:]
     assert len(rows) == 8 and m["epochs_run"] == 8
@@ -75,7 +75,7 @@ def test_schedule_longer_than_training_is_a_config_error(objs):
 
 
 def test_saved_model_reproduces_the_selected_epoch(tmp_path, objs):
-    o = objs("train.epochs=6", "channel.levels=4")
+    o = objs("train.epochs=6", "channel.levels=4", "model.heads=2")
     m = run(o, tmp_path / "r", seed=1)
     state = load_checkpoint(tmp_path / "r" / MODEL_FILE, "cora")
     assert set(state) == {"version", "kind", "model", "channel"} and state["kind"] == "cora"
