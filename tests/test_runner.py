@@ -29,9 +29,10 @@ from dcomm.runner import Experiment, run, summary
 from dcomm.tasks.base import Task
 
 WALL = ("train_seconds", "env_steps_per_s")  # wall-clock fields: the only ones allowed to differ
-# Tiny Cora run whose early stopping (patience 3) ends it at epoch 14 < train.epochs, after the kill.
-CORA = ["train.epochs=40", "train.patience=3", "model.heads=2", "train.checkpoint_every=5", "train.threads=1",
-        "train.log_every=0", "logger=csv"]
+# Tiny Cora run whose early stopping (patience 3) ends it at epoch 15 < train.epochs, after the kill (at the
+# default lr, 0.005, it ran 35 epochs).
+CORA = ["train.epochs=40", "train.patience=3", "train.lr=0.02", "model.heads=2", "train.checkpoint_every=5",
+        "train.threads=1", "train.log_every=0", "logger=csv"]
 GRID = ["task=gridnav", "env.size=4", "env.num_envs=8", "env.max_steps=10", "train.steps_per_update=4",
         "train.env_steps=640", "train.eval_every=64", "train.checkpoint_every=3", "train.threads=1",
         "model.message_size=4", "logger=csv"]
@@ -240,6 +241,9 @@ def test_cora_resume_continues_early_stopping(tmp_path, monkeypatch, compose, se
         assert ours == (tmp_path / "full" / "logs" / "csv" / "scalars" / f"{name}.csv").read_text(), name
 
 
+@pytest.mark.slow  # make test: two runs of one seed agree in every metrics.json key but the wall-clock ones in
+# test_cora_resume_continues_early_stopping and test_gridnav_resume_continues_counters_and_matches_the_uninterrupted_run
+# (the uninterrupted run and the interrupted one), and tests/tasks/test_cora.py::test_same_seed_gives_identical_metrics
 def test_same_seed_gives_identical_metrics_json(tmp_path, seed_dir, compose):
     objs = compose(*CORA, "train.epochs=4", f"data.seed_dir={seed_dir}")
     a, b = (run(objs, tmp_path / name, seed=3) for name in ("a", "b"))
