@@ -5,6 +5,7 @@ are imported from ``DCOMM_PLUGINS`` (and entry points), a plugin's YAML folder b
 from __future__ import annotations
 
 import dataclasses
+import functools
 import sys
 from dataclasses import dataclass
 from types import SimpleNamespace
@@ -14,6 +15,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import OmegaConf
 
 import dcomm.registry as registry_module
+from composing import compose_config
 from dcomm.channels import DiscreteChannel, DiscreteChannelConfig
 from dcomm.config import CONF_DIR, register_schemas, to_objects
 from dcomm.registry import (CHANNELS, CONFIG_DIRS, LOGGERS, PLUGINS_ENV, REGISTRIES, TASKS, Registry, add_config_dir,
@@ -43,13 +45,18 @@ def test_the_builtin_groups_and_options():
 CONTEXT = {"faults": ("task=gridnav",)}  # the task an option needs beside the default one (cora)
 
 
+@functools.cache
+def _composed(group: str, name: str):
+    """The config composed for ``group=name`` (read only by both tests below: composed once for the two)."""
+    return compose_config(f"{group}={name}", *CONTEXT.get(group, ()))
+
+
 @pytest.mark.parametrize("group, name", OPTIONS, ids=[f"{g}={n}" for g, n in OPTIONS])
-def test_each_option_composes_from_its_yaml_into_its_dataclass(compose_cfg, group, name):
+def test_each_option_composes_from_its_yaml_into_its_dataclass(group, name):
     entry = REGISTRIES[group][name]
     yaml = CONF_DIR / group / f"{name}.yaml"
     assert yaml.is_file() or _has_defaults(entry.config), f"{group}/{name}: no YAML and no defaults to stand for it"
-    cfg = compose_cfg(f"{group}={name}", *CONTEXT.get(group, ()))
-    objs = to_objects(cfg)  # builds every group's dataclass: its checks ran on the YAML's values
+    objs = to_objects(_composed(group, name))  # builds every group's dataclass: its checks ran on the YAML's values
     obj = objs[group]
     assert type(obj) is entry.config and obj.name == name
     if not yaml.is_file():
@@ -64,17 +71,18 @@ def test_each_option_composes_from_its_yaml_into_its_dataclass(compose_cfg, grou
 
 
 @pytest.mark.parametrize("group, name", OPTIONS, ids=[f"{g}={n}" for g, n in OPTIONS])
-def test_dataclass_defaults_equal_the_yaml_values(compose_cfg, group, name):
+def test_dataclass_defaults_equal_the_yaml_values(group, name):
     """A default in a config dataclass (all of a channel's, a few of the others') must be what the
     YAML says too: code that builds the dataclass without the YAML gets the same run."""
     config = REGISTRIES[group][name].config
     defaults = {f.name: f.default for f in dataclasses.fields(config) if f.default is not dataclasses.MISSING}
     defaults.update({f.name: f.default_factory() for f in dataclasses.fields(config)
                      if f.default_factory is not dataclasses.MISSING})
-    composed = dataclasses.asdict(to_objects(compose_cfg(f"{group}={name}", *CONTEXT.get(group, ())))[group])
+    obj = to_objects(_composed(group, name))[group]
+    composed = dataclasses.asdict(obj)
     assert {k: composed[k] for k in defaults} == defaults
     if _has_defaults(config):
-        assert config() == to_objects(compose_cfg(f"{group}={name}", *CONTEXT.get(group, ())))[group]
+        assert config() == obj
 
 
 # -- registering -----------------------------------------------------------------------------------

@@ -83,11 +83,18 @@ def test_one_at_a_time_composes_the_sum_not_the_product():
     ]
 
 
-def _configs(*overrides: str, multirun: bool = False):
+@functools.cache
+def _compose(overrides: tuple[str, ...]):
+    """The config (Hydra's own node included, as the pre-flight and a job compose it) of ``overrides``.
+    Composing is most of this module's time and the tests only read what it returns: cached, so that the
+    pre-flight's expansion and the sweeper's job list of a preset share the configs they both compose."""
     register_schemas()
     with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
-        return sweep_configs(list(overrides), lambda o: compose("config", overrides=o, return_hydra_config=True),
-                             multirun)
+        return compose("config", overrides=list(overrides), return_hydra_config=True)
+
+
+def _configs(*overrides: str, multirun: bool = False):
+    return sweep_configs(list(overrides), lambda o: _compose(tuple(o)), multirun)
 
 
 def _levels(c):
@@ -312,22 +319,20 @@ def test_job_list_errors_are_one_line(arms, params, overrides, message):
 def _preset_jobs(name: str, *overrides: str, compose_arms: bool = True):
     """The preset's job list and the effective config of each arm at its first seed (composing is most of
     a call: read-only results, cached; ``compose_arms=False``: the job list alone)."""
-    register_schemas()
-    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
-        cfg = compose("config", overrides=[f"experiment={name}", *overrides], return_hydra_config=True)
-        sw = cfg.hydra.sweeper
-        assert sw._target_ == "hydra_plugins.dcomm_sweeper.dcomm_sweeper.DcommSweeper"
-        assert sw.max_batch_size is None
-        assert cfg.hydra.sweep.dir == f"outputs/sweeps/{name}"
-        task = [f"experiment={name}", *overrides]
-        jobs = job_list(sw.params, sw.arms, task)
-        # the effective config of every arm (at its first seed): what the job would run
-        arms = {}
-        for job in jobs if compose_arms else []:
-            key = tuple(o for o in job if not o.startswith("seed="))
-            if key not in arms:
-                arms[key] = to_objects(compose("config", overrides=job))
-        return jobs, arms
+    cfg = _compose((f"experiment={name}", *overrides))
+    sw = cfg.hydra.sweeper
+    assert sw._target_ == "hydra_plugins.dcomm_sweeper.dcomm_sweeper.DcommSweeper"
+    assert sw.max_batch_size is None
+    assert cfg.hydra.sweep.dir == f"outputs/sweeps/{name}"
+    task = [f"experiment={name}", *overrides]
+    jobs = job_list(sw.params, sw.arms, task)
+    # the effective config of every arm (at its first seed): what the job would run
+    arms = {}
+    for job in jobs if compose_arms else []:
+        key = tuple(o for o in job if not o.startswith("seed="))
+        if key not in arms:
+            arms[key] = to_objects(_compose(tuple(job)))
+    return jobs, arms
 
 
 def _seeds(jobs):
@@ -430,7 +435,7 @@ def test_job_order_is_deterministic_and_seed_varies_fastest():
                         ["channel=discrete", "channel.levels=16", "seed=0", "experiment=grid_capacity"]]
     assert jobs[-1] == ["channel=discrete", "channel.levels=2", "model.message_size=2", "seed=2",
                         "experiment=grid_capacity"]
-    assert _preset_jobs("grid_capacity", compose_arms=False)[0] == jobs  # composed again, not the cached list
+    assert _preset_jobs("grid_capacity", compose_arms=False)[0] == jobs  # the job list made again, not the cached one
 
 
 def test_the_quick_penalty_sweep_of_the_makefile():
