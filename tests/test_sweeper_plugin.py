@@ -1,8 +1,8 @@
 """The dcomm sweeper plugin (hydra_plugins/dcomm_sweeper) and ``dcomm --help``.
 
-In-process: packaging, the job batches the sweeper hands a launcher, a real tiny multirun of a preset and
-its relaunch, a bad arm line and ``--help`` (:func:`dcomm.cli.main`, the entry point of the command: Hydra
-finds the sweeper by the same plugin scan). As a subprocess: discovery in the installed environment
+In-process: packaging, the job batches the sweeper hands a launcher, a real tiny multirun of a preset (and,
+slow, its relaunch), a bad arm line and ``--help`` (:func:`dcomm.cli.main`, the entry point of the command:
+Hydra finds the sweeper by the same plugin scan). As a subprocess: discovery in the installed environment
 (``--help`` as a real command with plugins: test_plugins.py; the real command's sweeps: test_launchers.py,
 test_tracking.py, test_runner.py; the parallel launchers through this sweeper, slow, below).
 """
@@ -129,7 +129,9 @@ LEVELS_JOBS = [
 ]
 
 
-def test_tiny_cora_levels_multirun_and_its_relaunch(tmp_path, seed_dir, dcomm_main):
+def _tiny_levels_multirun(tmp_path, seed_dir, dcomm_main) -> tuple[Path, list[str], list[str]]:
+    """cora_levels at one seed and one epoch (in-process, dcomm.cli.main) and what its folder holds; returns
+    the sweep folder, the command line and the job names."""
     sweep = tmp_path / "sweep"
     args = ["experiment=cora_levels", "train.epochs=1", 'hydra.sweeper.params.seed="range(1)"',
             f"hydra.sweep.dir={sweep}", f"data.root={tmp_path / 'data'}", f"data.seed_dir={seed_dir}", "logger=csv",
@@ -155,7 +157,19 @@ def test_tiny_cora_levels_multirun_and_its_relaunch(tmp_path, seed_dir, dcomm_ma
     # what another reader of the sweep (dcomm-report) gets from multirun.yaml alone: the same job names
     jobs = job_list(multirun.hydra.sweeper.params, multirun.hydra.sweeper.arms, list(multirun.hydra.overrides.task))
     assert len(jobs) == len(expected)
+    return sweep, args, expected
 
+
+def test_tiny_cora_levels_multirun(tmp_path, seed_dir, dcomm_main):
+    _tiny_levels_multirun(tmp_path, seed_dir, dcomm_main)
+
+
+@pytest.mark.slow  # a second sweep's worth of composing; make test relaunches a sweep, skipping its finished job, in
+# test_runner.py::test_sweep_relaunch_skips_finished_jobs_and_resumes_the_interrupted_one, and checks that this
+# sweeper makes the same job list each time in test_sweeps.py::test_job_order_is_deterministic_and_seed_varies_fastest
+# and test_sweeper_launches_job_list_in_order_with_job_numbers
+def test_tiny_cora_levels_multirun_and_its_relaunch(tmp_path, seed_dir, dcomm_main):
+    sweep, args, expected = _tiny_levels_multirun(tmp_path, seed_dir, dcomm_main)
     # relaunching (in-process, dcomm.cli.main): the same job numbers and names, every job skipped (finished
     # with the same config)
     stamps = {name: (sweep / name / "metrics.json").stat().st_mtime_ns for name in expected}
