@@ -114,7 +114,7 @@ def test_preset_arms_and_params_are_expanded_per_arm_line():
 
 def test_every_named_arm_composes_and_validates():
     names = sorted(p.stem for p in (CONF_DIR / "arm").glob("*.yaml"))
-    assert names == ["grid_wire", "m2_wide", "rcl_fair", "wire_best"]
+    assert names == ["grid_wire", "m2_wide", "rcl_fair", "wire_best", "wire_distill"]
     for name in names:
         (cfg,) = _configs(*(["task=gridnav"] if name == "rcl_fair" else []), f"arm={name}")
         assert to_objects(cfg)["task"].name == ("gridnav" if name in ("grid_wire", "rcl_fair") else "cora"), name
