@@ -18,7 +18,8 @@ GRID = ["task=gridnav", "env.size=4", "env.num_envs=8", "env.max_steps=10", "tra
 VMAS = ["task=vmas", "env.num_envs=8", "env.max_steps=6", "train.steps_per_update=3", "train.env_steps=96",
         "train.eval_every=48", "train.threads=1", "model.hidden=16", "model.critic_hidden=16",
         "model.message_size=3", "logger=csv"]
-CORA = ["task=cora", "train.epochs=8", "model.heads=2", "train.threads=1", "logger=csv"]
+CORA = ["task=cora", "train.epochs=8", "train.threads=1", "logger=csv"]
+GAT_HEADS = ["model.heads=2"]  # a 2-head GAT: the checks do not depend on the head count (not for model=gcn|sage)
 
 
 def _runs(tmp_path_factory, base: Callable[[tuple[str, ...]], list[str]], seed: int) -> Callable[..., Path]:
@@ -51,4 +52,4 @@ def trained_cora(tmp_path_factory):
 
     if not (DEFAULT_SEED_DIR / "Cora" / "raw").is_dir():
         pytest.skip(f"Cora raw files not found at {DEFAULT_SEED_DIR}")
-    return _runs(tmp_path_factory, lambda o: CORA, seed=1)
+    return _runs(tmp_path_factory, lambda o: CORA + ([] if any(x.startswith("model=") for x in o) else GAT_HEADS), seed=1)

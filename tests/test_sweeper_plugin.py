@@ -241,7 +241,7 @@ def test_help_names_dcomm_lists_groups_options_and_presets(dcomm_main):
     selected = {g: rows[g].group(4) for g in groups}
     assert selected == {"arm": "None", "channel": "discrete", "env": "gridnav", "experiment": "None", "faults": "none",
                         "launcher": "local", "logger": "wandb", "loss": "length", "model": "ffcomm", "task": "gridnav",
-                        "train": "a2c"}
+                        "teacher": "None", "train": "a2c"}
     presets = text[text.index("== Presets"):]
     for preset in sorted(p.stem for p in (REPO / "conf" / "experiment").glob("*.yaml")):
         assert re.search(rf"^  {preset} ", presets, re.M), preset

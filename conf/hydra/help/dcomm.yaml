@@ -28,7 +28,8 @@ template: |
     cora_levels     real (8 features per head), M in 16, 8, 4, 2, M=2 on a wider GAT; 5 seeds
     cora_penalty    M in 16, 8 x 12 penalty weights lambda, real with 8 and 1 features per head,
                     M=16 with 4 and 2 features per head; 5 seeds
-    cora_wire       arm=wire_best (entropy-coded wire bits: M=4, centred, rate 0.15), offset 0, rate 0, real; 5 seeds
+    cora_wire       real, arm=wire_distill (wire_best distilled, rate 0.35; and at 0.25), arm=wire_best; 20 seeds
+    cora_screen     distillation weights, temperatures and rates for wire_distill, on seeds 10-12
     cora_optuna     Optuna search over lambda (log scale) and M: val accuracy vs bits per edge
     grid_channels   grid: real, discrete M=16, RCL 40 bits, Gumbel M=16, no messages; 3 seeds
     grid_capacity   grid: real and M in 16, 8, 4, 2 at 10 elements, M=2 at 5 and 2 elements; 3 seeds
