@@ -1,10 +1,11 @@
 # @package _global_
-# The best configuration found for entropy-coded wire bits per edge near the real channel's test
-# accuracy (docs/results/cora_wire): discrete M=4, 4 features per head, a centred receiver (offset 0.5:
+# Few entropy-coded bits per edge near the real channel's test accuracy without a teacher
+# (docs/results/cora_wire; distilled from the real channel's GAT it is arm=wire_distill, the page's fewest
+# bits within a point of real): discrete M=4, 4 features per head, a centred receiver (offset 0.5:
 # the GAT learns from the first epochs, where offset 0 stays near chance for dozens), the rate term at
 # 0.15 after 100 epochs, ramped in over 100, trained against the dither-conditioned prior and coded
 # under the side prior (each link given its receiver's own z: docs/design.md).
-# Run: dcomm task=cora arm=wire_best seed=S      (experiment=cora_wire sweeps it over 5 seeds)
+# Run: dcomm task=cora arm=wire_best seed=S      (experiment=cora_wire sweeps it over seeds 0-19)
 defaults:
   - override /channel: discrete
   - _self_
