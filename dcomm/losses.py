@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 from dcomm.registry import register_config
 from dcomm.validate import integer, number
@@ -55,3 +55,20 @@ class LengthLossConfig:
         if self.ramp == 0:
             return value
         return value * min(1.0, (progress - self.delay) / self.ramp)
+
+
+def add_weighted(loss: Any, weighted: tuple[tuple[float, Callable[[], Any]], ...]) -> tuple[Any, list[float]]:
+    """``loss + w_1 * t_1() + w_2 * t_2() + ...`` in that order, and each term's value. A term whose weight
+    is 0 is evaluated (its value is logged) but kept out of the graph."""
+    import torch
+
+    values = []
+    for weight, term in weighted:
+        if weight:
+            value = term()
+            loss = loss + weight * value
+        else:
+            with torch.no_grad():
+                value = term()
+        values.append(value.item())
+    return loss, values

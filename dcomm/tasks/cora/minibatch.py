@@ -25,6 +25,7 @@ from torch import Tensor
 from torch_geometric.data import Data
 
 from dcomm.gnn import ChannelGNN
+from dcomm.losses import add_weighted
 from dcomm.graphs.sampling import neighbor_loader
 
 #: What a mini-batch run's ``train.csv`` adds to the graph task's fields (:class:`EpochStats`).
@@ -86,15 +87,7 @@ def batch_objective(model: ChannelGNN, batch: Data, lam: float,
     seeds = batch.batch_size
     logits = model(batch.x, batch.edge_index)[:seeds]
     loss = task_loss = F.cross_entropy(logits, batch.y[:seeds])
-    terms = []
-    for weight, term in ((lam, model.penalty), (rate, model.rate)):
-        if weight:
-            value = term()
-            loss = loss + weight * value
-        else:
-            with torch.no_grad():
-                value = term()
-        terms.append(value.item())
+    loss, terms = add_weighted(loss, ((lam, model.penalty), (rate, model.rate)))
     return loss, task_loss.item(), terms[0], terms[1]
 
 

@@ -12,6 +12,7 @@ import torch.nn.functional as F
 from dcomm.channels import Channel, build_channel
 from dcomm.bits.ans import information_bits
 from dcomm.gnn import ChannelGNN
+from dcomm.losses import add_weighted
 from dcomm.graphs.build import build_graph
 from dcomm.bits.huffman import MessageCodebook
 from dcomm.registry import TASKS
@@ -133,15 +134,7 @@ def train_epoch(model: ChannelGNN, opt: torch.optim.Optimizer, data, lam: float,
         term = distill(logits)
         loss = loss + distill.weight * term
         extra.append(term.item())
-    terms = []
-    for weight, term in ((lam, model.penalty), (rate, model.rate)):
-        if weight:
-            value = term()
-            loss = loss + weight * value
-        else:
-            with torch.no_grad():
-                value = term()
-        terms.append(value.item())
+    loss, terms = add_weighted(loss, ((lam, model.penalty), (rate, model.rate)))
     loss.backward()
     opt.step()
     model.update_priors()
