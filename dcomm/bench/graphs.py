@@ -7,8 +7,10 @@ with ``channel=real``, ``channel=discrete channel.levels=16`` (the length penalt
 and the prior's update: the task's own :func:`~dcomm.tasks.cora.task.train_epoch`) and ``channel=none``.
 Epochs run in turn, ``--rounds`` times each after a warm-up, and the median counts, so drift hits all alike.
 
-Peak memory is measured apart, in one child process per graph and layer with glibc's default allocator
-(so freed memory goes back): before each model the child trims the heap and resets the kernel's peak
+Peak memory is measured apart, in one child process per graph and layer whose allocator hands every block
+above 128 KiB back to the kernel when it is freed (glibc's default threshold, fixed with
+``MALLOC_MMAP_THRESHOLD_``, so the resident size follows the live tensors): before each model the child
+trims the heap and resets the kernel's peak
 resident size (``/proc/self/clear_refs``), trains ``--memory-epochs`` epochs, and reads the peak
 (``VmHWM``); the figure is that peak above the resident size before the model was built.
 
@@ -148,8 +150,8 @@ def peak_memory(layer: str, edges: int, epochs: int) -> dict[str, int]:
 
 
 def measure_memory(layer: str, edges: int, epochs: int) -> dict[str, int]:
-    """:func:`peak_memory` in a fresh child process with glibc's own allocator settings."""
-    env = {**os.environ, "DCOMM_KEEP_FREED_MEMORY": "0", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    """:func:`peak_memory` in a fresh child process whose freed tensors go back to the kernel."""
+    env = {**os.environ, "MALLOC_MMAP_THRESHOLD_": "131072", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     cmd = [sys.executable, "-m", "dcomm.bench.graphs", "--child", layer, str(edges), str(epochs)]
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
     if proc.returncode:

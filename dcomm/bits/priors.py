@@ -53,15 +53,22 @@ class Prior(nn.Module, ABC):
 
     #: whether :meth:`rate`, :meth:`update` and :meth:`tables` need the receiver's ``context``
     needs_context = False
+    #: whether :meth:`rate` reads each message's channel output ``value`` (then it is computed per
+    #: message), or only the sender output ``u`` (then once per sender, counted per message it sends)
+    reads_value = False
 
     @abstractmethod
-    def rate(self, channel: "Channel", u: Tensor, value: Tensor, context: Optional[Tensor] = None) -> Tensor:
+    def rate(self, channel: "Channel", u: Optional[Tensor], value: Optional[Tensor],
+             context: Optional[Tensor] = None) -> Tensor:
         """Expected bits per element ``(..., *shape)`` of sending ``u`` (whose channel output was
-        ``value``), differentiable in ``u`` (or ``value``, straight-through)."""
+        ``value``), differentiable in ``u`` (or ``value``, straight-through). A prior reads one of the
+        two (:attr:`reads_value`); the other may be None."""
 
     @abstractmethod
-    def update(self, channel: "Channel", u: Tensor, context: Optional[Tensor] = None) -> None:
-        """Fit to the sender outputs ``u`` ``(..., *shape)`` of one batch."""
+    def update(self, channel: "Channel", u: Tensor, context: Optional[Tensor] = None,
+               weight: Optional[Tensor] = None) -> None:
+        """Fit to the sender outputs ``u`` ``(..., *shape)`` of one batch; ``weight`` (``u``'s leading
+        shape) counts each one that many times (a sender's links)."""
 
     @abstractmethod
     def tables(self, eps: Optional[Tensor], context: Optional[Tensor] = None) -> Tensor:
@@ -119,12 +126,15 @@ class SymbolPrior(Prior):
         """The probabilities per element, flattened to ``(n, M)``."""
         return self.probs.reshape(-1, self.levels)
 
-    def rate(self, channel: "Channel", u: Tensor, value: Tensor, context: Optional[Tensor] = None) -> Tensor:
+    def rate(self, channel: "Channel", u: Optional[Tensor], value: Optional[Tensor],
+             context: Optional[Tensor] = None) -> Tensor:
+        assert u is not None
         return channel.rate(u, self.log2p())
 
     @torch.no_grad()
-    def update(self, channel: "Channel", u: Tensor, context: Optional[Tensor] = None) -> None:
-        self.fit_counts(channel.symbol_counts(u, len(self.shape)))
+    def update(self, channel: "Channel", u: Tensor, context: Optional[Tensor] = None,
+               weight: Optional[Tensor] = None) -> None:
+        self.fit_counts(channel.symbol_counts(u, len(self.shape), weight))
 
     @torch.no_grad()
     def fit_counts(self, counts: Tensor) -> None:
@@ -166,6 +176,7 @@ class DitherPrior(Prior):
     """
 
     density: Tensor
+    reads_value = True
 
     def __init__(self, shape: tuple[int, ...], levels: int, step: float, decay: float = 0.9, bins: int = 256,
                  smoothing: float = 0.05) -> None:
@@ -194,17 +205,22 @@ class DitherPrior(Prior):
         edges = F.pad(rows.cumsum(-1), (1, 0)).reshape(-1)  # F at cell edges
         return edges[row * (self.bins + 1) + cell] + (pos - cell) * mass[row * self.bins + cell]
 
-    def rate(self, channel: "Channel", u: Tensor, value: Tensor, context: Optional[Tensor] = None) -> Tensor:
+    def rate(self, channel: "Channel", u: Optional[Tensor], value: Optional[Tensor],
+             context: Optional[Tensor] = None) -> Tensor:
+        assert value is not None
         half = self.step / 2
         p = self.cdf(value + half, context) - self.cdf(value - half, context)
         return -torch.log2(p.clamp_min(1e-12))
 
     @torch.no_grad()
-    def update(self, channel: "Channel", u: Tensor, context: Optional[Tensor] = None) -> None:
+    def update(self, channel: "Channel", u: Tensor, context: Optional[Tensor] = None,
+               weight: Optional[Tensor] = None) -> None:
         z = u.detach()
         cell = (z * self.bins).floor().clamp_(0, self.bins - 1).long()
         index = (self._rows(context, z) * self.bins + cell).reshape(-1)
-        counts = torch.bincount(index, minlength=self.density.numel()).to(self.density) + self.smoothing
+        w = None if weight is None else weight.double().reshape(*weight.shape, *[1] * len(self.shape)).expand(z.shape)
+        counts = torch.bincount(index, None if w is None else w.reshape(-1), minlength=self.density.numel())
+        counts = counts.to(self.density) + self.smoothing
         counts = counts.reshape(self.density.shape)
         self._average(self.density, counts / counts.sum(-1, keepdim=True))
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
 from typing import Any, ClassVar, Iterator, Literal, Optional
 
 import numpy as np
@@ -26,29 +25,42 @@ from dcomm.bits.ans import AnsCoder, EntropyCoder, stream_bits
 InputKind = Literal["real", "unit", "logit"]
 
 
-@dataclass
 class Transmission:
     """One use of a channel.
 
     Attributes:
         value: what the receiver reconstructs, shape ``(..., n)``.
         symbols: the integers actually sent (``int64``, ``(..., n)``), or ``None`` for a
-            real-valued channel.
+            real-valued channel. A channel may hand over its symbols as integral floats
+            (``symbol_values``): they become ``int64`` on first use, so a training step that never
+            reads them does not pay for the copy.
         eps: the shared randomness used (dither in units of the step, Gumbel noise, sampled bits),
             for replay; ``None`` if none.
         log_prob: log-probability of the sampled symbols summed over the last dim (``(...,)``),
             for stochastic channels trained by policy gradient; ``None`` otherwise.
     """
 
-    value: Tensor
-    symbols: Tensor | None = None
-    eps: Tensor | None = None
-    log_prob: Tensor | None = None
+    __slots__ = ("value", "_symbols", "_symbol_values", "eps", "log_prob")
+
+    def __init__(self, value: Tensor, symbols: Tensor | None = None, eps: Tensor | None = None,
+                 log_prob: Tensor | None = None, *, symbol_values: Tensor | None = None) -> None:
+        self.value, self.eps, self.log_prob = value, eps, log_prob
+        self._symbols, self._symbol_values = symbols, symbol_values
+
+    @property
+    def symbols(self) -> Tensor | None:
+        if self._symbols is None and self._symbol_values is not None:
+            self._symbols, self._symbol_values = self._symbol_values.long(), None
+        return self._symbols
 
     @property
     def sent(self) -> Tensor:
         """What crosses the wire: the symbols, or the values of a real-valued channel."""
-        return self.value if self.symbols is None else self.symbols
+        symbols = self.symbols
+        return self.value if symbols is None else symbols
+
+    def __repr__(self) -> str:
+        return f"Transmission(value={tuple(self.value.shape)}, symbols={self.symbols is not None})"
 
 
 class Channel(nn.Module, ABC):
@@ -215,13 +227,25 @@ class Channel(nn.Module, ABC):
         the leading dims); differentiable in ``u``."""
         return -(self.symbol_probs(u) * log2p).sum(-1)
 
-    def symbol_counts(self, u: Tensor, element_ndim: int) -> Tensor:
+    def symbol_counts(self, u: Tensor, element_ndim: int, weight: Optional[Tensor] = None) -> Tensor:
         """Expected count of each symbol per element, summed over all but the last ``element_ndim``
-        dims of the message: ``(*element_shape, M)`` (no gradient)."""
+        dims of the message: ``(*element_shape, M)`` (no gradient); ``weight`` (the leading dims'
+        shape) counts each message that many times (e.g. a sender's number of links)."""
         with torch.no_grad():
             probs = self.symbol_probs(u.detach())
             lead = probs.dim() - 1 - element_ndim
+            if weight is not None:
+                probs = probs * weight.to(probs).reshape(*weight.shape, *[1] * (element_ndim + 1))
             return probs.sum(tuple(range(lead))) if lead else probs
+
+    def transmit_rows(self, u: Tensor, rows: Tensor, eps: Tensor | None = None, *,
+                      value_only: bool = False) -> Transmission:
+        """Send ``u[rows]``: one message per entry of ``rows`` from the sender outputs ``u`` ``(S, ...)``
+        (a graph's senders, each on all its links), bit for bit :meth:`forward` of the gathered rows.
+        A channel overrides it to do per sender what does not depend on the link (checks, transforms).
+        ``value_only``: the caller reads only :attr:`Transmission.value` (a training step), so the
+        channel may reuse the memory of its symbols and randomness and leave them out."""
+        return self(u.index_select(0, rows), eps)
 
     def entropy_compress(self, sent: Tensor, table: Tensor) -> bytes:
         """One stream for the symbols ``sent`` ``(..., *element_shape)`` under the prior's ``table``
@@ -351,6 +375,27 @@ class _StraightThrough(torch.autograd.Function):
     @staticmethod
     def backward(ctx, grad: Tensor) -> tuple[Tensor, None]:  # type: ignore[override]
         return grad, None
+
+
+class _GatherStraightThrough(torch.autograd.Function):
+    """``value`` forward; backward, the gradient of ``u.index_select(0, rows)`` (no ``(rows, ...)`` gather kept)."""
+
+    @staticmethod
+    def forward(ctx, u: Tensor, rows: Tensor, value: Tensor) -> Tensor:  # type: ignore[override]
+        ctx.save_for_backward(rows)
+        ctx.shape = u.shape
+        return value.view_as(value)
+
+    @staticmethod
+    def backward(ctx, grad: Tensor) -> tuple[Tensor, None, None]:  # type: ignore[override]
+        (rows,) = ctx.saved_tensors
+        return grad.new_zeros(ctx.shape).index_add_(0, rows, grad), None, None
+
+
+def gather_straight_through(u: Tensor, rows: Tensor, value: Tensor) -> Tensor:
+    """:func:`straight_through` of ``u.index_select(0, rows)`` to ``value`` (``(len(rows), ...)``) without
+    the gather: its gradient reaches each row of ``u`` summed over the rows that read it."""
+    return _GatherStraightThrough.apply(u, rows, value)
 
 
 def straight_through(u: Tensor, value: Tensor) -> Tensor:

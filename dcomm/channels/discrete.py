@@ -9,7 +9,8 @@ from typing import Any, Iterator, Literal, Optional
 import torch
 from torch import Tensor
 
-from dcomm.channels.base import SymbolChannel, Transmission, check_unit_interval, straight_through
+from dcomm.channels.base import (SymbolChannel, Transmission, check_unit_interval, gather_straight_through,
+                                 straight_through)
 from dcomm.channels.noise import SharedNoise
 from dcomm.bits.length_bound import expected_code_length, length_penalty
 from dcomm.registry import CHANNELS
@@ -99,7 +100,7 @@ class DiscreteChannel(SymbolChannel):
             return torch.zeros(shape, device=device)
         if self.noise is not None:
             return self.noise.next(shape, device)
-        return torch.rand(shape, device=device).sub_(0.5)
+        return torch.empty(shape, device=device).uniform_(-0.5, 0.5)  # bit for bit torch.rand(shape) - 0.5
 
     def _check(self, z: Tensor) -> Tensor:
         if self.out_of_range == "clamp":
@@ -110,10 +111,11 @@ class DiscreteChannel(SymbolChannel):
     def _round(self, z: Tensor, eps: Tensor) -> Tensor:
         # float32 (cheaper than float64); may differ from exact rounding only within one ulp
         # of a cell edge, a set of measure zero, and sender and receiver share this code.
-        return torch.round(z.detach() * (self.levels - 1) + eps).clamp_(0, self.levels - 1)
+        k = z.detach() * (self.levels - 1)
+        return k.add_(eps).round_().clamp_(0, self.levels - 1)
 
     def _reconstruct(self, k: Tensor, eps: Tensor) -> Tensor:
-        return (k.to(eps.dtype) - eps) / (self.levels - 1)
+        return (k.to(eps.dtype) - eps).div_(self.levels - 1)
 
     def encode(self, z: Tensor, eps: Tensor) -> Tensor:
         """Sender: ``k = round((z + eps d) / d)``, int64 in ``0..M-1`` (``eps`` in units of d)."""
@@ -141,7 +143,21 @@ class DiscreteChannel(SymbolChannel):
         # Straight-through: the value is bit for bit the receiver's decode(k, eps), and
         # d value / d u = 1, also where "clamp" moved u (an infinite u stays finite).
         value = straight_through(u, self._reconstruct(k, eps))
-        return Transmission(value=value, symbols=k.long(), eps=eps)
+        return Transmission(value=value, symbol_values=k, eps=eps)
+
+    def transmit_rows(self, u: Tensor, rows: Tensor, eps: Tensor | None = None, *,
+                      value_only: bool = False) -> Transmission:
+        """Checks (or clamps) and scales each sender's ``u`` once, then quantizes every row it is sent on;
+        bit for bit :meth:`forward` of ``u[rows]``, the gradient summed per sender (``value_only``: the
+        value is rebuilt in the symbols' memory)."""
+        scaled = self._check(u).detach() * (self.levels - 1)
+        if eps is None:
+            eps = self.shared_noise(torch.Size((rows.numel(), *u.shape[1:])), u.device)
+        k = scaled.index_select(0, rows).add_(eps).round_().clamp_(0, self.levels - 1)
+        if value_only:
+            return Transmission(value=gather_straight_through(u, rows, k.sub_(eps).div_(self.levels - 1)))
+        value = gather_straight_through(u, rows, self._reconstruct(k, eps))
+        return Transmission(value=value, symbol_values=k, eps=eps)
 
     # -- wire and accounting ----------------------------------------------------------------
     def expected_bits(self, u: Tensor) -> Tensor:
@@ -174,14 +190,18 @@ class DiscreteChannel(SymbolChannel):
         hi = lp.gather(-1, (j + 1).unsqueeze(-1)).squeeze(-1)
         return -(lo + t * (hi - lo))
 
-    def symbol_counts(self, u: Tensor, element_ndim: int) -> Tensor:
+    def symbol_counts(self, u: Tensor, element_ndim: int, weight: Optional[Tensor] = None) -> Tensor:
         with torch.no_grad():
             j, t = self._neighbours(u.detach())
             shape = t.shape[t.dim() - element_ndim:]
             cell = torch.arange(shape.numel(), device=t.device).reshape(shape) * self.levels + j
             size = shape.numel() * self.levels
-            counts = (torch.bincount(cell.reshape(-1), (1 - t).reshape(-1), size)
-                      + torch.bincount((cell + 1).reshape(-1), t.reshape(-1), size))
+            lo, hi = 1 - t, t
+            if weight is not None:
+                w = weight.to(t).reshape(*weight.shape, *[1] * element_ndim)
+                lo, hi = lo * w, hi * w
+            counts = (torch.bincount(cell.reshape(-1), lo.reshape(-1), size)
+                      + torch.bincount((cell + 1).reshape(-1), hi.reshape(-1), size))
             return counts.reshape(*shape, self.levels)
 
     # -- state ----------------------------------------------------------------------------

@@ -63,6 +63,10 @@ class NoneChannel(Channel):
     def forward(self, u: Tensor, eps: Tensor | None = None) -> Transmission:
         return Transmission(value=u.detach().new_zeros(u.shape))
 
+    def transmit_rows(self, u: Tensor, rows: Tensor, eps: Tensor | None = None, *,
+                      value_only: bool = False) -> Transmission:
+        return Transmission(value=u.new_zeros((rows.numel(), *u.shape[1:])))
+
     def compress(self, sent: Tensor) -> bytes:
         return b""
 

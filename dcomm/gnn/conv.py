@@ -7,6 +7,7 @@ from typing import Optional
 import torch
 from torch import Tensor
 from torch_geometric.nn import GATConv
+from torch_geometric.typing import OptPairTensor
 
 from dcomm.channels import Channel
 from dcomm.gnn.links import ChannelLinks, DitherScope, EdgeMessages, check_link_channel
@@ -32,8 +33,8 @@ class ChannelGATConv(ChannelLinks, GATConv):
     edge is a link. With :class:`~dcomm.channels.RealChannel` the layer equals ``GATConv`` with the
     same weights.
 
-    Implemented through the ``edge_update`` and ``message`` hooks: ``edge_update`` keeps only
-    the receiver's term, ``message`` transmits (:meth:`~dcomm.gnn.links.ChannelLinks.transmit`, the links
+    Implemented through the ``edge_update``, ``message`` and ``aggregate`` hooks: ``edge_update`` keeps only
+    the receiver's term, ``message`` encodes once per sender and transmits (:meth:`~dcomm.gnn.links.ChannelLinks.transmit`, the links
     shared with the other channel layers) and adds the sender's term from the reconstruction, then
     reuses ``GATConv.edge_update`` for the softmax and dropout.
 
@@ -109,17 +110,17 @@ class ChannelGATConv(ChannelLinks, GATConv):
 
     def message(
         self,
-        x_j: Tensor,
+        x: OptPairTensor,
         alpha: Tensor,
         index: Tensor,
         ptr: Optional[Tensor],
-        size_i: Optional[int],
+        size: Optional[list[Optional[int]]],
         edge_index_i: Tensor,
         edge_index_j: Tensor,
     ) -> Tensor:
-        xhat = self.transmit(x_j, edge_index_i, edge_index_j)
+        xhat = self.transmit(self.senders(x, size), edge_index_i, edge_index_j)
         sender_term = (xhat * self.att_src).sum(dim=-1)
-        alpha = GATConv.edge_update(self, sender_term, alpha, None, index, ptr, size_i)
+        alpha = GATConv.edge_update(self, sender_term, alpha, None, index, ptr, self._targets)
         self._alpha = alpha
         return alpha.unsqueeze(-1) * xhat
 

@@ -83,9 +83,9 @@ class ChannelGCNConv(ChannelLinks, GCNConv):
         self._bipartite = False  # GCNConv refuses a pair of node sets
         return super().forward(x, edge_index, edge_weight)
 
-    def message(self, x_j: Tensor, edge_weight: Optional[Tensor], edge_index_i: Tensor,
-                edge_index_j: Tensor) -> Tensor:
-        return GCNConv.message(self, self.transmit(x_j, edge_index_i, edge_index_j), edge_weight)
+    def message(self, x: Tensor, edge_weight: Optional[Tensor], size: Optional[list[Optional[int]]],
+                edge_index_i: Tensor, edge_index_j: Tensor) -> Tensor:
+        return GCNConv.message(self, self.transmit(self.senders(x, size), edge_index_i, edge_index_j), edge_weight)
 
 
 __all__ = ["ChannelGCNConv"]

@@ -21,7 +21,8 @@ on the per-edge messages ``x_j``; after each forward :attr:`ChannelLinks.message
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Literal, Optional
+from functools import cached_property
+from typing import Any, Callable, Literal, Optional
 
 import numpy as np
 import torch
@@ -38,21 +39,24 @@ DitherScope = Literal["edge", "node"]
 
 @dataclass
 class EdgeMessages:
-    """What one forward pass sent over the real (non-self-loop) edges of a layer.
+    """What one forward pass sent over the real (non-self-loop) edges, the *links*, of a layer.
 
-    :attr:`penalty` is the differentiable length penalty averaged over edges and elements
-    (computed on first use, so a run without penalty does not pay for it);
-    ``expected_bits`` and ``payload_bits`` are per edge (summed over the message elements);
-    ``sent`` (what crossed the wire: symbols, or values of a real-valued channel, ``(E, ...)``) is
-    kept in eval mode only, for wire encoding (:meth:`Channel.wire_bits`). With a ``prior``,
-    :attr:`rate` is the differentiable expected entropy-coded bits per element under it (or under
-    ``rate_prior``), averaged like the penalty, and :meth:`update_prior` fits the priors to these messages.
+    Every link carries its sender's output: :attr:`nodes` holds one per sender ``(S, ...)`` and
+    :attr:`src` each link's sender ``(L,)``, so what depends on the sender alone (the length
+    penalty, a factorized prior's rate and fit, the expected bits) is computed once per sender and
+    counted :attr:`weight` times, never as an ``(L, ...)`` tensor. :attr:`penalty` is the
+    differentiable length penalty averaged over links and elements; with a ``prior``, :attr:`rate`
+    is the differentiable expected entropy-coded bits per element under it (or under
+    ``rate_prior``), averaged like the penalty, and :meth:`update_prior` fits the priors to these
+    messages. In eval mode ``sent`` (what crossed the wire: symbols, or values of a real-valued
+    channel, ``(L, ...)``) is kept for wire encoding (:meth:`Channel.wire_bits`), and
+    :attr:`expected_bits` and :attr:`payload_bits` (per link, summed over the message elements) are
+    computed on first use.
     """
 
     channel: Channel
-    sender: Tensor  # the penalty's input on the real edges
-    expected_bits: Optional[Tensor]
-    payload_bits: Optional[Tensor]
+    nodes: Tensor  # each sender's channel input (the penalty's input), (S, ...)
+    src: Tensor  # each link's sender, (L,)
     elements: int
     sent: Optional[Tensor] = None
     prior: Optional[Prior] = None
@@ -60,25 +64,65 @@ class EdgeMessages:
     eps: Optional[Tensor] = None  # the shared randomness, for a prior that codes given the dither
     context: Optional[Tensor] = None  # each receiver's own sender output, for a prior that needs it
     rate_prior: Optional[Prior] = None  # what the rate term trains against, if not the coder's prior
+    transmission: Optional[Transmission] = None  # eval mode: the channel's use, for the payload bits
+
+    @property
+    def links(self) -> int:
+        return int(self.src.numel())
+
+    @cached_property
+    def weight(self) -> Tensor:
+        """Links of each sender, ``(S,)`` (float)."""
+        return torch.bincount(self.src, minlength=self.nodes.shape[0]).to(self.nodes.dtype)
+
+    @property
+    def sender(self) -> Tensor:
+        """Each link's sender output, ``(L, ...)`` (a gather: prefer :attr:`nodes` and :attr:`weight`)."""
+        return self.nodes.index_select(0, self.src)
+
+    def _per_link_mean(self, per_sender: Tensor) -> Tensor:
+        """Mean over links and elements of a per-element value of each sender ``(S, ...)``."""
+        total = (per_sender.reshape(per_sender.shape[0], -1).sum(1) * self.weight).sum()
+        return total / (self.links * per_sender[0].numel())
 
     @property
     def penalty(self) -> Tensor:
-        if not self.sender.numel():
-            return self.sender.new_zeros(())
-        return self.channel.penalty(self.sender).mean()
+        if not self.links:
+            return self.nodes.new_zeros(())
+        return self._per_link_mean(self.channel.penalty(self.nodes))
 
     @property
     def rate(self) -> Tensor:
         prior = self.rate_prior or self.prior
-        if prior is None or not self.sender.numel():
-            return self.sender.new_zeros(())
-        return prior.rate(self.channel, self.sender, self.value, self.context).mean()
+        if prior is None or not self.links:
+            return self.nodes.new_zeros(())
+        if prior.reads_value:
+            return prior.rate(self.channel, None, self.value, self.context).mean()
+        return self._per_link_mean(prior.rate(self.channel, self.nodes, None))
 
     def update_prior(self) -> None:
-        if self.sender.numel():
+        if self.links:
             for prior in (self.prior, self.rate_prior):
-                if prior is not None:
+                if prior is None:
+                    continue
+                if prior.needs_context:
                     prior.update(self.channel, self.sender, self.context)
+                else:
+                    prior.update(self.channel, self.nodes, None, self.weight)
+
+    @cached_property
+    def expected_bits(self) -> Tensor:
+        """Exact expected payload bits of each link (eval mode)."""
+        with torch.no_grad():
+            per_sender = self.channel.expected_bits(self.nodes.detach())
+            return per_sender.reshape(per_sender.shape[0], -1).sum(-1).index_select(0, self.src)
+
+    @cached_property
+    def payload_bits(self) -> Tensor:
+        """Payload bits each link spent (eval mode)."""
+        assert self.transmission is not None, "payload bits are counted in eval mode"
+        with torch.no_grad():
+            return self.channel.payload_bits(self.transmission).flatten(1).sum(-1)
 
     def prior_table(self) -> Tensor:
         """The coder's probabilities for :attr:`sent` (eval mode): ``(n, M)`` or ``(E, n, M)``."""
@@ -99,8 +143,10 @@ class ChannelLinks:
     r"""Mixin of a PyG ``MessagePassing`` layer whose per-edge messages cross a channel.
 
     The layer calls :meth:`init_links` after its own ``__init__``, sets :attr:`_bipartite` in its
-    ``forward`` and calls :meth:`transmit` on ``x_j`` in its ``message`` hook (the edge-list path:
-    a layer whose PyG class fuses message and aggregation sets ``fuse = False``).
+    ``forward``, and its ``message`` hook takes ``propagate``'s node-level ``x`` (not the gathered
+    ``x_j``) and calls :meth:`transmit` on :meth:`senders` of it, so the sender end runs once per
+    node (the edge-list path: a layer whose PyG class fuses message and aggregation sets
+    ``fuse = False``). The mixin's :meth:`aggregate` hook keeps PyG's output size.
 
     Attributes:
         channel: the channel every link uses; ``codec`` its :class:`~dcomm.channels.transceiver.Transceiver`.
@@ -140,6 +186,7 @@ class ChannelLinks:
         self.fault_uniform: Optional[Callable[[int], np.ndarray]] = None
         self.erased = 0
         self._bipartite = False
+        self._targets: Optional[int] = None
 
     def _eps(self, shape: torch.Size, src: Tensor, device: torch.device) -> Optional[Tensor]:
         """One shared draw per sender, gathered onto its links (``dither="node"``), else None."""
@@ -149,26 +196,48 @@ class ChannelLinks:
         eps = self.channel.shared_noise(torch.Size((num_nodes,)) + shape[1:], device)
         return None if eps is None else eps[src]
 
-    def transmit(self, x_j: Tensor, dst: Tensor, src: Tensor) -> Tensor:
+    def senders(self, x: Any, size: Optional[list[Optional[int]]]) -> Tensor:
+        """The source nodes' features of ``propagate``'s ``x`` (a tensor, or a pair: sources, targets);
+        also notes the number of targets for :meth:`aggregate` (PyG infers it from gathered ``x_i``/``x_j``
+        arguments, which a channel layer does not take: it gathers after its sender end)."""
+        pair = isinstance(x, (tuple, list))
+        source = x[0] if pair else x
+        targets = size[1] if size is not None and size[1] is not None else None
+        if targets is None:
+            targets = x[1].size(0) if pair and isinstance(x[1], Tensor) else (None if pair else source.size(0))
+        self._targets = targets
+        return source
+
+    def aggregate(self, inputs: Tensor, index: Tensor, ptr: Optional[Tensor] = None,
+                  dim_size: Optional[int] = None) -> Tensor:
+        """PyG's aggregation over the number of targets noted by :meth:`senders`."""
+        return super().aggregate(inputs, index, ptr, dim_size if dim_size is not None else self._targets)  # type: ignore[misc]
+
+    def transmit(self, x: Tensor, dst: Tensor, src: Tensor) -> Tensor:
         """Send every link's message through the channel; a self-loop reads its own value.
 
+        The sender end runs once per sender (``x``'s rows), the channel once per link
+        (:meth:`Channel.transmit_rows`).
+
         Args:
-            x_j: the senders' pre-activations per edge, ``(E, *message_shape)``.
+            x: each source node's pre-activations, ``(S, *message_shape)``.
             dst, src: each edge's receiver and sender, ``(E,)``.
 
         Returns:
             what each edge's receiver reads, decoded, ``(E, *message_shape)``.
         """
-        u, own = self.codec.encode(x_j)
+        self.messages = None  # the last forward's messages go before this one's are made
+        u, own = self.codec.encode(x)  # per sender
         if self._bipartite:  # source and target nodes are different sets: every edge is a link
             link = torch.ones_like(src, dtype=torch.bool)
         else:
             link = src != dst
         n = int(link.sum())
         prefix = bool(link[:n].all())  # the PyG layers append their self-loops: links are a prefix, no gather
-        u_link, src_link = (u[:n], src[:n]) if prefix else (u[link], src[link])
-        eps = self.link_eps if self.link_eps is not None else self._eps(u_link.shape, src_link, u.device)
-        sent = self.channel(u_link, eps)
+        src_link = src[:n] if prefix else src[link]
+        eps = self.link_eps if self.link_eps is not None else self._eps(u.shape, src_link, u.device)
+        value_only = self.training and self.faults is None  # nothing reads the symbols or the dither then
+        sent = self.channel.transmit_rows(u, src_link, eps, value_only=value_only)
         value = sent.value
         if self.link_values is not None:  # links whose values arrived from elsewhere (dcomm.tasks.cora.deploy)
             rows, received = self.link_values
@@ -179,11 +248,11 @@ class ChannelLinks:
                                 value.new_tensor(self.codec.silent))
             self.erased = int((~ok).sum())
         if prefix:
-            xhat = torch.cat([value, own[n:]])  # a self-loop reads its own value
+            xhat = torch.cat([value, own.index_select(0, src[n:])])  # a self-loop reads its own value
         else:
-            xhat = own.clone()
+            xhat = own.index_select(0, src)
             xhat[link] = value
-        self.messages = self._account(u_link, sent, self._context(u, src, dst, link, n, prefix))
+        self.messages = self._account(u, src_link, sent, self._context(u, src, dst, link, n, prefix))
         return self.codec.decode(xhat)
 
     def _context(self, u: Tensor, src: Tensor, dst: Tensor, link: Tensor, n: int, prefix: bool) -> Optional[Tensor]:
@@ -194,20 +263,19 @@ class ChannelLinks:
             raise ValueError("model.prior=side needs each receiver's own message: not for bipartite layers")
         loops = ~link
         own = u.new_zeros((int(dst.max()) + 1 if dst.numel() else 0, *u.shape[1:]))
-        own[src[loops]] = u[loops].detach()
+        own[src[loops]] = u.detach().index_select(0, src[loops])
         return own[dst[:n] if prefix else dst[link]]
 
-    def _account(self, u: Tensor, sent: Transmission, context: Optional[Tensor] = None) -> EdgeMessages:
+    def _account(self, u: Tensor, src: Tensor, sent: Transmission, context: Optional[Tensor] = None) -> EdgeMessages:
         elements = sent.value[0].numel() if sent.value.shape[0] else 0
         if self.training:  # bits are measured at evaluation; keep the training step lean
-            return EdgeMessages(self.channel, u, None, None, elements, prior=self.codec.prior, value=sent.value,
-                                eps=sent.eps, context=context, rate_prior=self.codec.rate_prior)
-        with torch.no_grad():
-            expected = self.channel.expected_bits(u).flatten(1).sum(-1)  # per link (no link: empty)
-            payload = self.channel.payload_bits(sent).flatten(1).sum(-1)
-        return EdgeMessages(self.channel, u, expected, payload, elements, sent.sent.detach(), self.codec.prior,
+            reads_value = any(p.reads_value for p in self.codec.priors)  # only such a rate needs each link's value
+            return EdgeMessages(self.channel, u, src, elements, prior=self.codec.prior,
+                                value=sent.value if reads_value else None, context=context,
+                                rate_prior=self.codec.rate_prior)
+        return EdgeMessages(self.channel, u.detach(), src, elements, sent.sent.detach(), self.codec.prior,
                             sent.value.detach(), None if sent.eps is None else sent.eps.detach(), context,
-                            self.codec.rate_prior)
+                            self.codec.rate_prior, sent)
 
 
 __all__ = ["ChannelLinks", "DitherScope", "EdgeMessages", "check_link_channel"]

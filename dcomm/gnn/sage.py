@@ -107,8 +107,9 @@ class ChannelSAGEConv(ChannelLinks, SAGEConv):
         self._bipartite = isinstance(x, (tuple, list))
         return super().forward(x, edge_index, size)
 
-    def message(self, x_j: Tensor, edge_index_i: Tensor, edge_index_j: Tensor) -> Tensor:
-        return self.transmit(x_j, edge_index_i, edge_index_j)
+    def message(self, x: Union[Tensor, tuple[Tensor, Optional[Tensor]]], size: Optional[list[Optional[int]]],
+                edge_index_i: Tensor, edge_index_j: Tensor) -> Tensor:
+        return self.transmit(self.senders(x, size), edge_index_i, edge_index_j)
 
     def __repr__(self) -> str:
         return (f"{type(self).__name__}({self.in_channels}, {self.out_channels}, "

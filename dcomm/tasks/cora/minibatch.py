@@ -96,10 +96,10 @@ def sampled_edge_bits(model: ChannelGNN) -> tuple[int, float]:
     """The last forward's real edges and its ``expected`` bits per edge, summed over both layers (the
     exact expectation under the dither of what those edges' messages cost, from the sender outputs)."""
     msgs = model.messages()
-    edges = msgs[0].sender.shape[0] if msgs else 0
+    edges = msgs[0].links if msgs else 0
     if not edges:
         return 0, 0.0
-    bits = sum(float(m.channel.expected_bits(m.sender).flatten(1).sum(-1).mean()) for m in msgs)
+    bits = sum(float(m.expected_bits.mean()) for m in msgs)
     return edges, bits
 
 
