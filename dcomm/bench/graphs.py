@@ -4,7 +4,8 @@ For each graph size (by default about 10k, 140k and 1.4M edges: 128 features, 40
 :func:`~dcomm.graphs.synthetic.homophilous_graph`) and each layer (GAT, GCN, SAGE), one full-batch training
 epoch of four models is timed: the plain PyG layers (the baseline), and the dcomm model of ``model=<layer>``
 with ``channel=real``, ``channel=discrete channel.levels=16`` (the length penalty and the rate term both on,
-and the prior's update: the task's own :func:`~dcomm.tasks.cora.task.train_epoch`) and ``channel=none``.
+and the prior's update: the task's own :func:`~dcomm.tasks.cora.task.train_epoch`), the same with one dithered
+message per sender (``model.dither=node``) and ``channel=none``.
 Epochs run in turn, ``--rounds`` times each after a warm-up, and the median counts, so drift hits all alike.
 
 Peak memory is measured apart, in one child process per graph and layer whose allocator hands every block
@@ -38,8 +39,9 @@ import torch.nn.functional as F
 from torch import nn
 
 LAYERS = ("gat", "gcn", "sage")
-VARIANTS = ("pyg", "real", "discrete M=16", "none")
+VARIANTS = ("pyg", "real", "discrete M=16", "M=16 dither=node", "none")
 CHANNEL_OVERRIDES = {"real": ["channel=real"], "discrete M=16": ["channel=discrete", "channel.levels=16"],
+                     "M=16 dither=node": ["channel=discrete", "channel.levels=16", "model.dither=node"],
                      "none": ["channel=none"]}
 LAM = RATE = 0.1  # the discrete model's penalty and rate weights: both terms in the graph
 DEGREE, CLASSES, FEATURES = 14, 40, 128
@@ -91,7 +93,7 @@ def build(layer: str, variant: str, data) -> tuple[nn.Module, Callable[[], None]
     else:
         model = cfg.build(data.num_features, CLASSES, build_channel(objs["channel"]))
     opt = torch.optim.Adam(model.parameters(), lr=0.005, weight_decay=5e-4)
-    coded = variant.startswith("discrete")
+    coded = objs["channel"].name == "discrete"
 
     def epoch() -> None:
         if variant == "pyg":

@@ -41,6 +41,8 @@ _PREFIX = struct.Struct(">2sBQ")
 HEADER_BITS = _HEADER.size * 8
 REPEAT = "repeat"  # codebook key of "same as the sender's previous message"
 _NONE = object()  # no codeword matched (None is the escape's key)
+#: A longer stream's bits are counted from its codeword lengths, its head round-tripped
+ROUND_TRIP_MESSAGES = 1 << 13
 
 
 def huffman_lengths(counts: dict) -> dict:
@@ -133,8 +135,22 @@ class MessageCodebook:
         crc = zlib.crc32(body, zlib.crc32(_PREFIX.pack(MAGIC, VERSION, count)))
         return _HEADER.pack(MAGIC, VERSION, count, crc) + body
 
+    def stream_bits(self, messages: Tensor, previous: Tensor | None = None) -> int:
+        """Bits :meth:`encode` of ``messages`` takes, header and padding included, from the codeword lengths."""
+        return HEADER_BITS + 8 * math.ceil(self.body_bits(messages, previous) / 8)
+
     def coded_bits(self, messages: Tensor, previous: Tensor | None = None) -> int:
-        """Bits of :meth:`encode` of ``messages``, after checking that the stream decodes back exactly."""
+        """Bits of :meth:`encode` of ``messages``, after checking that the stream decodes back exactly.
+        Beyond :data:`ROUND_TRIP_MESSAGES` messages the count comes from the codeword lengths
+        (:meth:`stream_bits`, exact), after the first :data:`ROUND_TRIP_MESSAGES` were encoded, decoded
+        back and found to take their own count."""
+        count = _rows(messages).shape[0]
+        if count > ROUND_TRIP_MESSAGES:
+            head = messages.reshape(count, -1)[:ROUND_TRIP_MESSAGES]
+            before = None if previous is None else previous.reshape(count, -1)[:ROUND_TRIP_MESSAGES]
+            if self.coded_bits(head, before) != self.stream_bits(head, before):
+                raise RuntimeError("message-code stream length differs from its codeword lengths")
+            return self.stream_bits(messages, previous)
         coded = self.encode(messages, previous=previous)
         if not torch.equal(self.decode(coded, previous=previous), messages):
             raise RuntimeError("message-code round trip failed")  # a bug, never a user error

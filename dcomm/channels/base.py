@@ -19,10 +19,12 @@ from torch import Tensor, nn
 
 from dcomm.channels.noise import SharedNoise
 from dcomm.bits.symbol_code import code_length
-from dcomm.bits.framed import decode_body, decode_stream, encode_bodies, encode_stream
+from dcomm.bits.framed import decode_body, decode_stream, encode_bodies, encode_stream, wire_bits_of
 from dcomm.bits.ans import AnsCoder, EntropyCoder, stream_bits
 
 InputKind = Literal["real", "unit", "logit"]
+#: A longer symbol stream's framed bits are counted from its code lengths, its head round-tripped
+ROUND_TRIP_ELEMENTS = 1 << 20
 
 
 class Transmission:
@@ -359,6 +361,18 @@ class SymbolChannel(Channel):
     def receive(self, sent: Tensor, noise: Optional[Tensor]) -> Tensor:
         """The symbols as values (the Bernoulli channel's bits); channels that map them override it."""
         return sent.float()
+
+    def wire_bits(self, sent: Tensor) -> int:
+        """Bits of :meth:`compress` of ``sent``. Up to :data:`ROUND_TRIP_ELEMENTS` elements the stream is
+        encoded and decoded back; a longer one is counted from its code lengths
+        (:func:`~dcomm.bits.framed.wire_bits_of`, exact), after the first :data:`ROUND_TRIP_ELEMENTS`
+        elements' own stream was encoded, decoded back and found to take that count too."""
+        if sent.numel() <= ROUND_TRIP_ELEMENTS or type(self).compress is not SymbolChannel.compress:
+            return super().wire_bits(sent)
+        head = sent.detach().reshape(-1)[:ROUND_TRIP_ELEMENTS]
+        if super().wire_bits(head) != wire_bits_of(head):
+            raise RuntimeError(f"{type(self).__name__}: framed stream length differs from its code lengths")
+        return wire_bits_of(sent)
 
     def payload_bits(self, t: Transmission) -> Tensor:
         assert t.symbols is not None

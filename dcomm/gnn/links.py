@@ -188,13 +188,23 @@ class ChannelLinks:
         self._bipartite = False
         self._targets: Optional[int] = None
 
-    def _eps(self, shape: torch.Size, src: Tensor, device: torch.device) -> Optional[Tensor]:
-        """One shared draw per sender, gathered onto its links (``dither="node"``), else None."""
-        if self.dither == "edge":
-            return None
-        num_nodes = int(src.max()) + 1 if src.numel() else 0
-        eps = self.channel.shared_noise(torch.Size((num_nodes,)) + shape[1:], device)
-        return None if eps is None else eps[src]
+    def _send(self, u: Tensor, src: Tensor, value_only: bool) -> Transmission:
+        """The channel's use on every link: per link (``dither="edge"``, or the execution hook's
+        :attr:`link_eps`), or with ``dither="node"`` one dithered message per sender, the same on all its
+        links (channels without a shared dither still draw per link)."""
+        if self.link_eps is not None or self.dither == "edge":
+            return self.channel.transmit_rows(u, src, self.link_eps, value_only=value_only)
+        senders = int(src.max()) + 1 if src.numel() else 0
+        eps = self.channel.shared_noise(torch.Size((senders,)) + u.shape[1:], u.device)
+        if eps is None:
+            return self.channel.transmit_rows(u, src, None, value_only=value_only)
+        once = self.channel(u[:senders], eps)  # per sender, then onto its links
+        value = once.value.index_select(0, src)
+        if value_only:
+            return Transmission(value=value)
+        symbols = once.symbols
+        return Transmission(value=value, symbols=None if symbols is None else symbols.index_select(0, src),
+                            eps=eps.index_select(0, src))
 
     def senders(self, x: Any, size: Optional[list[Optional[int]]]) -> Tensor:
         """The source nodes' features of ``propagate``'s ``x`` (a tensor, or a pair: sources, targets);
@@ -235,9 +245,8 @@ class ChannelLinks:
         n = int(link.sum())
         prefix = bool(link[:n].all())  # the PyG layers append their self-loops: links are a prefix, no gather
         src_link = src[:n] if prefix else src[link]
-        eps = self.link_eps if self.link_eps is not None else self._eps(u.shape, src_link, u.device)
         value_only = self.training and self.faults is None  # nothing reads the symbols or the dither then
-        sent = self.channel.transmit_rows(u, src_link, eps, value_only=value_only)
+        sent = self._send(u, src_link, value_only)
         value = sent.value
         if self.link_values is not None:  # links whose values arrived from elsewhere (dcomm.tasks.cora.deploy)
             rows, received = self.link_values

@@ -127,3 +127,16 @@ def test_repeat_without_the_predecessor_is_an_error():
         book.decode(stream, previous=torch.tensor([[-1, -1], [-1, -1]]))
     with pytest.raises(ValueError, match="no memory"):
         MessageCodebook.fit(msgs, 4).encode(msgs, previous=prev)
+
+
+def test_a_long_stream_is_counted_from_its_codeword_lengths_exactly(monkeypatch):
+    """Beyond ``ROUND_TRIP_MESSAGES`` the bits come from the codeword lengths (the head round-tripped):
+    the same count as the stream's own bytes."""
+    from dcomm.bits import huffman
+
+    g = torch.Generator().manual_seed(0)
+    msgs = torch.randint(0, 4, (500, 3), generator=g)
+    book = MessageCodebook.fit(msgs[:200], 4)
+    full = 8 * len(book.encode(msgs))
+    monkeypatch.setattr(huffman, "ROUND_TRIP_MESSAGES", 50)
+    assert book.coded_bits(msgs) == book.stream_bits(msgs) == full

@@ -133,3 +133,15 @@ def test_check_unit_interval():
             check_unit_interval(torch.tensor(bad))
     with pytest.raises(ValueError, match=r"^u must lie .* got range \[-1, 2\]$"):
         check_unit_interval(torch.tensor([-1.0, 2.0]), "u")
+
+
+def test_a_long_symbol_stream_counts_the_bytes_compress_would_write(monkeypatch):
+    """Beyond ``ROUND_TRIP_ELEMENTS`` a symbol channel's framed bits come from its code lengths, exact:
+    equal to the bytes of the whole stream."""
+    from dcomm.channels import DiscreteChannel, base
+
+    k = torch.randint(0, 16, (400, 7), generator=torch.Generator().manual_seed(2))
+    ch = DiscreteChannel(16)
+    full = 8 * len(ch.compress(k))
+    monkeypatch.setattr(base, "ROUND_TRIP_ELEMENTS", 100)
+    assert ch.wire_bits(k) == full

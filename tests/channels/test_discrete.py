@@ -339,3 +339,26 @@ def test_rate_is_piecewise_linear_between_levels_with_the_prior_slope():
     assert torch.allclose(z.grad, 4 * (lp[j] - lp[j + 1]))
     plain = DiscreteChannel(5, dither="none")
     assert torch.allclose(plain.rate(z.detach(), log2p), -lp[torch.round(y).long()])
+
+
+@pytest.mark.parametrize("rule", ["error", "clamp"])
+def test_transmit_rows_is_forward_of_the_gathered_rows_bit_for_bit(rule):
+    """Per sender checks and scaling, per row dither and rounding: the same values, symbols and draws as
+    ``forward(u[rows])``, the gradient summed per sender; ``value_only`` rebuilds the same value."""
+    u = torch.rand(30, 4, 3) * (1.2 if rule == "clamp" else 1.0)
+    u.requires_grad_(True)
+    rows = torch.randint(0, 30, (200,), generator=torch.Generator().manual_seed(1))
+    ch = DiscreteChannel(8, out_of_range=rule)
+    torch.manual_seed(5)
+    a = ch.transmit_rows(u, rows)
+    torch.manual_seed(5)
+    gathered = u.index_select(0, rows)
+    b = ch(gathered)
+    assert torch.equal(a.value, b.value) and torch.equal(a.symbols, b.symbols) and torch.equal(a.eps, b.eps)
+    g = torch.randn(200, 4, 3)
+    (ga,) = torch.autograd.grad(a.value, u, g)
+    (gb,) = torch.autograd.grad(b.value, u, g)
+    assert torch.equal(ga, gb)
+    torch.manual_seed(5)
+    lean = ch.transmit_rows(u, rows, value_only=True)
+    assert torch.equal(lean.value, a.value) and lean.symbols is None and lean.eps is None

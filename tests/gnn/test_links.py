@@ -255,3 +255,37 @@ def test_a_side_prior_gets_each_links_receiver_own_sender_output(graph, kind):
 def test_graphsage_refuses_a_side_prior():
     with pytest.raises(ValueError, match="does not send"):
         _layer("sage", DiscreteChannel(8), prior="side")
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_node_without_links_keeps_its_row_of_the_output(kind):
+    """The layers gather after their sender end (no ``x_j``), so the output size comes from the nodes,
+    not from the largest receiver: trailing nodes without links still get a row."""
+    x = torch.randn(10, 12)
+    ei = torch.tensor([[0, 1, 2, 3], [1, 2, 3, 0]])
+    for channel in (RealChannel(), DiscreteChannel(8)):
+        assert _layer(kind, channel)(x, ei).shape[0] == 10
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_per_sender_terms_equal_their_per_link_definitions(kind, graph):
+    """The penalty, the factorized rate and the prior's fit run once per sender, counted per link: they
+    equal the means and counts over the links' own copies of the sender outputs."""
+    x, ei = graph
+    conv = _layer(kind, DiscreteChannel(8))
+    conv(x, ei)
+    m = conv.messages
+    u = m.sender  # each link's copy, (L, ...)
+    assert m.links == u.shape[0] > 0 and torch.equal(m.weight, torch.bincount(m.src, minlength=x.shape[0]).float())
+    torch.testing.assert_close(m.penalty, conv.channel.penalty(u).mean(), rtol=1e-6, atol=0)
+    torch.testing.assert_close(m.rate, m.prior.rate(conv.channel, u, None).mean(), rtol=1e-6, atol=0)
+    gu, gl = (torch.autograd.grad(t, m.nodes, retain_graph=True)[0] for t in (m.penalty, conv.channel.penalty(u).mean()))
+    torch.testing.assert_close(gu, gl, rtol=1e-5, atol=1e-9)
+    per_sender, per_link = (conv.channel.symbol_counts(t, len(SHAPE[kind]), w) for t, w in ((m.nodes, m.weight), (u, None)))
+    torch.testing.assert_close(per_sender, per_link, rtol=1e-5, atol=1e-4)
+    conv.eval()
+    with torch.no_grad():
+        conv(x, ei)
+    m = conv.messages
+    expected = conv.channel.expected_bits(m.sender).flatten(1).sum(-1)
+    assert torch.equal(m.expected_bits, expected)
