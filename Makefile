@@ -31,11 +31,12 @@ test: $(STAMP) ## run the default test suite (excludes slow tests), two workers 
 test-slow: $(STAMP) ## run the slow end-to-end tests only
 	$(PY) -m pytest -q -m slow
 
-bench: $(STAMP) ## benchmarks: channel GAT vs GATConv, channel cost, grid env vs plain torch, gridnav training, TorchRL vs plain-torch A2C, joblib vs local sweep
+bench: $(STAMP) ## benchmarks: channel GAT vs GATConv, channel cost, grid env vs plain torch, gridnav training, TorchRL vs plain-torch A2C, joblib vs local sweep, graph layers at scale vs PyG
 	$(PY) -m dcomm.bench
 	$(PY) -m dcomm.bench.rl
 	$(PY) -m dcomm.bench.a2c
 	$(PY) -m dcomm.bench.sweep
+	$(PY) -m dcomm.bench.graphs
 
 sweep-levels: $(STAMP) ## thesis Table 2 sweep (real and M in 16,8,4,2; 5 seeds)
 	$(DCOMM) experiment=cora_levels $(ARGS)
