@@ -31,6 +31,9 @@ template: |
     cora_wire       real, arm=wire_distill (wire_best distilled, rate 0.35; and at 0.25), arm=wire_best; 20 seeds
     cora_screen     distillation weights, temperatures and rates for wire_distill, on seeds 10-12
     cora_optuna     Optuna search over lambda (log scale) and M: val accuracy vs bits per edge
+    graph_citeseer  GAT, GCN, SAGE x real, M=16, M=4, M=16 with the penalty, M=4 rate-coded; CiteSeer,
+                    random splits of 1,500 test nodes; 10 seeds
+    graph_synthetic the same arms on a synthetic graph of 140k edges, 5,000 test nodes; 10 seeds
     grid_channels   grid: real, discrete M=16, RCL 40 bits, Gumbel M=16, no messages; 3 seeds
     grid_capacity   grid: real and M in 16, 8, 4, 2 at 10 elements, M=2 at 5 and 2 elements; 3 seeds
     grid_wire       grid: arm=grid_wire (goal-only, undithered messages, sent on change); 5 seeds
