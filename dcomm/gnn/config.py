@@ -38,15 +38,13 @@ def _check_codec(cfg: Any) -> None:
     one_of("model.dither", cfg.dither, ("edge", "node"))
 
 
-@register_config("model", "gat")
-@dataclass
-class GATConfig:
-    """Schema of ``conf/model/gat.yaml``."""
+@dataclass(kw_only=True)
+class LinkConfig:
+    """The keys every graph model's config has: its width, dropout, the transceiver at each end of a link
+    (:class:`~dcomm.gnn.links.ChannelLinks`) and the priors. Each model's config adds its own keys."""
 
     name: str
     hidden: int
-    heads: int
-    out_heads: int
     dropout: float
     dither: str
     sender_gain: float
@@ -62,9 +60,21 @@ class GATConfig:
     irrelevant_keys = staticmethod(_irrelevant_codec_keys)
 
     def __post_init__(self) -> None:
+        _check_codec(self)
+
+
+@register_config("model", "gat")
+@dataclass(kw_only=True)
+class GATConfig(LinkConfig):
+    """Schema of ``conf/model/gat.yaml``."""
+
+    heads: int
+    out_heads: int
+
+    def __post_init__(self) -> None:
         for key in ("hidden", "heads", "out_heads"):
             integer(f"model.{key}", getattr(self, key), 1)
-        _check_codec(self)
+        super().__post_init__()
 
     def build(self, in_channels: int, classes: int, channel: "Channel",
               faults: Optional["FaultConfig"] = None) -> "nn.Module":
@@ -75,28 +85,9 @@ class GATConfig:
 
 
 @register_config("model", "gcn")
-@dataclass
-class GCNConfig:
+@dataclass(kw_only=True)
+class GCNConfig(LinkConfig):
     """Schema of ``conf/model/gcn.yaml``."""
-
-    name: str
-    hidden: int
-    dropout: float
-    dither: str
-    sender_gain: float
-    bias_gain: float
-    bias_init: float
-    receiver_gain: float
-    receiver_offset: float
-    prior: str = "factorized"
-    prior_decay: float = 0.9
-    prior_contexts: int = 8
-    rate_prior: Optional[str] = None
-
-    irrelevant_keys = staticmethod(_irrelevant_codec_keys)
-
-    def __post_init__(self) -> None:
-        _check_codec(self)
 
     def build(self, in_channels: int, classes: int, channel: "Channel",
               faults: Optional["FaultConfig"] = None) -> "nn.Module":
@@ -107,30 +98,15 @@ class GCNConfig:
 
 
 @register_config("model", "sage")
-@dataclass
-class SAGEConfig:
+@dataclass(kw_only=True)
+class SAGEConfig(LinkConfig):
     """Schema of ``conf/model/sage.yaml``."""
 
-    name: str
-    hidden: int
     message_size: Optional[int]
-    dropout: float
-    dither: str
-    sender_gain: float
-    bias_gain: float
-    bias_init: float
-    receiver_gain: float
-    receiver_offset: float
-    prior: str = "factorized"
-    prior_decay: float = 0.9
-    prior_contexts: int = 8
-    rate_prior: Optional[str] = None
-
-    irrelevant_keys = staticmethod(_irrelevant_codec_keys)
 
     def __post_init__(self) -> None:
         integer("model.message_size", self.message_size, 1, null=True)
-        _check_codec(self)
+        super().__post_init__()
         for key in ("prior", "rate_prior"):
             if getattr(self, key) == "side":
                 raise ValueError(f"model.{key}=side needs each receiver's own message, which model=sage does not "
@@ -144,4 +120,4 @@ class SAGEConfig:
         return ChannelSAGE(in_channels, classes, channel, self, faults)
 
 
-__all__ = ["GATConfig", "GCNConfig", "SAGEConfig"]
+__all__ = ["GATConfig", "GCNConfig", "LinkConfig", "SAGEConfig"]
