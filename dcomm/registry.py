@@ -27,6 +27,7 @@ from __future__ import annotations
 import importlib
 import importlib.metadata as metadata
 import os
+import sys
 from pathlib import Path
 from dataclasses import dataclass, field
 from typing import Any, Callable, Generic, Iterator, TypeVar
@@ -159,13 +160,32 @@ LOGGERS: Registry[Any] = registry("logger")
 # Modules whose import registers the built-in components.
 BUILTIN = ("dcomm.channels", "dcomm.losses", "dcomm.link.faults", "dcomm.tracking", "dcomm.tasks.cora", "dcomm.tasks.gridnav", "dcomm.tasks.vmas")
 _loaded: set[str] = set()
+_entry_points: dict[tuple, list[str]] = {}  # the last reading of the entry points, by what it was read from
+
+
+def _mtime(folder: str) -> int | None:
+    try:
+        return os.stat(folder or ".").st_mtime_ns
+    except OSError:
+        return None
+
+
+def _entry_point_modules() -> list[str]:
+    """The modules of the ``dcomm.plugins`` entry points. Reading them opens every installed package's
+    metadata (milliseconds), and a report or a sweep's pre-flight asks thousands of times: read again only
+    when ``sys.path`` or the modification time of one of its folders changes (a package installed or removed)."""
+    key = tuple((p, _mtime(p)) for p in sys.path)
+    if key not in _entry_points:
+        _entry_points.clear()
+        _entry_points[key] = [ep.value for ep in metadata.entry_points(group=ENTRY_POINTS)]
+    return list(_entry_points[key])
 
 
 def load_plugins() -> list[str]:
     """Import the built-in components and every plugin module (``DCOMM_PLUGINS``, entry points)."""
     names = list(BUILTIN)
     names += [m.strip() for m in os.environ.get(PLUGINS_ENV, "").split(",") if m.strip()]
-    names += [ep.value for ep in metadata.entry_points(group=ENTRY_POINTS)]
+    names += _entry_point_modules()
     for name in names:
         if name not in _loaded:
             try:
