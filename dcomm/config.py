@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
@@ -34,19 +34,38 @@ def _has_defaults(config: type) -> bool:
                for f in dataclasses.fields(config))
 
 
+# (group, name) -> (what was stored, Hydra's node of it): register_schemas stores each schema once
+_STORED: dict[tuple[str, str], tuple[Any, Any]] = {}
+
+
+def _store(cs: ConfigStore, group: str, name: str, source: Any, node: Callable[[], Any],
+           package: str | None = None) -> None:
+    """``cs.store`` unless the store still holds the node this stored from the same ``source`` (a config
+    dataclass, a YAML file's path and modification time): storing converts the node (OmegaConf.structured),
+    a tenth of every compose when done each time."""
+    held = cs.repo.get(group, {}).get(f"{name}.yaml")
+    done = _STORED.get((group, name))
+    if done is not None and done[0] == source and held is done[1]:
+        return
+    cs.store(group=group, name=name, node=node(), package=package)
+    _STORED[group, name] = (source, cs.repo[group][f"{name}.yaml"])
+
+
 def register_schemas() -> None:
-    """Load the plugins and store every registered schema (idempotent)."""
+    """Load the plugins and store every registered schema (idempotent; what is stored already is not stored again)."""
     load_plugins()
     OmegaConf.register_new_resolver("dcomm_groups", groups_help, replace=True)
     cs = ConfigStore.instance()
     for group, reg in REGISTRIES.items():
         for name, entry in reg.entries.items():
-            cs.store(group=group, name=f"{name}_schema", node=entry.config)
+            _store(cs, group, f"{name}_schema", entry.config, lambda c=entry.config: c)
             if not (CONF_DIR / group / f"{name}.yaml").is_file() and _has_defaults(entry.config):
-                cs.store(group=group, name=name, node=entry.config)
+                _store(cs, group, name, entry.config, lambda c=entry.config: c)
     for root in CONFIG_DIRS:
         for path in sorted(root.glob("*/*.yaml")):
-            cs.store(group=path.parent.name, name=path.stem, node=OmegaConf.load(path), package=_package(path))
+            stat = path.stat()
+            _store(cs, path.parent.name, path.stem, (path, stat.st_mtime_ns, stat.st_size),
+                   lambda path=path: OmegaConf.load(path), package=_package(path))
 
 
 # What each config group is, for ``dcomm --help`` (conf/hydra/help/dcomm.yaml: ${dcomm_groups:}).
