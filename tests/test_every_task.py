@@ -76,11 +76,25 @@ def test_every_task_has_a_smoke_config_and_the_plugin_is_among_them(plugin_env):
     assert all(TASKS[n].cls.smoke for n in TASK_NAMES)
 
 
-# the built-ins' paths are covered piece by piece in tests/deploy, tests/report and test_runner.py; the
-# plugin's only here, so it runs in make test and the built-ins in make test-slow
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in ("cora", "gridnav", "vmas") else n
-                                  for n in TASK_NAMES])
-def test_a_task_trains_resumes_reports_and_executes_through_its_protocol(name, tmp_path, monkeypatch, plugin_env):
+def _cases():
+    """(task, apart): the built-ins' paths are covered piece by piece in tests/deploy, tests/report and
+    test_runner.py, so they run whole in make test-slow only; the plugin's only here, so it runs in make
+    test, but deployed apart (a process per agent, seconds of imports each) in make test-slow only: make test
+    deploys a team's agents in processes in tests/deploy/test_deploy.py::
+    test_deploy_in_processes_equals_eval_in_one[discrete-perfect], starts a process that loads the plugins
+    DCOMM_PLUGINS names in test_plugins.py::test_help_lists_plugin_options, and evaluates and scores the
+    plugin's team here, in one process, through the same agent ends (dcomm.deploy.agent.AgentEnd)."""
+    for n in TASK_NAMES:
+        if n in ("cora", "gridnav", "vmas"):
+            yield pytest.param(n, True, marks=pytest.mark.slow, id=n)
+        else:
+            yield pytest.param(n, False, id=n)
+            yield pytest.param(n, True, marks=pytest.mark.slow, id=f"{n}-deployed")
+
+
+@pytest.mark.parametrize("name, apart", list(_cases()))
+def test_a_task_trains_resumes_reports_and_executes_through_its_protocol(name, apart, tmp_path, monkeypatch,
+                                                                         plugin_env):
     from dcomm.registry import TASKS
     from dcomm.runner import run
 
@@ -107,7 +121,7 @@ def test_a_task_trains_resumes_reports_and_executes_through_its_protocol(name, t
     (run_dir / "run_info.json").write_text(json.dumps({"config": OmegaConf.to_container(cfg, resolve=True)}))
 
     if cls.execution is not None:
-        _executes(run_dir, tmp_path)
+        _executes(run_dir, tmp_path, apart)
 
     from dcomm.report.collect import collect
     from dcomm.report.document import build_report
@@ -121,7 +135,11 @@ def test_a_task_trains_resumes_reports_and_executes_through_its_protocol(name, t
         assert f"robustness_{name}.csv" in own
 
 
-def _executes(run_dir: Path, tmp_path: Path) -> None:
+def _executes(run_dir: Path, tmp_path: Path, apart: bool) -> None:
+    """Evaluated in one process; with ``apart`` also deployed (the same actions or predictions); scored
+    under faults."""
+    import os
+
     from dcomm.deploy.base import load_run
     from dcomm.deploy.cli import deploy_main, eval_main
     from dcomm.deploy.robustness import FILE, main as robustness_main
@@ -129,15 +147,20 @@ def _executes(run_dir: Path, tmp_path: Path) -> None:
     run = load_run(run_dir)
     small = ["--episodes", "4"] if "--episodes" in run.options else []
     assert eval_main([str(run_dir), *small, "--seed", "2", "--out", str(tmp_path / "eval.json")]) == 0
-    assert deploy_main([str(run_dir), *small, "--seed", "2", "--out", str(tmp_path / "deploy.json")]) == 0
-    one, many = (json.loads((tmp_path / f).read_text()) for f in ("eval.json", "deploy.json"))
+    one = json.loads((tmp_path / "eval.json").read_text())
     same = "actions_sha256" if "actions_sha256" in one else "predictions_sha256"
-    assert one[same] == many[same]
-    if same == "actions_sha256":  # a team: the same frames whichever process sends them
-        assert one["frame_bits"] == many["frame_bits"] > 0
-    else:  # a graph: frames cross only the cut links of the deployed partitions
-        assert one["cut_links"] == 0 < many["cut_links"] and many["frame_bits"] > 0
-    assert len(set(many["processes"])) > 1
+    assert one[same] and one["processes"] == [os.getpid()]
+    if same == "actions_sha256":
+        assert one["frame_bits"] > 0
+    if apart:
+        assert deploy_main([str(run_dir), *small, "--seed", "2", "--out", str(tmp_path / "deploy.json")]) == 0
+        many = json.loads((tmp_path / "deploy.json").read_text())
+        assert one[same] == many[same]
+        if same == "actions_sha256":  # a team: the same frames whichever process sends them
+            assert one["frame_bits"] == many["frame_bits"] > 0
+        else:  # a graph: frames cross only the cut links of the deployed partitions
+            assert one["cut_links"] == 0 < many["cut_links"] and many["frame_bits"] > 0
+        assert len(set(many["processes"])) > 1
     assert robustness_main([str(run_dir), *small, "--flips", "0.5", "--erases", "1.0"]) == 0
     data = json.loads((run_dir / FILE).read_text())
     rows = {(r["fault"], r["rate"]): r for r in data["rows"]}
