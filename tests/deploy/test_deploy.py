@@ -215,36 +215,59 @@ def test_a_vmas_run_on_the_envs_own_communication_evaluates_but_does_not_deploy(
     assert "talks through the env's own communication (env.comm)" in err and "\n" not in err
 
 
-def test_killing_an_agent_of_a_trained_run_ends_deploy_in_one_line_and_leaves_no_process(trained, tmp_path):
+def test_killing_an_agent_of_a_trained_run_ends_deploy_in_one_line_and_leaves_no_process(trained, tmp_path, capsys):
     """As a new user would try it: ``kill -9`` one agent of ``dcomm-deploy`` on a trained grid run. The
-    command names the lost agent in one line, exits 2, and no process it started is left."""
+    command (its ``deploy_main``, in this process: the world of ``dcomm-deploy``) names the lost agent in one
+    line, exits 2, and no process it started is left (multiprocessing's resource tracker, which belongs to
+    the process that spawned and holds nothing of ours, aside)."""
     import signal
+    import threading
     import time
 
     import psutil
 
     run_dir = trained("channel=discrete")
-    code = "import sys\nfrom dcomm.deploy.cli import deploy_main\nsys.exit(deploy_main(sys.argv[1:]))\n"
-    proc = subprocess.Popen([sys.executable, "-c", code, str(run_dir), "--episodes", "4", "--out",
-                             str(tmp_path / "d.json")], stderr=subprocess.PIPE, text=True)
-    world = psutil.Process(proc.pid)
-    try:
-        deadline, agent = time.monotonic() + 60, None
-        while agent is None and time.monotonic() < deadline:  # an agent, while it loads the run
-            agent = next((c for c in world.children() if "spawn_main" in " ".join(c.cmdline())
-                          and "resource_tracker" not in " ".join(c.cmdline())), None)
+    me = psutil.Process()
+    before = {p.pid for p in me.children(recursive=True)}
+    found: dict[str, object] = {}
+
+    def ours() -> dict:
+        """``{process: its command line}`` of what deploy started (the resource tracker aside)."""
+        out = {}
+        for c in me.children(recursive=True):
+            try:
+                line = " ".join(c.cmdline())
+            except psutil.NoSuchProcess:  # gone (or a zombie) meanwhile
+                continue
+            if c.pid not in before and "resource_tracker" not in line:
+                out[c] = line
+        return out
+
+    def kill_an_agent() -> None:
+        deadline = time.monotonic() + 60
+        while "agent" not in found and time.monotonic() < deadline:  # an agent, while it loads the run
+            procs = ours()
+            agent = next((c for c, line in procs.items() if "spawn_main" in line), None)
+            if agent is not None:
+                found["others"] = [c for c in procs if c.pid != agent.pid]
+                found["agent"] = agent
+                agent.send_signal(signal.SIGKILL)
             time.sleep(0.05)
-        assert agent is not None, "no agent process started"
-        others = [c for c in world.children(recursive=True) if c.pid != agent.pid]
-        agent.send_signal(signal.SIGKILL)
-        _, err = proc.communicate(timeout=30)
+
+    killer = threading.Thread(target=kill_an_agent, daemon=True)
+    capsys.readouterr()
+    killer.start()
+    try:
+        code = deploy_main([str(run_dir), "--episodes", "4", "--out", str(tmp_path / "d.json")])
     finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 2
+        killer.join(70)
+    assert "agent" in found, "no agent process started"
+    assert code == 2
+    err = capsys.readouterr().err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in err, err
     assert lines[0].startswith("dcomm-deploy: error: dcomm-agent-") and "killed by signal 9" in lines[0]
-    gone = psutil.wait_procs(others, timeout=10)[1]
+    assert multiprocessing.active_children() == []
+    gone = psutil.wait_procs(found["others"] + list(ours()), timeout=10)[1]
     assert not gone, f"left running: {[p.pid for p in gone]}"
     assert not (tmp_path / "d.json").exists()
