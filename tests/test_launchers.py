@@ -1,8 +1,8 @@
 """Launchers end to end: the same real 4-job Cora sweep under local, joblib, Ray and an Optuna study.
 
 The local reference sweep runs in-process (:func:`dcomm.cli.main`, the local launcher runs its jobs in the
-calling process anyway); joblib, Ray and Optuna sweeps are ``dcomm -m`` subprocesses (a few seconds of
-imports each). The jobs train 2 epochs of a 2-head GAT, CSV logs only. Same seed, same metrics on CPU:
+calling process anyway), so does the joblib one (its jobs run in joblib's worker processes); Ray and Optuna
+sweeps are ``dcomm -m`` subprocesses (a few seconds of imports each). The jobs train 2 epochs of a 2-head GAT, CSV logs only. Same seed, same metrics on CPU:
 joblib's and Ray's jobs must equal the local launcher's exactly.
 The Ray and Optuna sweeps are ``slow`` (``make test-slow``); ``make test`` keeps the joblib one.
 """
@@ -177,8 +177,18 @@ def test_local_sweep_runs_the_four_jobs(local_metrics):
         (16, 0, 2), (16, 1, 2), (8, 0, 2), (8, 1, 2)]
 
 
-def test_joblib_sweep_equals_local(tmp_path, data_args, local_metrics):
-    proc = _sweep(tmp_path / "cwd", "-m", "launcher=joblib", *JOBS, *data_args, f"hydra.sweep.dir={tmp_path / 'sweep'}")
+def test_joblib_sweep_equals_local(tmp_path, data_args, local_metrics, dcomm_main_in):
+    """In-process (dcomm.cli.main, as ``dcomm`` runs it), the jobs in joblib's two worker processes; its
+    workers are stopped afterwards (joblib keeps them for the next sweep of this process)."""
+    from joblib.externals.loky import reusable_executor
+
+    try:
+        proc = dcomm_main_in(tmp_path / "cwd", "-m", "launcher=joblib", *JOBS, *data_args,
+                             f"hydra.sweep.dir={tmp_path / 'sweep'}")
+    finally:
+        if reusable_executor._executor is not None:
+            reusable_executor._executor.shutdown(wait=True)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     launched = [line for line in (proc.stdout + proc.stderr).splitlines() if "Joblib.Parallel(" in line]
     assert len(launched) == 1 and "n_jobs=2," in launched[0] and launched[0].endswith("is launching 4 jobs"), launched
     assert _launchers(tmp_path / "sweep") == ["JoblibLauncher"] * 4
