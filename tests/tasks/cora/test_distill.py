@@ -13,7 +13,8 @@ from dcomm.runner import config_dicts, run
 from dcomm.tasks.cora import distill
 from dcomm.tasks.cora.task import CoraTask, eval_logits, train_selected
 
-TEACHER = 'teacher.overrides=["channel=real","train.epochs=6","train.log_every=0"]'
+# 2-head GATs, the student's and the teacher's: the checks do not depend on the head count
+TEACHER = 'teacher.overrides=["channel=real","train.epochs=6","train.log_every=0","model.heads=2"]'
 
 
 @pytest.fixture(scope="module")
@@ -24,8 +25,8 @@ def data_root(tmp_path_factory):
 
 @pytest.fixture
 def objs(compose, seed_dir, data_root):
-    return lambda *overrides: compose("train.log_every=0", f"data.seed_dir={seed_dir}", f"data.root={data_root}",
-                                      *overrides)
+    return lambda *overrides: compose("train.log_every=0", "model.heads=2", f"data.seed_dir={seed_dir}",
+                                      f"data.root={data_root}", *overrides)
 
 
 def test_distill_loss_is_scaled_kl():
