@@ -29,16 +29,16 @@ if os.environ.get("PYTEST_XDIST_WORKER"):  # `make test` runs two workers on two
 REPO = Path(__file__).resolve().parents[1]
 
 # CPU seconds a test module takes in a `make test` worker, its subprocesses included (measured, rounded:
-# user + system time of the worker and the children it waited for, per test, summed per file), for modules
+# user + system time of the worker and the children it waited for, per test, summed per file; measured
+# beside a 2-job background sweep, which inflates them alike: only their order matters), for modules
 # far slower than their number of tests says: real runs, sweeps, composing, subprocesses. `make test`
 # (pytest-xdist, a file per worker) starts the heaviest modules first, so that no worker is left running
 # one long module at the end while the other idles; a module not listed counts 0.3 s per test.
-MODULE_SECONDS = {"test_sweeps.py": 33, "test_launchers.py": 32, "test_deploy.py": 22, "test_runner.py": 17,
-                  "test_plugins.py": 15, "test_sweeper_plugin.py": 13, "test_tracking.py": 13, "test_cora.py": 12,
-                  "test_every_task.py": 11, "test_document.py": 9, "test_vmas.py": 8, "test_distill.py": 7,
-                  "test_cli.py": 7, "test_model.py": 6, "test_cora_report.py": 6, "test_config.py": 6,
-                  "test_accounting.py": 6, "test_registry.py": 5, "test_memory.py": 5, "test_user_graph.py": 8,
-                  "test_minibatch.py": 8, "test_links.py": 6}
+MODULE_SECONDS = {"test_sweeps.py": 61, "test_launchers.py": 42, "test_runner.py": 28, "test_deploy.py": 26,
+                  "test_cora.py": 23, "test_sweeper_plugin.py": 22, "test_plugins.py": 20, "test_tracking.py": 20,
+                  "test_model.py": 19, "test_vmas.py": 14, "test_document.py": 13, "test_cli.py": 11,
+                  "test_distill.py": 9, "test_cora_deploy.py": 8, "test_cora_report.py": 8, "test_minibatch.py": 8,
+                  "test_accounting.py": 6, "test_config.py": 5, "test_registry.py": 5, "test_memory.py": 4}
 
 # CI runs the same hypothesis examples every time (a failure there is reproducible, never luck);
 # a local run explores new ones.
