@@ -77,7 +77,8 @@ def plugin_runs(tmp_path_factory, seed_dir, dcomm_main_in) -> Path:
     sweep, seeds 0 and 1), all under one folder; ``dcomm`` in-process with ``DCOMM_PLUGINS`` set."""
     root = tmp_path_factory.mktemp("plugins")
     runs = {
-        "cora_sr": ["channel=stochround", "channel.levels=4", "train.epochs=20", f"hydra.run.dir={root}/cora_sr"],
+        "cora_sr": ["channel=stochround", "channel.levels=4", "train.epochs=20", "model.heads=2",
+                    f"hydra.run.dir={root}/cora_sr"],
         "grid_sr": [*GRID, "channel=stochround", f"hydra.run.dir={root}/grid_sr"],
         "relay": ["-m", "task=relay", "channel=discrete", "channel.levels=4", "seed=0,1",
                   f"hydra.sweep.dir={root}/relay"],
@@ -102,11 +103,11 @@ def test_plugin_channel_trains_on_cora(plugin_runs):
     m = _metrics(plugin_runs / "cora_sr")
     assert m["channel"] == "stochround" and m["channel_label"] == "stochastic rounding M=4"
     assert m["config"]["channel"] == {"name": "stochround", "levels": 4}
-    assert m["edges"] == 10556 and m["elements_per_edge"] == 71
+    assert m["edges"] == 10556 and m["elements_per_edge"] == 2 * 8 + 7  # a 2-head GAT: 2 x 8 hidden, then 7 classes
     # every element costs its codeword: 0, 1 or 1 bit for M=4 (k+1 = 1, 2, 3, 4 -> 0, 1, 1, 2 bits)
-    assert 0 < m["payload_bits_per_edge"] <= 2 * 71
+    assert 0 < m["payload_bits_per_edge"] <= 2 * 23
     # the Elias-gamma stream frames each element (2L + 1 bits) plus one header per layer
-    assert m["framed_bits_per_edge"] > 71 + m["payload_bits_per_edge"]
+    assert m["framed_bits_per_edge"] > 23 + m["payload_bits_per_edge"]
     assert m["val_acc"] > 0.2  # above the 7-class chance level of a model that learned nothing
 
 
