@@ -95,6 +95,25 @@ def compose(tmp_path):
 
 
 @pytest.fixture
+def interrupt(monkeypatch):
+    """``interrupt(owner, name, at_call)``: make ``owner.name`` raise KeyboardInterrupt (a Ctrl-C) at its
+    ``at_call``-th call (``monkeypatch.undo()`` lifts it)."""
+
+    def patch(owner, name: str, at_call: int) -> None:
+        real, calls = getattr(owner, name), [0]
+
+        def wrapped(*args, **kwargs):
+            calls[0] += 1
+            if calls[0] == at_call:
+                raise KeyboardInterrupt
+            return real(*args, **kwargs)
+
+        monkeypatch.setattr(owner, name, wrapped)
+
+    return patch
+
+
+@pytest.fixture
 def cli_env() -> dict[str, str]:
     """The environment of a ``python -m dcomm.cli`` subprocess: one thread, wandb off, this checkout first."""
     return {**os.environ, "WANDB_MODE": "disabled", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",

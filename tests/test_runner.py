@@ -48,19 +48,6 @@ def _same_metrics(a: dict, b: dict) -> None:
     assert {k: v for k, v in a.items() if k not in WALL} == {k: v for k, v in b.items() if k not in WALL}
 
 
-def _interrupt(monkeypatch, module, name: str, at_call: int) -> None:
-    """Make ``module.name`` raise KeyboardInterrupt (a Ctrl-C) at its ``at_call``-th call."""
-    real, calls = getattr(module, name), [0]
-
-    def wrapped(*args, **kwargs):
-        calls[0] += 1
-        if calls[0] == at_call:
-            raise KeyboardInterrupt
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(module, name, wrapped)
-
-
 # -- the runner's mechanics, on a toy task -------------------------------------------------------------
 @dataclass
 class ToyConfig:
@@ -146,7 +133,7 @@ def test_runner_writes_rows_metrics_and_model_and_removes_the_checkpoint(tmp_pat
     assert summary("toy", metrics) == f"x={metrics['x']:.4g}"
 
 
-def test_runner_checkpoints_every_n_iterations_and_resumes_exactly(tmp_path, toy, monkeypatch):
+def test_runner_checkpoints_every_n_iterations_and_resumes_exactly(tmp_path, toy, monkeypatch, interrupt):
     objs = toy(checkpoint_every=3)
     whole = run(objs, tmp_path / "whole", seed=1)
     saved: list[dict[str, Any]] = []
@@ -158,7 +145,7 @@ def test_runner_checkpoints_every_n_iterations_and_resumes_exactly(tmp_path, toy
         real_save(path, state)
 
     monkeypatch.setattr("dcomm.runner.save_checkpoint", spy)
-    _interrupt(monkeypatch, ToyTask, "train_iteration", at_call=8)
+    interrupt(ToyTask, "train_iteration", at_call=8)
     with pytest.raises(KeyboardInterrupt):
         run(objs, tmp_path / "cut", seed=1)
     assert [s["task"]["step"] for s in saved] == [3, 6]  # every 3 iterations, none after the last one
@@ -193,11 +180,11 @@ def test_experiment_is_run_without_creating_the_dir(tmp_path, toy):
 
 
 # -- the real tasks: the same run, interrupted and resumed -------------------------------------------
-def test_gridnav_resume_continues_counters_and_matches_the_uninterrupted_run(tmp_path, monkeypatch, compose):
+def test_gridnav_resume_continues_counters_and_matches_the_uninterrupted_run(tmp_path, monkeypatch, compose, interrupt):
     """Also with channel.seed: the shared-noise position (channel.get_state) is in the checkpoint."""
     objs = compose(*GRID, "channel.seed=4")
     full = run(objs, tmp_path / "full", seed=1)
-    _interrupt(monkeypatch, gridnav_task, "update", at_call=11)  # checkpoints at updates 3, 6, 9
+    interrupt(gridnav_task, "update", at_call=11)  # checkpoints at updates 3, 6, 9
     with pytest.raises(KeyboardInterrupt):
         run(objs, tmp_path / "cut", seed=1)
     state = load_checkpoint(tmp_path / "cut" / CHECKPOINT, "gridnav")
@@ -218,14 +205,14 @@ def test_gridnav_resume_continues_counters_and_matches_the_uninterrupted_run(tmp
         load_checkpoint(tmp_path / "full" / MODEL_FILE, "gridnav")["channel"]
 
 
-def test_cora_resume_continues_early_stopping(tmp_path, monkeypatch, compose, seed_dir):
+def test_cora_resume_continues_early_stopping(tmp_path, monkeypatch, compose, seed_dir, interrupt):
     """Interrupted after the epoch-5 checkpoint and resumed, a Cora run ends exactly as an uninterrupted
     one: its early-stopping state (patience 3 ends it before train.epochs) is in the checkpoint."""
     import dcomm.tasks.cora.task as cora_task
 
     objs = compose(*CORA, f"data.seed_dir={seed_dir}")
     full = run(objs, tmp_path / "full", seed=0)
-    _interrupt(monkeypatch, cora_task, "train_epoch", at_call=8)
+    interrupt(cora_task, "train_epoch", at_call=8)
     with pytest.raises(KeyboardInterrupt):
         run(objs, tmp_path / "cut", seed=0)
     state = load_checkpoint(tmp_path / "cut" / CHECKPOINT, "cora")

@@ -109,13 +109,17 @@ class DiscreteChannel(SymbolChannel):
         return z
 
     def _round(self, z: Tensor, eps: Tensor) -> Tensor:
+        return self._round_scaled(z.detach() * (self.levels - 1), eps)
+
+    def _round_scaled(self, scaled: Tensor, eps: Tensor) -> Tensor:
+        """``round(z (M - 1) + eps)`` in ``0..M-1``, in the memory of ``scaled`` (``z (M - 1)``, a tensor of its own)."""
         # float32 (cheaper than float64); may differ from exact rounding only within one ulp
         # of a cell edge, a set of measure zero, and sender and receiver share this code.
-        k = z.detach() * (self.levels - 1)
-        return k.add_(eps).round_().clamp_(0, self.levels - 1)
+        return scaled.add_(eps).round_().clamp_(0, self.levels - 1)
 
-    def _reconstruct(self, k: Tensor, eps: Tensor) -> Tensor:
-        return (k.to(eps.dtype) - eps).div_(self.levels - 1)
+    def _reconstruct(self, k: Tensor, eps: Tensor, reuse: bool = False) -> Tensor:
+        """``(k - eps) / (M - 1)``; ``reuse``: in the memory of ``k`` (float symbols, gone afterwards)."""
+        return (k.sub_(eps) if reuse else k.to(eps.dtype) - eps).div_(self.levels - 1)
 
     def encode(self, z: Tensor, eps: Tensor) -> Tensor:
         """Sender: ``k = round((z + eps d) / d)``, int64 in ``0..M-1`` (``eps`` in units of d)."""
@@ -153,11 +157,9 @@ class DiscreteChannel(SymbolChannel):
         scaled = self._check(u).detach() * (self.levels - 1)
         if eps is None:
             eps = self.shared_noise(torch.Size((rows.numel(), *u.shape[1:])), u.device)
-        k = scaled.index_select(0, rows).add_(eps).round_().clamp_(0, self.levels - 1)
-        if value_only:
-            return Transmission(value=gather_straight_through(u, rows, k.sub_(eps).div_(self.levels - 1)))
-        value = gather_straight_through(u, rows, self._reconstruct(k, eps))
-        return Transmission(value=value, symbol_values=k, eps=eps)
+        k = self._round_scaled(scaled.index_select(0, rows), eps)
+        value = gather_straight_through(u, rows, self._reconstruct(k, eps, reuse=value_only))
+        return Transmission(value=value) if value_only else Transmission(value=value, symbol_values=k, eps=eps)
 
     # -- wire and accounting ----------------------------------------------------------------
     def expected_bits(self, u: Tensor) -> Tensor:

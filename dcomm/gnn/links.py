@@ -212,10 +212,12 @@ class ChannelLinks:
         arguments, which a channel layer does not take: it gathers after its sender end)."""
         pair = isinstance(x, (tuple, list))
         source = x[0] if pair else x
-        targets = size[1] if size is not None and size[1] is not None else None
-        if targets is None:
-            targets = x[1].size(0) if pair and isinstance(x[1], Tensor) else (None if pair else source.size(0))
-        self._targets = targets
+        if size is not None and size[1] is not None:
+            self._targets = size[1]
+        elif pair:
+            self._targets = x[1].size(0) if isinstance(x[1], Tensor) else None
+        else:
+            self._targets = source.size(0)
         return source
 
     def aggregate(self, inputs: Tensor, index: Tensor, ptr: Optional[Tensor] = None,

@@ -173,18 +173,10 @@ def test_a_bad_scenario_or_topology_is_one_line(compose):
         assert "\n" not in str(info.value)
 
 
-def test_resume_matches_the_uninterrupted_run(tmp_path, monkeypatch, compose):
+def test_resume_matches_the_uninterrupted_run(tmp_path, monkeypatch, compose, interrupt):
     objs = compose(*VMAS, "channel=discrete", "train.checkpoint_every=3")
     full = run(objs, tmp_path / "full", seed=2)
-    real, calls = vmas_task.update, [0]
-
-    def interrupted(*args, **kwargs):
-        calls[0] += 1
-        if calls[0] == 8:
-            raise KeyboardInterrupt
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(vmas_task, "update", interrupted)
+    interrupt(vmas_task, "update", at_call=8)
     with pytest.raises(KeyboardInterrupt):
         run(objs, tmp_path / "cut", seed=2)
     assert load_checkpoint(tmp_path / "cut" / CHECKPOINT, "vmas")["task"]["loop"]["updates"] == 6

@@ -116,18 +116,11 @@ def test_the_same_seed_gives_the_same_mini_batch_run_and_another_batch_seed_anot
     assert a["edges"] == 240 * 6 and "expected_bits_per_sampled_edge" not in a
 
 
-def test_a_mini_batch_run_resumes_at_an_epoch_boundary_to_the_uninterrupted_result(tmp_path, objs, monkeypatch):
+def test_a_mini_batch_run_resumes_at_an_epoch_boundary_to_the_uninterrupted_result(tmp_path, objs, monkeypatch,
+                                                                                     interrupt):
     o = objs(*MB, "train.epochs=6", "train.checkpoint_every=2")
     whole = run(o, tmp_path / "whole", seed=1)
-    real, calls = minibatch.train_minibatch_epoch, [0]
-
-    def cut(*args, **kwargs):
-        calls[0] += 1
-        if calls[0] == 4:  # in epoch 4: the last checkpoint is epoch 2's
-            raise KeyboardInterrupt
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(minibatch, "train_minibatch_epoch", cut)
+    interrupt(minibatch, "train_minibatch_epoch", at_call=4)  # in epoch 4: the last checkpoint is epoch 2's
     with pytest.raises(KeyboardInterrupt):
         run(o, tmp_path / "cut", seed=1)
     state = load_checkpoint(tmp_path / "cut" / CHECKPOINT, "cora")
