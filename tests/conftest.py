@@ -80,15 +80,22 @@ def seed_dir() -> Path:
     return seed
 
 
+@pytest.fixture(scope="session")
+def shared_data_root(tmp_path_factory) -> Path:
+    """One data root for the in-process runs of a worker's session: the Planetoid files are copied and
+    processed once, not once per test (a test that checks what is written there passes its own root)."""
+    return tmp_path_factory.mktemp("data")
+
+
 @pytest.fixture
-def compose(tmp_path):
+def compose(shared_data_root):
     """``compose(*overrides)``: each group's config object (:func:`dcomm.config.to_objects`), composed
-    like the command line with the data root under ``tmp_path``; a later override of a key replaces an
-    earlier one (so a test can add to a base list)."""
+    like the command line with the session's data root (``shared_data_root``); a later override of a
+    key replaces an earlier one (so a test can add to a base list, or give its own ``data.root``)."""
     from dcomm.config import to_objects
 
     def make(*overrides: str) -> dict:
-        merged = {o.split("=", 1)[0]: o for o in [f"data.root={tmp_path / 'data'}", *overrides]}
+        merged = {o.split("=", 1)[0]: o for o in [f"data.root={shared_data_root}", *overrides]}
         return to_objects(compose_config(*merged.values()))
 
     return make

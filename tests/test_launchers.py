@@ -177,6 +177,8 @@ def test_local_sweep_runs_the_four_jobs(local_metrics):
         (16, 0, 2), (16, 1, 2), (8, 0, 2), (8, 1, 2)]
 
 
+@pytest.mark.slow  # two worker processes import everything; make test runs the same jobs on the local launcher
+# (test_local_sweep_runs_the_four_jobs) and checks joblib's settings (test_joblib_n_jobs_may_count_from_the_cores)
 def test_joblib_sweep_equals_local(tmp_path, data_args, local_metrics, dcomm_main_in):
     """In-process (dcomm.cli.main, as ``dcomm`` runs it), the jobs in joblib's two worker processes; its
     workers are stopped afterwards (joblib keeps them for the next sweep of this process)."""

@@ -75,6 +75,7 @@ def test_freed_blocks_are_reused_instead_of_faulted_back_in():
     assert kept["faults"][0] > 0.9 * pages and max(kept["faults"][1:]) < 0.01 * pages, kept
 
 
+@pytest.mark.slow  # a fresh interpreter with torch and the env; make test checks the setting and its opt-outs in-process
 @pytest.mark.skipif(not GLIBC, reason="glibc's mallopt")
 def test_the_env_hardly_page_faults_with_the_setting():
     """By default the count varies from run to run with glibc's heuristics (4-200 faults a step

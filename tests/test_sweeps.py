@@ -141,6 +141,8 @@ def test_command_line_fixes_a_preset_dimension():
     assert configs[-1].model.heads == 16
 
 
+@pytest.mark.slow  # ~40 configs composed; make test checks the per-value pre-flight on cora_levels
+# (test_preset_arms_and_params_are_expanded_per_arm_line) and cora_penalty's arms in test_cora_penalty_jobs
 def test_penalty_preset_checks_every_value_of_every_arm_line():
     configs = _configs("experiment=cora_penalty")
     seen = {(c.channel.name, _levels(c), c.model.hidden, c.loss.lam, c.loss.delay, c.loss.ramp) for c in configs}

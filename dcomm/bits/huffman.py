@@ -171,10 +171,13 @@ class MessageCodebook:
         bits = (np.unpackbits(np.frombuffer(body, dtype=np.uint8)) + ord("0")).tobytes().decode()
         raw_len = self.raw_bits * self.length
         out, escapes, pos, n = [], [], 0, len(bits)
+        lookup, lengths = self._decode.get, self._lengths
         for i in range(count):
-            key = next((k for L in self._lengths if (k := self._decode.get(bits[pos: pos + L], _NONE)) is not _NONE
-                        and pos + L <= n), _NONE)
-            if key is _NONE:
+            for length in lengths:  # the shortest codeword that matches (the code is prefix-free)
+                key = lookup(bits[pos: pos + length], _NONE)
+                if key is not _NONE and pos + length <= n:
+                    break
+            else:
                 raise ValueError(f"stream truncated or corrupted inside message {i} of {count}")
             pos += len(self.codes[key])
             if key == REPEAT:

@@ -54,21 +54,39 @@ def test_layers_share_the_channel_and_the_codec_settings():
         assert float(ChannelGAT(12, 3, RealChannel(), _cfg()).eval()(x, ei).abs().sum()) > 0
 
 
-def test_discrete_gat_learns_cora(cora):
-    """60 epochs of the discrete GAT (M=16) with a centred receiver (offset 0.5, which learns faster in
-    the first epochs than the default offset 0) classify Cora far above chance (1/7)."""
-    torch.manual_seed(0)
-    model = ChannelGAT(cora.num_features, 7, DiscreteChannel(16), _cfg(receiver_offset=0.5))
-    opt = torch.optim.Adam(model.parameters(), lr=0.005, weight_decay=5e-4)
-    for _ in range(60):
+@pytest.fixture(scope="module")
+def homophilous():
+    """A small seeded homophilous graph (600 nodes, 7 classes, mean degree 10, 90% of edges within a class,
+    32 features with a weak class signal), 140 training and 460 validation nodes: messages from neighbours
+    are what makes it learnable in a few dozen epochs (with ``channel=none`` the layers stay near chance)."""
+    from dcomm.graphs.synthetic import homophilous_graph
+
+    g = homophilous_graph(600, 7, 10, 0.9, 32, 1.0, seed=0)
+    perm = torch.randperm(600, generator=torch.Generator().manual_seed(1))
+    g.train_mask, g.val_mask = (torch.zeros(600, dtype=torch.bool) for _ in range(2))
+    g.train_mask[perm[:140]], g.val_mask[perm[140:]] = True, True
+    return g
+
+
+def _val_acc_after_training(model, g, lr: float, epochs: int = 40) -> float:
+    opt = torch.optim.Adam(model.parameters(), lr=lr, weight_decay=5e-4)
+    for _ in range(epochs):
         model.train()
         opt.zero_grad()
-        F.cross_entropy(model(cora.x, cora.edge_index)[cora.train_mask], cora.y[cora.train_mask]).backward()
+        F.cross_entropy(model(g.x, g.edge_index)[g.train_mask], g.y[g.train_mask]).backward()
         opt.step()
     model.eval()
-    pred = model(cora.x, cora.edge_index).argmax(-1)
-    acc = float((pred[cora.val_mask] == cora.y[cora.val_mask]).float().mean())
-    assert acc > 0.7
+    pred = model(g.x, g.edge_index).argmax(-1)
+    return float((pred[g.val_mask] == g.y[g.val_mask]).float().mean())
+
+
+def test_discrete_gat_learns_a_homophilous_graph(homophilous):
+    """40 epochs of the discrete GAT (M=16) with a centred receiver (offset 0.5, which learns faster in
+    the first epochs than the default offset 0) classify far above chance (1/7). (Learning Cora end to
+    end is tests/tasks/test_cora.py's.)"""
+    torch.manual_seed(0)
+    model = ChannelGAT(homophilous.num_features, 7, DiscreteChannel(16), _cfg(receiver_offset=0.5))
+    assert _val_acc_after_training(model, homophilous, lr=0.005) > 0.6
 
 
 # -- GCN and GraphSAGE (conf/model/gcn.yaml, sage.yaml) -----------------------------------------------------
@@ -134,20 +152,10 @@ def test_gcn_and_sage_layers_share_the_channel_and_account_like_the_gat(name, el
 
 
 @pytest.mark.parametrize("name", ["gcn", "sage"])
-def test_discrete_gcn_and_sage_learn_cora(cora, name):
-    """60 epochs of each layer's small model (M=16, a centred receiver) classify Cora far above chance
-    (1/7) and above what a node's own features give (no messages)."""
+def test_discrete_gcn_and_sage_learn_a_homophilous_graph(homophilous, name):
+    """40 epochs of each layer's small model (M=16, a centred receiver) classify far above chance (1/7)."""
     cfg = _layers_cfg(name, hidden=16, message_size=16, receiver_offset=0.5,
                       receiver_gain=4.0) if name == "sage" else _layers_cfg(name, hidden=16, receiver_offset=0.5)
     torch.manual_seed(0)
-    model = cfg.build(cora.num_features, 7, DiscreteChannel(16))
-    opt = torch.optim.Adam(model.parameters(), lr=0.01, weight_decay=5e-4)
-    for _ in range(60):
-        model.train()
-        opt.zero_grad()
-        F.cross_entropy(model(cora.x, cora.edge_index)[cora.train_mask], cora.y[cora.train_mask]).backward()
-        opt.step()
-    model.eval()
-    pred = model(cora.x, cora.edge_index).argmax(-1)
-    acc = float((pred[cora.val_mask] == cora.y[cora.val_mask]).float().mean())
-    assert acc > 0.65
+    model = cfg.build(homophilous.num_features, 7, DiscreteChannel(16))
+    assert _val_acc_after_training(model, homophilous, lr=0.01) > 0.6
