@@ -17,3 +17,7 @@ batch: null             # null: full-batch; N: mini-batches of N training nodes 
 fanout: [10, 10]        # train.batch: neighbours sampled per node, first of each batch node, then of each of
                         # those (-1: all); one entry per layer of the two-layer model
 batch_seed: null        # train.batch: seeds the batches' order and neighbour draws; null: the run's seed
+partitions: null        # null: train in this process; P: partition-parallel over P ranks on this machine (gloo on
+                        # 127.0.0.1; this process is rank 0 and keeps the run's files), cut links' messages
+                        # cross as the channel's symbols (dcomm/tasks/cora/partitioned.py, docs/distributed.md)
+partitioner: metis      # train.partitions: metis (pymetis, few cut edges) | blocks (contiguous node ids)

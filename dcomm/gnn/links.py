@@ -65,6 +65,7 @@ class EdgeMessages:
     context: Optional[Tensor] = None  # each receiver's own sender output, for a prior that needs it
     rate_prior: Optional[Prior] = None  # what the rate term trains against, if not the coder's prior
     transmission: Optional[Transmission] = None  # eval mode: the channel's use, for the payload bits
+    owned: Optional[Tensor] = None  # partition-parallel training: 1 for the senders this rank counts, 0 else
 
     @property
     def links(self) -> int:
@@ -72,8 +73,11 @@ class EdgeMessages:
 
     @cached_property
     def weight(self) -> Tensor:
-        """Links of each sender, ``(S,)`` (float)."""
-        return torch.bincount(self.src, minlength=self.nodes.shape[0]).to(self.nodes.dtype)
+        """Links of each sender, ``(S,)`` (float); with :attr:`owned`, only the senders this rank holds
+        (the others 0), so :attr:`penalty` and a factorized :attr:`rate` are this rank's share of the
+        whole graph's mean and the shares of all ranks sum to it."""
+        weight = torch.bincount(self.src, minlength=self.nodes.shape[0]).to(self.nodes.dtype)
+        return weight if self.owned is None else weight * self.owned
 
     @property
     def sender(self) -> Tensor:
@@ -156,6 +160,11 @@ class ChannelLinks:
         link_eps: execution hook (:mod:`dcomm.tasks.cora.deploy`): the links' shared noise ``(L, ...)``.
         link_values: execution hook: ``(rows, values)`` of links whose received values replace what
             the channel computed here.
+        link_exchange: partition-parallel training hook (:class:`dcomm.gnn.exchange.CutExchange`):
+            ``(sent, value, src, dst) -> value``, the links' values with those of cut links whose sender
+            another rank holds replaced by what arrived from it (and their gradients sent back).
+        link_owned: partition-parallel training hook: ``(S,)`` 1 for the senders this rank holds, 0 else
+            (:attr:`EdgeMessages.owned`).
         faults: bit flips and erasures on every link's frame (:mod:`dcomm.link.faults`); a link whose
             frame arrives changed is erased and its receiver reads what decodes to zero.
         fault_uniform: the faults' uniform draws (None: torch's generator); ``erased``: links erased
@@ -182,6 +191,8 @@ class ChannelLinks:
         self.messages: Optional[EdgeMessages] = None
         self.link_eps: Optional[Tensor] = None
         self.link_values: Optional[tuple[Tensor, Tensor]] = None
+        self.link_exchange: Optional[Callable[[Transmission, Tensor, Tensor, Tensor], Tensor]] = None
+        self.link_owned: Optional[Tensor] = None
         self.faults = faults if faults is not None and faults.active else None
         self.fault_uniform: Optional[Callable[[int], np.ndarray]] = None
         self.erased = 0
@@ -247,9 +258,12 @@ class ChannelLinks:
         n = int(link.sum())
         prefix = bool(link[:n].all())  # the PyG layers append their self-loops: links are a prefix, no gather
         src_link = src[:n] if prefix else src[link]
-        value_only = self.training and self.faults is None  # nothing reads the symbols or the dither then
+        # nothing reads the symbols or the dither then (an exchange sends the symbols)
+        value_only = self.training and self.faults is None and self.link_exchange is None
         sent = self._send(u, src_link, value_only)
         value = sent.value
+        if self.link_exchange is not None:  # cut links' values from the ranks that hold their senders
+            value = self.link_exchange(sent, value, src_link, dst[:n] if prefix else dst[link])
         if self.link_values is not None:  # links whose values arrived from elsewhere (dcomm.tasks.cora.deploy)
             rows, received = self.link_values
             value = value.index_put((rows,), received)
@@ -283,7 +297,7 @@ class ChannelLinks:
             reads_value = any(p.reads_value for p in self.codec.priors)  # only such a rate needs each link's value
             return EdgeMessages(self.channel, u, src, elements, prior=self.codec.prior,
                                 value=sent.value if reads_value else None, context=context,
-                                rate_prior=self.codec.rate_prior)
+                                rate_prior=self.codec.rate_prior, owned=self.link_owned)
         return EdgeMessages(self.channel, u.detach(), src, elements, sent.sent.detach(), self.codec.prior,
                             sent.value.detach(), None if sent.eps is None else sent.eps.detach(), context,
                             self.codec.rate_prior, sent)

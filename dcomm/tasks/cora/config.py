@@ -7,7 +7,7 @@ from typing import Any, Mapping, Optional
 
 from dcomm.graphs.config import SplitConfig, SyntheticConfig, check_source, graph_name, irrelevant_graph_keys
 from dcomm.registry import register_config
-from dcomm.validate import integer, integers, number
+from dcomm.validate import integer, integers, number, one_of
 
 
 @dataclass
@@ -70,6 +70,8 @@ class CoraTaskConfig:
         if isinstance(train, CoraTrainConfig) and train.batch is not None and teacher is not None and teacher.weight:
             raise ValueError("teacher distils every node's prediction in one full-batch term: "
                              "train.batch must be null with a teacher")
+        if isinstance(train, CoraTrainConfig) and train.partitions is not None:
+            check_partitioned(train, objs)
         if isinstance(train, CoraTrainConfig) and loss is not None and (loss.lam or loss.rate) \
                 and loss.delay + loss.ramp >= train.epochs:
             raise ValueError(f"loss.delay + loss.ramp ({loss.delay + loss.ramp}) must be < train.epochs "
@@ -84,7 +86,12 @@ class CoraTrainConfig:
     ``batch`` null trains full-batch; a number trains on mini-batches of that many training (seed)
     nodes, each on the subgraph PyG's ``NeighborLoader`` samples around them with ``fanout[h]``
     in-neighbours per node at hop ``h`` from the seeds (``-1``: all), in an order and with draws seeded
-    by ``batch_seed`` (null: the run's seed) (:mod:`dcomm.tasks.cora.minibatch`)."""
+    by ``batch_seed`` (null: the run's seed) (:mod:`dcomm.tasks.cora.minibatch`).
+
+    ``partitions`` null trains in this process; a number ``P`` trains partition-parallel over ``P`` ranks
+    (this process is rank 0, the others are spawned), the graph cut by ``partitioner`` (``metis`` or
+    ``blocks``), the cut links' messages crossing between ranks over gloo
+    (:mod:`dcomm.tasks.cora.partitioned`); ``P = 1`` is bit for bit the run in this process."""
 
     name: str
     epochs: int
@@ -97,6 +104,8 @@ class CoraTrainConfig:
     batch: Optional[int] = None
     fanout: list[int] = field(default_factory=lambda: [10, 10])
     batch_seed: Optional[int] = None
+    partitions: Optional[int] = None
+    partitioner: str = "metis"
 
     def __post_init__(self) -> None:
         integer("train.epochs", self.epochs, 1)
@@ -107,11 +116,30 @@ class CoraTrainConfig:
         integer("train.batch", self.batch, 1, null=True)
         self.fanout = integers("train.fanout", self.fanout, 1, length=2, also=(-1,))  # one per layer
         integer("train.batch_seed", self.batch_seed, 0, null=True)
+        integer("train.partitions", self.partitions, 1, null=True)
+        one_of("train.partitioner", self.partitioner, ("metis", "blocks"))
 
     @staticmethod
     def irrelevant_keys(values: Mapping[str, Any]) -> set[str]:
-        """Full-batch (``batch`` null) samples nothing: the run is the one from before mini-batches."""
-        return set() if values.get("batch") is not None else {"batch", "fanout", "batch_seed"}
+        """Full-batch (``batch`` null) samples nothing: the run is the one from before mini-batches; one
+        partition (or none) is the run in one process, bit for bit."""
+        drop = set() if values.get("batch") is not None else {"batch", "fanout", "batch_seed"}
+        return drop if values.get("partitions") not in (None, 1) else drop | {"partitions", "partitioner"}
+
+
+def check_partitioned(train: "CoraTrainConfig", objs: Mapping[str, Any]) -> None:
+    """What partition-parallel training (``train.partitions``) does not do yet, refused in one line."""
+    faults, teacher, model = objs.get("faults"), objs.get("teacher"), objs.get("model")
+    if train.batch is not None:
+        raise ValueError("train.partitions trains full-batch: train.batch must be null")
+    if teacher is not None and teacher.weight:
+        raise ValueError("train.partitions does not distil a teacher yet: teacher must be null")
+    if faults is not None and getattr(faults, "active", False):
+        raise ValueError("train.partitions does not take faults yet: faults=none")
+    for key in ("prior", "rate_prior"):
+        if getattr(model, key, None) not in (None, "factorized"):
+            raise ValueError(f"train.partitions fits the priors from symbol counts summed over the ranks: "
+                             f"model.{key} must be factorized, got {getattr(model, key)}")
 
 
 @register_config("teacher", "real")

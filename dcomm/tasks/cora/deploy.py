@@ -27,7 +27,7 @@ from torch_geometric.utils import remove_self_loops
 
 from dcomm.checkpoint import MODEL_FILE, load_checkpoint
 from dcomm.deploy.base import DeployError, Options, Score, Trained
-from dcomm.deploy.partitions import owners
+from dcomm.graphs.partition import owners
 from dcomm.link.faults import FaultConfig, link_seed
 from dcomm.link.frames import body_bytes, pack_many, unpack
 

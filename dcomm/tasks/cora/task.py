@@ -3,8 +3,9 @@ model selection by validation accuracy, bits measured on the wire."""
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass
-from typing import Any, Mapping, Optional
+from typing import Any, Callable, Mapping, Optional
 
 import torch
 import torch.nn.functional as F
@@ -22,6 +23,8 @@ from dcomm.tasks.cora.distill import Distillation, teacher_probs
 from dcomm.tasks.cora import minibatch
 
 EVAL_SEED = 12345  # evaluations replay one draw of the channel's randomness, so epochs are comparable
+#: the task of ``train.partitions`` (partition-parallel training), by path: it builds on this module
+PARTITIONED = "dcomm.tasks.cora.partitioned:PartitionedCoraTask"
 
 
 @dataclass
@@ -70,8 +73,14 @@ def evaluate(model: ChannelGNN, data, channel: Channel) -> EvalResult:
     )
 
 
+def _forward_messages(model: ChannelGNN, data) -> list:
+    model(data.x, data.edge_index)
+    return model.messages()
+
+
 @torch.no_grad()
-def measure_bits(model: ChannelGNN, data, channel: Channel) -> dict[str, float]:
+def measure_bits(model: ChannelGNN, data, channel: Channel,
+                 messages: Optional[Callable[[], list]] = None) -> dict[str, float]:
     """Bits per edge, summed over both layers, in the vocabulary of ``docs/bits.md`` (every stream is
     decoded and checked; no code or prior is fitted on the messages it counts):
 
@@ -87,15 +96,22 @@ def measure_bits(model: ChannelGNN, data, channel: Channel) -> dict[str, float]:
       (that prior's information content of the same symbols) and ``prior_bits`` (what sending the
       priors once would cost, counted apart from the edges).
 
-    Channels without symbols report the first three only.
+    Channels without symbols report the first three only. ``messages`` runs the eval-mode forward and
+    returns each layer's :class:`~dcomm.gnn.links.EdgeMessages` (default: ``model`` on the whole
+    ``data`` in this process; :mod:`dcomm.tasks.cora.partitioned` assembles them from its ranks).
     """
     model.eval()
+    forward = messages or (lambda: _forward_messages(model, data))
     with channel.replay(EVAL_SEED + 1):  # a draw to fit the Huffman codebook on
-        model(data.x, data.edge_index)
-    fit = [m.sent for m in model.messages()]
+        fit = [m.sent for m in forward()]
     with channel.replay(EVAL_SEED):
-        model(data.x, data.edge_index)
-    msgs = model.messages()
+        msgs = forward()
+    return count_bits(msgs, fit, channel)
+
+
+def count_bits(msgs: list, fit: list[torch.Tensor], channel: Channel) -> dict[str, float]:
+    """:func:`measure_bits` of the layers' messages ``msgs`` (``fit``: the symbols of another draw, for the
+    Huffman codebooks)."""
     edges = msgs[0].payload_bits.numel()
     out: dict[str, float] = {
         "edges": edges,
@@ -194,6 +210,9 @@ class CoraTask(Task):
 
     @classmethod
     def from_config(cls, objs: Objects, seed: int) -> "CoraTask":
+        if getattr(objs["train"], "partitions", None) is not None:  # P ranks, this process rank 0
+            module, name = PARTITIONED.split(":")
+            return getattr(importlib.import_module(module), name).from_config(objs, seed)
         data = build_graph(objs["task"], objs["data"], seed)
         teacher = objs.get("teacher")
         distill = None
@@ -238,10 +257,8 @@ class CoraTask(Task):
             loss, task_loss, penalty, rate, distill = stats.loss, stats.task_loss, stats.penalty, stats.rate, []
             extra = stats.extra()
         else:
-            loss, task_loss, penalty, rate, *distill = train_epoch(
-                self.model, self.opt, self.data, self.loss_cfg.weight(progress), self.loss_cfg.rate_weight(progress),
-                self.distill)
-        ev = evaluate(self.model, self.data, self.channel)
+            loss, task_loss, penalty, rate, *distill = self._train_step(progress)
+        ev = self._evaluate()
         # Model selection and early stopping count only epochs trained at the full lambda
         # (after loss.delay + loss.ramp), so a delayed penalty cannot select an unpenalized model.
         full = self.loss_cfg.full(progress)
@@ -253,6 +270,17 @@ class CoraTask(Task):
         return dict(epoch=epoch, loss=loss, task_loss=task_loss, penalty=penalty, rate=rate, train_acc=ev.train_acc,
                     val_loss=ev.loss, val_acc=ev.val_acc, test_acc=ev.test_acc, **dict(zip(["distill"], distill)),
                     **extra)
+
+    def _train_step(self, progress: int) -> tuple[float, ...]:
+        """One full-batch step (:func:`train_epoch`) after ``progress`` epochs."""
+        return train_epoch(self.model, self.opt, self.data, self.loss_cfg.weight(progress),
+                           self.loss_cfg.rate_weight(progress), self.distill)
+
+    def _evaluate(self) -> EvalResult:
+        return evaluate(self.model, self.data, self.channel)
+
+    def _measure_bits(self) -> dict[str, float]:
+        return measure_bits(self.model, self.data, self.channel)
 
     def postfix(self) -> dict[str, float]:
         return {"best": self.best["val_acc"]}
@@ -271,7 +299,7 @@ class CoraTask(Task):
         self.model.load_state_dict(best.pop("state"))
         return {"dataset": self.cfg.graph, "lam": self.loss_cfg.lam, "best_epoch": best["epoch"],
                 "epochs_run": self.epoch, "val_acc": best["val_acc"], "test_acc": best["test_acc"],
-                **measure_bits(self.model, self.data, self.channel)}
+                **self._measure_bits()}
 
     def state_dict(self) -> dict[str, Any]:
         state = {"epoch": self.epoch, "model": self.model.state_dict(), "optimizer": self.opt.state_dict(),

@@ -1,0 +1,267 @@
+"""Partition-parallel training of the graph task (``train.partitions=P``): P ranks over gloo on 127.0.0.1.
+
+The graph is cut into ``P`` parts (:func:`dcomm.graphs.partition.owners`, METIS by default). Rank ``r``
+holds the features, labels and loss of the nodes of part ``r``; the model and optimizer are replicated.
+Per layer each rank computes the channel's messages of its own senders, sends those on cut links to
+the ranks that hold their receivers as the channel's symbols in bytes, and rebuilds the messages it
+receives with the shared dither (:class:`dcomm.gnn.exchange.CutExchange`); backward, the received
+values' 32-bit gradients go back. Every rank runs each layer over the whole graph's shape, the nodes it
+does not hold at zero, so each random draw (dropout masks, the GAT's attention dropout, the channel's
+dither) is the single process's draw, drawn alike on every rank from the same generator state: exact,
+at the price of each rank computing (and drawing) the whole graph's tensors; only the cut links' messages
+cross. The loss is each rank's sum over its training nodes divided by the global count, the penalty and
+rate terms each rank's share (:attr:`dcomm.gnn.links.EdgeMessages.owned`); gradients, the priors' symbol
+counts and the logged values are summed over the ranks.
+
+Rank 0 is the runner's process (:class:`dcomm.runner.Experiment`): it spawns the other ranks when the
+task is built, and every :meth:`~dcomm.tasks.base.Task.train_iteration`, resume
+(:meth:`~PartitionedCoraTask.load_state_dict`) and :meth:`~PartitionedCoraTask.final_metrics` is first
+broadcast to them as a command (with rank 0's torch generator state), so logging, model selection, early
+stopping, checkpoints and ``metrics.json`` stay the runner's, exactly as in one process. See
+``docs/distributed.md``.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+import weakref
+from typing import Any, Mapping, Optional
+
+import torch
+import torch.nn.functional as F
+
+from dcomm.channels import Transmission, build_channel
+from dcomm.gnn.exchange import CutExchange
+from dcomm.gnn.links import EdgeMessages
+from dcomm.graphs.build import build_graph
+from dcomm.graphs.partition import owners
+from dcomm.link.gloo import GlooWire
+from dcomm.losses import add_weighted
+from dcomm.tasks.base import Objects
+from dcomm.tasks.cora.task import EVAL_SEED, CoraTask, EvalResult, measure_bits
+
+JOIN_S = 30.0  # how long rank 0 waits for the other ranks to exit after the last command
+
+
+class PartitionedCoraTask(CoraTask):
+    """The graph task on rank ``wire.rank`` of ``wire.world``; rank 0's instance is the runner's task.
+
+    Args (beyond :class:`~dcomm.tasks.cora.task.CoraTask`'s): ``wire`` (this rank's
+    :class:`~dcomm.link.gloo.GlooWire`), ``owner`` (each node's rank ``(N,)``), and on rank 0 the spawned
+    ranks' processes and the rendezvous folder, which :meth:`close` ends and removes.
+    """
+
+    def __init__(self, objs: Objects, data, channel, model, opt, wire: GlooWire, owner: torch.Tensor,
+                 processes: Optional[list] = None, store_dir: Optional[str] = None) -> None:
+        super().__init__(objs, data, channel, model, opt)
+        self.wire, self.owner = wire, owner
+        self.rank = wire.rank
+        self.owned = owner == self.rank
+        self.x = data.x * self.owned.unsqueeze(-1).to(data.x.dtype)  # the features this rank holds; zeros elsewhere
+        self.masks = {k: getattr(data, f"{k}_mask") for k in ("train", "val", "test")}
+        self.counts = {k: int(m.sum()) for k, m in self.masks.items()}  # global counts: every rank knows the split
+        self.local = {k: m & self.owned for k, m in self.masks.items()}
+        self.convs = [model.conv1, model.conv2]
+        for layer, conv in enumerate(self.convs):
+            conv.link_exchange = CutExchange(wire, owner, channel, layer)
+            conv.link_owned = self.owned.to(torch.float32)
+        self.wire_bytes: dict[str, int] = {}
+        self._processes = processes or []
+        # rank 0 ends the run (the other ranks leave the group when rank 0 says stop: rank_main)
+        self._closer = weakref.finalize(self, _close, wire if self.rank == 0 else None, self._processes, store_dir)
+        for tensor in model.state_dict().values():  # every rank starts from rank 0's parameters and priors
+            wire.broadcast_(tensor)
+
+    # -- building ---------------------------------------------------------------------------------
+    @classmethod
+    def from_config(cls, objs: Objects, seed: int) -> "PartitionedCoraTask":
+        """Rank 0: cut the graph, spawn ranks ``1..P-1`` (each builds its own task) and join them."""
+        import torch.multiprocessing as mp
+
+        train = objs["train"]
+        data = build_graph(objs["task"], objs["data"], seed)
+        world = int(train.partitions)
+        if world > data.num_nodes:
+            raise ValueError(f"train.partitions={world} exceeds the graph's {data.num_nodes} nodes")
+        owner = owners(data.num_nodes, world, data.edge_index, train.partitioner)
+        store_dir = tempfile.mkdtemp(prefix="dcomm-ranks-")
+        store = os.path.join(store_dir, "store")
+        ctx = mp.get_context("spawn")
+        processes = [ctx.Process(target=rank_main, args=(dict(objs), seed, rank, world, store, owner),
+                                 name=f"dcomm-rank-{rank}", daemon=True) for rank in range(1, world)]
+        for p in processes:
+            p.start()
+        try:
+            return cls._build(objs, seed, GlooWire(store, 0, world), owner, data, processes, store_dir)
+        except BaseException:
+            _close(None, processes, store_dir)
+            raise
+
+    @classmethod
+    def _build(cls, objs: Objects, seed: int, wire: GlooWire, owner: torch.Tensor, data=None,
+               processes: Optional[list] = None, store_dir: Optional[str] = None) -> "PartitionedCoraTask":
+        """The task of ``wire.rank``, built as :meth:`CoraTask.from_config` builds it (same draws)."""
+        if data is None:
+            data = build_graph(objs["task"], objs["data"], seed)
+        channel = build_channel(objs["channel"])
+        model = objs["model"].build(data.num_features, int(data.y.max()) + 1, channel, objs.get("faults"))
+        train = objs["train"]
+        opt = torch.optim.Adam(model.parameters(), lr=train.lr, weight_decay=train.weight_decay)
+        return cls(objs, data, channel, model, opt, wire, owner, processes, store_dir)
+
+    # -- rank 0's commands ---------------------------------------------------------------------
+    def _command(self, *cmd: Any) -> None:
+        if self.rank == 0:
+            self.wire.broadcast_object(cmd)
+
+    def train_iteration(self) -> dict[str, Any]:
+        self._command("train", torch.get_rng_state())
+        before = self._counters()
+        row = super().train_iteration()
+        self.wire_bytes = {k: v - before.get(k, 0) for k, v in self._counters().items()}
+        return row
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self._command("load", dict(state))
+        super().load_state_dict(state)
+
+    def final_metrics(self) -> dict[str, Any]:
+        self._command("final")
+        metrics = super().final_metrics()
+        if self.wire.world > 1:
+            metrics["partitions"] = self.wire.world
+            metrics["cut_links"] = [int(n) for n in self._sum([float(e.cut.incoming.numel() if e.cut else 0)
+                                                               for e in self._exchanges()])]  # per layer, both ways
+            metrics["wire_bytes_per_epoch"] = self.wire_bytes  # the last epoch's: a training step and an evaluation
+        if self.rank == 0:
+            self._command("stop")
+            self.close()
+        return metrics
+
+    def close(self) -> None:
+        """Rank 0: wait for the other ranks to exit (then end any left), leave the group, remove the store."""
+        self._closer()
+
+    # -- the distributed pieces ------------------------------------------------------------------
+    def _exchanges(self) -> list[CutExchange]:
+        return [conv.link_exchange for conv in self.convs]
+
+    def _counters(self) -> dict[str, int]:
+        """Bytes every rank handed to gloo so far, per ``<kind>_<from>_to_<to>`` (summed over the ranks)."""
+        world = self.wire.world
+        table = torch.zeros(2, world, world, dtype=torch.float64)
+        for (peer, kind), n in self.wire.sent.items():
+            table[0 if kind == "forward" else 1, self.rank, peer] += n
+        self.wire.allreduce_(table)
+        return {f"{kind}_{a}_to_{b}": int(table[i, a, b]) for i, kind in enumerate(("forward", "backward"))
+                for a in range(world) for b in range(world) if a != b and table[i, a, b]}
+
+    def _sum(self, values: list[float], dtype: torch.dtype = torch.float64) -> list[float]:
+        return self.wire.allreduce_(torch.tensor(values, dtype=dtype)).tolist()
+
+    def _train_step(self, progress: int) -> tuple[float, ...]:
+        """:func:`~dcomm.tasks.cora.task.train_epoch` on this rank's part; the gradients, logged values and
+        the priors' counts summed over the ranks."""
+        model, opt, lam, rate = self.model, self.opt, self.loss_cfg.weight(progress), self.loss_cfg.rate_weight(progress)
+        model.train()
+        opt.zero_grad()
+        logits = model(self.x, self.data.edge_index)
+        mask = self.local["train"]
+        loss = task_loss = F.cross_entropy(logits[mask], self.data.y[mask], reduction="sum") / self.counts["train"]
+        loss, terms = add_weighted(loss, ((lam, model.penalty), (rate, model.rate)))
+        loss.backward()
+        grads = [p.grad for p in model.parameters() if p.grad is not None]  # None alike on every rank
+        if self.wire.world > 1 and grads:
+            flat = self.wire.allreduce_(torch.cat([g.reshape(-1) for g in grads]))
+            for g, part in zip(grads, flat.split([g.numel() for g in grads])):
+                g.copy_(part.view_as(g))
+        opt.step()
+        self._update_priors()
+        return tuple(self._sum([loss.item(), task_loss.item(), *terms]))
+
+    def _update_priors(self) -> None:
+        """Each layer's priors fitted to the whole graph's symbol counts: each rank counts its senders'
+        links, the counts are summed (what :meth:`EdgeMessages.update_prior` fits in one process)."""
+        for m in self.model.messages():
+            if not m.links:
+                continue
+            for prior in (m.prior, m.rate_prior):
+                if prior is not None:
+                    counts = self.channel.symbol_counts(m.nodes, len(prior.shape), m.weight)
+                    prior.fit_counts(self.wire.allreduce_(counts.contiguous()))
+
+    @torch.no_grad()
+    def _evaluate(self) -> EvalResult:
+        model = self.model
+        model.eval()
+        with self.channel.replay(EVAL_SEED):
+            logits = model(self.x, self.data.edge_index)
+        y, local = self.data.y, self.local
+        val = F.cross_entropy(logits[local["val"]], y[local["val"]], reduction="sum") / self.counts["val"]
+        loss = self.wire.allreduce_(val.reshape(1))
+        correct = self._sum([float((logits[local[k]].argmax(-1) == y[local[k]]).sum()) for k in ("val", "test", "train")])
+        acc = [float(torch.tensor(c, dtype=torch.float32) / self.counts[k]) for c, k in zip(correct, ("val", "test", "train"))]
+        return EvalResult(float(loss), *acc)
+
+    def _measure_bits(self) -> dict[str, float]:
+        return measure_bits(self.model, self.data, self.channel, self._whole_messages)
+
+    def _whole_messages(self) -> list[EdgeMessages]:
+        """An eval-mode forward on every rank, then each layer's messages of the whole graph on every rank:
+        each rank's senders' rows, the others' zeros, summed over the ranks (exact: one rank per row)."""
+        self.model(self.x, self.data.edge_index)
+        out = []
+        for m in self.model.messages():
+            t = m.transmission
+            assert t is not None and m.sent is not None
+            link = self.owned[m.src]
+            keep = lambda v, rows: self.wire.allreduce_(  # noqa: E731
+                torch.where(rows.view(-1, *[1] * (v.dim() - 1)), v, torch.zeros((), dtype=v.dtype)).contiguous())
+            nodes, value = keep(m.nodes, self.owned), keep(m.value, link)
+            sent = keep(m.sent, link)
+            whole = Transmission(value=value, symbols=None if t.symbols is None else sent, eps=m.eps)
+            out.append(EdgeMessages(self.channel, nodes, m.src, m.elements, sent, m.prior, value, m.eps, None,
+                                    m.rate_prior, whole))
+        return out
+
+
+def _close(wire: Optional[GlooWire], processes: list, store_dir: Optional[str]) -> None:
+    for p in processes:
+        p.join(JOIN_S)
+        if p.is_alive():
+            p.terminate()
+            p.join(JOIN_S)
+    if wire is not None:
+        wire.close()
+    if store_dir is not None:
+        shutil.rmtree(store_dir, ignore_errors=True)
+
+
+def rank_main(objs: dict[str, Any], seed: int, rank: int, world: int, store: str, owner: torch.Tensor) -> None:
+    """Rank ``rank`` (>= 1): build the task as rank 0 did, then follow rank 0's commands until ``stop``."""
+    from dcomm.registry import load_plugins
+
+    torch.set_num_threads(1)
+    load_plugins()
+    torch.manual_seed(seed)
+    wire = GlooWire(store, rank, world)
+    try:
+        task = PartitionedCoraTask._build(objs, seed, wire, owner)
+        while True:
+            cmd = wire.broadcast_object()
+            if cmd[0] == "train":
+                torch.set_rng_state(cmd[1])
+                task.train_iteration()
+            elif cmd[0] == "load":
+                task.load_state_dict(cmd[1])
+            elif cmd[0] == "final":
+                task.final_metrics()
+            elif cmd[0] == "stop":
+                break
+    finally:
+        wire.close()
+
+
+__all__ = ["PartitionedCoraTask", "rank_main"]
