@@ -34,7 +34,8 @@ REPO = Path(__file__).resolve().parents[1]
 # far slower than their number of tests says: real runs, sweeps, composing, subprocesses. `make test`
 # (pytest-xdist, a file per worker) starts the heaviest modules first, so that no worker is left running
 # one long module at the end while the other idles; a module not listed counts 0.3 s per test.
-MODULE_SECONDS = {"test_sweeps.py": 61, "test_launchers.py": 42, "test_runner.py": 28, "test_deploy.py": 26,
+MODULE_SECONDS = {"test_sweeps.py": 61, "test_launchers.py": 42, "test_partitioned.py": 40, "test_runner.py": 28,
+                  "test_deploy.py": 26,
                   "test_cora.py": 23, "test_sweeper_plugin.py": 22, "test_plugins.py": 20, "test_tracking.py": 20,
                   "test_model.py": 19, "test_vmas.py": 14, "test_document.py": 13, "test_cli.py": 11,
                   "test_distill.py": 9, "test_cora_deploy.py": 8, "test_cora_report.py": 8, "test_minibatch.py": 8,
@@ -274,3 +275,36 @@ def assert_one_line_error():
 def assert_nothing_written():
     """``assert_nothing_written(tmp)``: no run, sweep or data folder under ``tmp``, nothing in ``tmp/cwd``."""
     return _nothing_written
+
+
+@pytest.fixture
+def gloo_ranks(tmp_path):
+    """``gloo_ranks(world, work)``: ``work(wire)`` on each rank of a gloo world on 127.0.0.1
+    (:class:`dcomm.link.gloo.GlooWire`), one thread each; their results by rank (a rank's error re-raised)."""
+    import threading
+
+    from dcomm.link.gloo import GlooWire
+
+    def run(world: int, work):
+        out, errors = {}, []
+
+        def one(rank: int) -> None:
+            try:
+                wire = GlooWire(str(tmp_path / "store"), rank, world, timeout_s=30)
+                try:
+                    out[rank] = work(wire)
+                finally:
+                    wire.close()
+            except BaseException as exc:  # noqa: BLE001  (re-raised in the test's thread)
+                errors.append(exc)
+
+        threads = [threading.Thread(target=one, args=(r,)) for r in range(world)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(60)
+        if errors:
+            raise errors[0]
+        return out
+
+    return run

@@ -1,0 +1,124 @@
+"""dcomm/tasks/cora/partitioned.py: partition-parallel training (``train.partitions``) against one process.
+
+One partition is the run in one process bit for bit; two partitions (spawned ranks over gloo on
+127.0.0.1) train the same curve, select the same model and count the same bits to float rounding, and
+the bytes handed to gloo are those the cut links' messages take.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import multiprocessing
+
+import pytest
+import torch
+from torch_geometric.utils import remove_self_loops
+
+from dcomm.checkpoint import MODEL_FILE, load_checkpoint
+from dcomm.config import ConfigError
+from dcomm.graphs.build import build_graph
+from dcomm.graphs.partition import owners
+from dcomm.runner import run
+from dcomm.tasks.cora.task import eval_logits
+
+GRAPH = ("task.dataset=synthetic", "task.split.kind=random", "task.synthetic.nodes=200", "task.synthetic.features=16",
+         "task.synthetic.degree=6", "model.heads=2", "model.hidden=4", "train.epochs=6", "train.log_every=0",
+         "train.threads=1", "logger=csv")
+WALL = ("train_seconds",)
+DISTRIBUTED = ("partitions", "cut_links", "wire_bytes_per_epoch")  # what only a partitioned run reports
+
+
+def _rows(path) -> list[dict[str, str]]:
+    with (path / "train.csv").open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _model(path, objs, data):
+    from dcomm.channels import build_channel
+
+    channel = build_channel(objs["channel"])
+    model = objs["model"].build(data.num_features, int(data.y.max()) + 1, channel)
+    state = load_checkpoint(path / MODEL_FILE, "cora")
+    model.load_state_dict(state["model"])
+    channel.set_state(state["channel"])
+    return model, channel
+
+
+def test_one_partition_is_the_run_in_one_process_bit_for_bit(tmp_path, compose):
+    one = run(compose(*GRAPH, "loss.lam=0.1"), tmp_path / "one", seed=1)
+    part = run(compose(*GRAPH, "loss.lam=0.1", "train.partitions=1"), tmp_path / "part", seed=1)
+    assert {k: v for k, v in one.items() if k not in WALL} == {k: v for k, v in part.items() if k not in WALL}
+    assert (tmp_path / "one" / "train.csv").read_text() == (tmp_path / "part" / "train.csv").read_text()
+    saved = [json.loads((tmp_path / d / "metrics.json").read_text()) for d in ("one", "part")]
+    assert saved[0]["config"] == saved[1]["config"]  # train.partitions=1 is the same run
+    a, b = (load_checkpoint(tmp_path / d / MODEL_FILE, "cora")["model"] for d in ("one", "part"))
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+@pytest.mark.parametrize("channel", [("channel=real",),
+                                     ("channel=discrete", "channel.levels=4", "loss.lam=0.1", "loss.rate=0.01")],
+                         ids=["real", "M=4-penalty-rate"])
+def test_two_partitions_train_as_one_process_to_float_rounding(tmp_path, compose, channel):
+    """Measured (synthetic graph of 200 nodes, GAT 2x4, 6 epochs, seed 1, METIS, torch 2.13 CPU): the logged
+    loss, task loss, penalty, rate and validation loss of every epoch differ by at most 4.8e-7 (real) and
+    1.8e-7 (M=4 with the penalty and the rate term on), the accuracies not at all; the selected models'
+    parameters by at most 3.0e-8 (real) and 1.8e-7 (M=4), their eval logits by 2.4e-7 (the same
+    predictions); every bits-per-edge metric is equal but ``rate_bits_per_edge`` (M=4: 4.7e-10 relative,
+    the priors being fitted from symbol counts summed over the ranks). The bounds asserted are looser."""
+    objs = compose(*GRAPH, *channel)
+    one = run(objs, tmp_path / "one", seed=1)
+    two = run(compose(*GRAPH, *channel, "train.partitions=2"), tmp_path / "two", seed=1)
+    assert multiprocessing.active_children() == []  # rank 1 is gone
+    rows = [_rows(tmp_path / d) for d in ("one", "two")]
+    assert len(rows[0]) == len(rows[1]) == 6
+    for a, b in zip(*rows):
+        for key in ("train_acc", "val_acc", "test_acc"):
+            assert a[key] == b[key]
+        for key in ("loss", "task_loss", "penalty", "rate", "val_loss"):
+            assert abs(float(a[key]) - float(b[key])) <= 1e-6, (a["epoch"], key)
+    for key, value in one.items():
+        if key in WALL or key == "config":
+            continue
+        if isinstance(value, float):
+            assert two[key] == pytest.approx(value, rel=1e-6, abs=1e-9), key
+        else:
+            assert two[key] == value, key
+    assert set(two) - set(one) == set(DISTRIBUTED) and two["partitions"] == 2
+
+    data = build_graph(objs["task"], objs["data"], 1)
+    (ma, ca), (mb, cb) = (_model(tmp_path / d, objs, data) for d in ("one", "two"))
+    params = max(float((pa - pb).abs().max()) for pa, pb in zip(ma.state_dict().values(), mb.state_dict().values()))
+    la, lb = eval_logits(ma, data, ca), eval_logits(mb, data, cb)
+    assert params <= 1e-5 and float((la - lb).abs().max()) <= 1e-4
+    assert torch.equal(la.argmax(-1), lb.argmax(-1))
+
+    # The bytes handed to gloo per epoch: a training step's forward and backward, an evaluation's forward.
+    # Every cut link's message crosses once per forward, ``elements`` symbols of 1 byte (M <= 256) or a
+    # real channel's float32 values; its gradient once per step backward, as float32.
+    owner = owners(data.num_nodes, 2, data.edge_index, "metis")
+    src, dst = remove_self_loops(data.edge_index)[0]
+    cut = {(a, b): int(((owner[src] == a) & (owner[dst] == b)).sum()) for a, b in ((0, 1), (1, 0))}
+    elements = 2 * 4 + 1 * 4  # heads x hidden in the first layer, out_heads x classes in the second
+    item = 4 if "channel=real" in channel else 1
+    expected = {}
+    for (a, b), links in cut.items():
+        expected[f"forward_{a}_to_{b}"] = 2 * links * elements * item
+        expected[f"backward_{a}_to_{b}"] = links * elements * 4
+    assert two["wire_bytes_per_epoch"] == expected
+    assert two["cut_links"] == [sum(cut.values())] * 2
+    if item == 4:  # a real channel's framed stream is its float32 values, no header: per forward, what crosses
+        for (a, b), links in cut.items():
+            assert expected[f"forward_{a}_to_{b}"] == 2 * links * one["framed_bits_per_edge"] / 8
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (("train.batch=8",), "train.partitions trains full-batch: train.batch must be null"),
+    (("model.prior=dithered",), "train.partitions fits the priors from symbol counts summed over the ranks: "
+                                "model.prior must be factorized, got dithered"),
+    (("teacher=real",), "train.partitions does not distil a teacher yet: teacher must be null"),
+    (("train.partitions=0",), "train.partitions must be"),
+])
+def test_what_partitions_do_not_do_yet_is_one_line(compose, overrides, message):
+    with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        compose(*GRAPH, "train.partitions=2", *overrides)
