@@ -69,8 +69,10 @@ class PartitionedCoraTask(CoraTask):
             conv.link_owned = self.owned.to(torch.float32)
         self.wire_bytes: dict[str, int] = {}
         self._processes = processes or []
-        # rank 0 ends the run (the other ranks leave the group when rank 0 says stop: rank_main)
-        self._closer = weakref.finalize(self, _close, wire if self.rank == 0 else None, self._processes, store_dir)
+        # rank 0 ends the run (the other ranks leave the group when rank 0 says stop: rank_main); a task
+        # dropped before its end (an error, a Ctrl-C) ends the other ranks at once, at the latest at exit
+        self._end = (wire if self.rank == 0 else None, self._processes, store_dir)
+        self._closer = weakref.finalize(self, _close, *self._end, 0.0)
         for tensor in model.state_dict().values():  # every rank starts from rank 0's parameters and priors
             wire.broadcast_(tensor)
 
@@ -96,7 +98,7 @@ class PartitionedCoraTask(CoraTask):
         try:
             return cls._build(objs, seed, GlooWire(store, 0, world), owner, data, processes, store_dir)
         except BaseException:
-            _close(None, processes, store_dir)
+            _close(None, processes, store_dir, 0.0)
             raise
 
     @classmethod
@@ -142,7 +144,8 @@ class PartitionedCoraTask(CoraTask):
 
     def close(self) -> None:
         """Rank 0: wait for the other ranks to exit (then end any left), leave the group, remove the store."""
-        self._closer()
+        if self._closer.detach() is not None:
+            _close(*self._end, JOIN_S)
 
     # -- the distributed pieces ------------------------------------------------------------------
     def _exchanges(self) -> list[CutExchange]:
@@ -227,9 +230,9 @@ class PartitionedCoraTask(CoraTask):
         return out
 
 
-def _close(wire: Optional[GlooWire], processes: list, store_dir: Optional[str]) -> None:
+def _close(wire: Optional[GlooWire], processes: list, store_dir: Optional[str], wait_s: float = JOIN_S) -> None:
     for p in processes:
-        p.join(JOIN_S)
+        p.join(wait_s)
         if p.is_alive():
             p.terminate()
             p.join(JOIN_S)

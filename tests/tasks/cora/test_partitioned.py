@@ -8,6 +8,7 @@ the bytes handed to gloo are those the cut links' messages take.
 from __future__ import annotations
 
 import csv
+import gc
 import json
 import multiprocessing
 
@@ -15,11 +16,12 @@ import pytest
 import torch
 from torch_geometric.utils import remove_self_loops
 
-from dcomm.checkpoint import MODEL_FILE, load_checkpoint
+from dcomm.checkpoint import CHECKPOINT, MODEL_FILE, load_checkpoint
 from dcomm.config import ConfigError
 from dcomm.graphs.build import build_graph
 from dcomm.graphs.partition import owners
 from dcomm.runner import run
+from dcomm.tasks.cora.partitioned import PartitionedCoraTask
 from dcomm.tasks.cora.task import eval_logits
 
 GRAPH = ("task.dataset=synthetic", "task.split.kind=random", "task.synthetic.nodes=200", "task.synthetic.features=16",
@@ -110,6 +112,24 @@ def test_two_partitions_train_as_one_process_to_float_rounding(tmp_path, compose
     if item == 4:  # a real channel's framed stream is its float32 values, no header: per forward, what crosses
         for (a, b), links in cut.items():
             assert expected[f"forward_{a}_to_{b}"] == 2 * links * one["framed_bits_per_edge"] / 8
+
+
+def test_an_interrupted_partitioned_run_resumes_to_the_uninterrupted_result(tmp_path, compose, monkeypatch,
+                                                                           interrupt):
+    """Rank 0 broadcasts the checkpoint's state and its generator state: the resumed ranks go on bit for bit;
+    the ranks of the interrupted run are ended when its task goes."""
+    o = compose(*GRAPH, "train.epochs=4", "train.checkpoint_every=2", "train.partitions=2")
+    whole = run(o, tmp_path / "whole", seed=1)
+    interrupt(PartitionedCoraTask, "_train_step", at_call=3)  # in epoch 3: the last checkpoint is epoch 2's
+    with pytest.raises(KeyboardInterrupt):
+        run(o, tmp_path / "cut", seed=1)
+    gc.collect()
+    assert multiprocessing.active_children() == []
+    assert load_checkpoint(tmp_path / "cut" / CHECKPOINT, "cora")["task"]["epoch"] == 2
+    monkeypatch.undo()
+    resumed = run(o, tmp_path / "cut", seed=1, resume=True)
+    assert (tmp_path / "cut" / "train.csv").read_text() == (tmp_path / "whole" / "train.csv").read_text()
+    assert {k: v for k, v in resumed.items() if k not in WALL} == {k: v for k, v in whole.items() if k not in WALL}
 
 
 @pytest.mark.parametrize("overrides, message", [
