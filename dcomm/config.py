@@ -51,6 +51,19 @@ def _store(cs: ConfigStore, group: str, name: str, source: Any, node: Callable[[
     _STORED[group, name] = (source, cs.repo[group][f"{name}.yaml"])
 
 
+def _schema_node(config: type) -> Any:
+    """The schema of ``config`` for Hydra's store: its dataclass, or, where a field is open (its metadata
+    says ``open=True``: a mapping of keyword arguments handed on as they are, ``env.kwargs``), its
+    structured node with that field's struct flag off, so ``env.kwargs.n_agents=4`` needs no ``+``."""
+    open_fields = [f.name for f in dataclasses.fields(config) if f.metadata.get("open")]
+    if not open_fields:
+        return config
+    node = OmegaConf.structured(config)
+    for name in open_fields:
+        OmegaConf.set_struct(node[name], False)
+    return node
+
+
 def register_schemas() -> None:
     """Load the plugins and store every registered schema (idempotent; what is stored already is not stored again)."""
     load_plugins()
@@ -58,9 +71,9 @@ def register_schemas() -> None:
     cs = ConfigStore.instance()
     for group, reg in REGISTRIES.items():
         for name, entry in reg.entries.items():
-            _store(cs, group, f"{name}_schema", entry.config, lambda c=entry.config: c)
+            _store(cs, group, f"{name}_schema", entry.config, lambda c=entry.config: _schema_node(c))
             if not (CONF_DIR / group / f"{name}.yaml").is_file() and _has_defaults(entry.config):
-                _store(cs, group, name, entry.config, lambda c=entry.config: c)
+                _store(cs, group, name, entry.config, lambda c=entry.config: _schema_node(c))
     for root in CONFIG_DIRS:
         for path in sorted(root.glob("*/*.yaml")):
             stat = path.stat()

@@ -36,14 +36,15 @@ def test_the_builtin_groups_and_options():
     builtin = {g: names for g, names in builtin.items() if names}  # a plugin's own group has no YAML here
     assert builtin == {"channel": ["bernoulli", "discrete", "gumbel", "none", "real"], "task": ["cora", "gridnav", "vmas"],
                        "logger": ["csv", "tensorboard", "wandb"], "loss": ["length"], "train": ["a2c", "cora"],
-                       "model": ["ffcomm", "gat", "gcn", "mlpcomm", "sage"], "env": ["gridnav", "vmas"],
+                       "model": ["ffcomm", "gat", "gcn", "mlpcomm", "sage"], "env": ["factory", "gridnav", "pettingzoo", "vmas"],
                        "faults": ["bsc", "freed", "none"], "teacher": ["real"]}
     assert (CHANNELS, TASKS, LOGGERS) == (registry("channel"), registry("task"), registry("logger"))
     assert all(CHANNELS[n].cls is not None for n in CHANNELS) and all(TASKS[n].cls is not None for n in TASKS)
 
 
 # the task an option (or every option of a group) needs beside the default one (cora, which trains graph models)
-CONTEXT = {"faults": ("task=gridnav",), "model=ffcomm": ("task=gridnav",), "model=mlpcomm": ("task=vmas",)}
+CONTEXT = {"faults": ("task=gridnav",), "model=ffcomm": ("task=gridnav",), "model=mlpcomm": ("task=vmas",),
+           "env=pettingzoo": ("task=vmas",)}  # env=factory composes under cora: task=vmas needs its env.factory
 
 
 def _context(group: str, name: str) -> tuple[str, ...]:

@@ -1,7 +1,11 @@
 # @package _global_
-# VMAS multi-agent tasks whose agents talk only through the dcomm channel (TorchRL, A2C or PPO).
+# Multi-agent tasks whose agents talk only through the dcomm channel (TorchRL, A2C or PPO): a VMAS scenario
+# (env=vmas, the default), a PettingZoo parallel env (env=pettingzoo) or your own (env=factory).
 # Selects env: vmas, model: mlpcomm and train: a2c (command-line choices still win).
 # Run: dcomm task=vmas env.scenario=simple_reference channel=discrete channel.levels=16
+#      dcomm task=vmas env.scenario=navigation env.kwargs.n_agents=4 channel=discrete channel.levels=16
+#      dcomm task=vmas env=pettingzoo env.scenario=simple_speaker_listener_v4 channel=discrete
+#      dcomm task=vmas env=factory env.factory=factory_env.envs:make_env   (PYTHONPATH=examples)
 defaults:
   - /task/vmas_schema@task
   - override /env: vmas

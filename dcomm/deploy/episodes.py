@@ -22,7 +22,7 @@ Step = Callable[[int, list[Tensor], Tensor], Tensor]  # (step, obs per agent, ac
 def play(env, step: Step, agents: int) -> dict[str, Any]:
     """One episode in each of ``env``'s slots until all are done; ``step`` gives the actions.
 
-    Returns ``episodes`` (``return``, ``length`` per slot), ``actions_sha256`` (a digest of every
+    Returns ``episodes`` (``return``: the agents' mean, ``length`` per slot), ``actions_sha256`` (a digest of every
     action taken in an active slot, in order), ``step_ms`` (the time of each ``step`` call) and, for an
     env with ``reference_return()``, ``oracle_return`` (its mean over the same starts).
     """
@@ -41,7 +41,7 @@ def play(env, step: Step, agents: int) -> dict[str, Any]:
         digest.update(actions[active].to(torch.int8).numpy().tobytes())
         td.set((GROUP, "action"), actions)
         nxt = env.step(td)["next"]
-        ret += torch.where(active, nxt[GROUP, "reward"][:, 0, 0].double(), 0.0)
+        ret += torch.where(active, nxt[GROUP, "reward"][..., 0].double().mean(-1), 0.0)  # the agents' mean
         length += active.long()
         active &= ~nxt["done"][:, 0]
         if not active.any():

@@ -13,38 +13,51 @@ from torch import Tensor
 from dcomm.data import DataError
 
 
+def resolve_callable(path: str, where: str, *args: Any, error: type[Exception] = DataError,
+                     **kwargs: Any) -> Callable[..., Any]:
+    """The callable of ``"package.module:function"`` (an attribute path after the colon may be dotted),
+    checked to accept ``(*args, **kwargs)``; every mistake is one ``error`` line that starts with ``where``.
+
+    Raises:
+        error: the module does not import, has no such attribute, it is not callable, or it does not
+            take those arguments.
+    """
+    module_name, _, attr = path.partition(":")
+    if not module_name or not attr:
+        raise error(f"{where}: expected 'package.module:function'")
+    try:
+        obj: Any = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        if exc.name and (module_name == exc.name or module_name.startswith(exc.name + ".")):
+            raise error(f"{where}: no module named {exc.name!r} (is its folder on PYTHONPATH?)") from exc
+        raise error(f"{where}: importing {module_name} failed: {exc}") from exc
+    except Exception as exc:  # a syntax error or a failing import inside the user's module
+        raise error(f"{where}: importing {module_name} failed: {type(exc).__name__}: {exc}") from exc
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise error(f"{where}: {getattr(obj, '__name__', module_name)} has no attribute {part!r}")
+        obj = getattr(obj, part)
+    if not callable(obj):
+        raise error(f"{where}: {module_name}.{attr} is not callable (a {type(obj).__name__})")
+    try:
+        inspect.signature(obj).bind(*args, **kwargs)
+    except TypeError as exc:
+        takes = ", ".join([*map(repr, args), *(f"{k}=..." for k in kwargs)]) or "no arguments"
+        raise error(f"{where}: {module_name}.{attr} must take {'no arguments' if not (args or kwargs) else takes} "
+                    f"({exc})") from exc
+    except ValueError:  # a builtin without a signature: its call will tell
+        pass
+    return obj
+
+
 def resolve_loader(path: str) -> Callable[[], Any]:
-    """The callable of ``"package.module:function"`` (an attribute path after the colon may be dotted).
+    """The graph loader of ``task.loader`` (:func:`resolve_callable`, a callable of no arguments).
 
     Raises:
         DataError: the module does not import, has no such attribute, or it is not a callable of no
             arguments.
     """
-    where = f"task.loader={path}"
-    module_name, _, attr = path.partition(":")
-    if not module_name or not attr:
-        raise DataError(f"{where}: expected 'package.module:function'")
-    try:
-        obj: Any = importlib.import_module(module_name)
-    except ModuleNotFoundError as exc:
-        if exc.name and (module_name == exc.name or module_name.startswith(exc.name + ".")):
-            raise DataError(f"{where}: no module named {exc.name!r} (is its folder on PYTHONPATH?)") from exc
-        raise DataError(f"{where}: importing {module_name} failed: {exc}") from exc
-    except Exception as exc:  # a syntax error or a failing import inside the user's module
-        raise DataError(f"{where}: importing {module_name} failed: {type(exc).__name__}: {exc}") from exc
-    for part in attr.split("."):
-        if not hasattr(obj, part):
-            raise DataError(f"{where}: {getattr(obj, '__name__', module_name)} has no attribute {part!r}")
-        obj = getattr(obj, part)
-    if not callable(obj):
-        raise DataError(f"{where}: {module_name}.{attr} is not callable (a {type(obj).__name__})")
-    try:
-        inspect.signature(obj).bind()
-    except TypeError as exc:
-        raise DataError(f"{where}: {module_name}.{attr} must take no arguments ({exc})") from exc
-    except ValueError:  # a builtin without a signature: its call will tell
-        pass
-    return obj
+    return resolve_callable(path, f"task.loader={path}")
 
 
 def _tensor(data: Any, key: str, where: str) -> Tensor:
@@ -92,4 +105,4 @@ def load_user_graph(path: str) -> Any:
     return check_graph(resolve_loader(path)(), f"task.loader={path}")
 
 
-__all__ = ["check_graph", "load_user_graph", "resolve_loader"]
+__all__ = ["check_graph", "load_user_graph", "resolve_callable", "resolve_loader"]

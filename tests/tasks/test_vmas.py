@@ -162,7 +162,7 @@ def test_the_envs_own_symbols_are_counted_as_a_fixed_length_code_and_as_one_code
 def test_a_bad_scenario_or_topology_is_one_line(compose):
     from dcomm.config import ConfigError
 
-    for override, words in (("env.scenario=simple_tag", "env.scenario must be one of"),
+    for override, words in (("env.scenario=simple_nope", "env.scenario must be one of"),
                             ("env.comm=4", "env.comm=4 is the env's own communication, a reference arm: use it "
                                            "with channel=none"),
                             ("env.comm=1", "env.comm must be 0"),

@@ -1,16 +1,21 @@
-"""VMAS multi-agent tasks whose agents talk only through a dcomm channel, trained with A2C or PPO.
+"""Multi-agent tasks whose agents talk only through a dcomm channel, trained with A2C or PPO.
 
-TorchRL end to end: :class:`~torchrl.envs.libs.vmas.VmasEnv` over a dcomm scenario
-(:mod:`dcomm.tasks.vmas.scenarios`: a goal per environment, the env's own communication off), a
+TorchRL end to end: the env of ``env`` (:mod:`dcomm.tasks.vmas.envs`: dcomm's VMAS scenarios, any
+VMAS scenario, a PettingZoo parallel env, or a user's own; the env's own communication off), a
 :class:`~torchrl.collectors.Collector`, and the update every RL task shares (:mod:`dcomm.rl.onpolicy`).
-VMAS keeps ``done`` at the root; each batch gets it expanded into the agents' group for GAE.
+The env keeps ``done`` at the root; each batch gets it expanded into the agents' group for GAE.
 
-One iteration is one update on ``num_envs x steps_per_update`` env steps. Episodes all last
-``env.max_steps`` steps (the scenarios never terminate early). The final evaluation runs one episode
-in each of ``num_envs`` environments seeded apart from training, samples actions, and counts every
-message's payload bits and the channel's wire bits (its framed stream, decoded and checked). The env's
-own communication (``env.comm``, a reference arm) sends nothing through dcomm; its symbols are counted
+One iteration is one update on ``num_envs x steps_per_update`` env steps. The final evaluation runs
+one episode in each of ``num_envs`` environments seeded apart from training (up to ``env.max_steps``
+steps, or the env's own end), samples actions, and counts every message's payload bits and the
+channel's wire bits (its framed stream, decoded and checked). The team return is the agents' mean
+return. The env's own communication (``env.comm``, a reference arm) sends nothing through dcomm; the
+symbols of one where every agent speaks a symbol a step (dcomm's scenarios, VMAS's) are counted
 apart (:func:`env_comm_bits`).
+
+A checkpoint of dcomm's own scenarios holds the episodes in flight, so a resumed run ends as an
+uninterrupted one; for any other env the resumed run starts new episodes (the model, optimizer,
+counters and channel state are restored).
 """
 
 from __future__ import annotations
@@ -34,7 +39,7 @@ from dcomm.rl.onpolicy import OnPolicyTask, make_loss, update
 from dcomm.rl.keys import ACTION
 from dcomm.tasks.base import Objects
 from dcomm.tasks.vmas.agents import make_agents
-from dcomm.tasks.vmas.config import VmasConfig, VmasTaskConfig
+from dcomm.tasks.vmas.config import VmasTaskConfig
 
 EVAL_SEED_OFFSET = 10_000  # final evaluation episodes come from env seed (seed + offset)
 FIELDS = ["env_steps", "updates", "episodes", "mean_return", "payload_bits_per_message", "entropy",
@@ -42,15 +47,10 @@ FIELDS = ["env_steps", "updates", "episodes", "mean_return", "payload_bits_per_m
 SYMBOLS = (GROUP, "msg_symbols")
 
 
-def make_env(cfg: VmasConfig, seed: int):
-    """The TorchRL env of ``cfg.scenario`` (discrete actions, CPU), seeded with ``seed``."""
-    from torchrl.envs.libs.vmas import VmasEnv  # imports VMAS: only when a VMAS task runs
-
-    from dcomm.tasks.vmas.scenarios import SCENARIOS
-
-    comm = {"comm": cfg.comm} if cfg.comm else {}
-    return VmasEnv(SCENARIOS[cfg.scenario](), num_envs=cfg.num_envs, continuous_actions=False,
-                   max_steps=cfg.max_steps, seed=seed, device="cpu", **comm)
+def make_env(cfg: Any, seed: int, num_envs: Optional[int] = None):
+    """The TorchRL env of the env config ``cfg`` (its ``make``), seeded with ``seed``; ``num_envs``
+    replaces ``cfg.num_envs`` where given."""
+    return cfg.make(seed, num_envs)
 
 
 def _vmas_rng() -> list:
@@ -60,24 +60,28 @@ def _vmas_rng() -> list:
     return Environment.vmas_random_state
 
 
-def scenario_defaults(cfg: VmasConfig) -> Any:
-    from dcomm.tasks.vmas.scenarios import SCENARIOS
+def scenario_defaults(cfg: Any, env: Any) -> tuple[str, Any, bool]:
+    """``(topology, edges, share_params)`` the model's nulls stand for: a dcomm scenario's own; for any
+    other env every agent hears every other one, and agents share weights unless they differ in size."""
+    if getattr(cfg, "ours", False):
+        from dcomm.tasks.vmas.scenarios import SCENARIOS
 
-    return SCENARIOS[cfg.scenario]
+        s = SCENARIOS[cfg.scenario]
+        return s.topology, s.edges, s.share_params
+    return "all", None, not getattr(env, "heterogeneous", False)
 
 
 def build_agents(objs: Objects, env: Any, channel: Any) -> tuple[Any, Any, Any]:
     """``(actor, policy, critic)`` of the run ``objs`` for ``env`` (any number of env slots), the
     policy's messages on ``channel``."""
     env_cfg, m, train = objs["env"], objs["model"], objs["train"]
-    scenario = scenario_defaults(env_cfg)
-    kind = m.topology or scenario.topology
-    edges = m.edges if m.topology else scenario.edges
-    topology = Topology.build(kind, env.n_agents, edges)
-    share = scenario.share_params if m.share_params is None else m.share_params
+    kind, edges, share = scenario_defaults(env_cfg, env)
+    agents = env.full_action_spec[GROUP, "action"].shape[-1]
+    topology = Topology.build(m.topology or kind, agents, m.edges if m.topology else edges)
+    share = share if m.share_params is None else m.share_params
     obs = env.full_observation_spec[GROUP, "observation"].shape[-1]
     actions = env.full_action_spec[GROUP, "action"].space.n
-    return make_agents(obs, actions, env.n_agents, channel, m, topology, share,
+    return make_agents(obs, actions, agents, channel, m, topology, share,
                        return_log_prob=train.algo == "ppo", faults=objs.get("faults"))
 
 
@@ -90,8 +94,14 @@ def expand_done(batch: TensorDictBase) -> TensorDictBase:
     return batch
 
 
+def team_reward(td: TensorDictBase) -> torch.Tensor:
+    """``(..., )`` the agents' mean reward of every step of ``td`` (dcomm's scenarios share one reward:
+    the mean is each agent's, exactly)."""
+    return td.get(("next", GROUP, "reward"))[..., 0].mean(-1)
+
+
 class Returns:
-    """Team return of every episode that ended, per window (the reward is shared: agent 0's)."""
+    """Team return (the agents' mean, :func:`team_reward`) of every episode that ended, per window."""
 
     def __init__(self, num_envs: int) -> None:
         self.ret = torch.zeros(num_envs)
@@ -99,7 +109,7 @@ class Returns:
         self.bits: list[torch.Tensor] = []
 
     def update(self, batch: TensorDictBase) -> None:
-        reward = batch.get(("next", GROUP, "reward"))[..., 0, 0]  # (N, T)
+        reward = team_reward(batch)  # (N, T)
         done = batch.get(("next", "done"))[..., 0]
         for t in range(reward.shape[1]):
             self.ret += reward[:, t]
@@ -140,18 +150,22 @@ def env_comm_bits(actions: torch.Tensor, comm: int) -> dict[str, float]:
 def evaluate(env, actor, policy, exploration: ExplorationType = ExplorationType.RANDOM) -> dict[str, float]:
     """One episode in each of ``env``'s environments: mean team return, payload bits per message, and
     the wire bits per message of the channel's own stream of every message sent (decoded and checked);
-    with the env's own communication, its symbols' bits too (:func:`env_comm_bits`)."""
+    with the env's own communication, its symbols' bits too (:func:`env_comm_bits`). An episode that
+    ends before ``env.max_steps`` counts up to its end; its env's next episode does not count."""
     with set_exploration_type(exploration):
         td = env.rollout(env.max_steps, policy=FreshNoise(actor), break_when_any_done=False)
+    done = td.get(("next", "done"))[..., 0].long()  # (N, T)
+    first = (done.cumsum(-1) - done) == 0  # the steps of each env's first episode
     channel: Channel = policy.channel
     if SYMBOLS in td.keys(True, True):
         sent = td.get(SYMBOLS)
     else:  # a real-valued channel sends its input as is (the none channel sends nothing)
         sent = channel(policy.comm.codec.encode(td.get(MESSAGE))[0]).value
     messages = sent.shape[:-1].numel()
-    comm = env._env.world.dim_c
+    world = getattr(getattr(env, "_env", None), "world", None)
+    comm = world.dim_c if world is not None and all(not a.silent for a in world.agents) else 0
     return {"episodes": env.batch_size[0],
-            "return": float(td.get(("next", GROUP, "reward"))[..., 0, 0].sum(1).mean()),
+            "return": float((team_reward(td) * first).sum(1).mean()),
             "payload_bits_per_message": float(td.get(MSG_BITS).float().mean()),
             "framed_bits_per_message": channel.wire_bits(sent) / messages if messages else math.nan,
             **(env_comm_bits(td.get(ACTION), comm) if comm else {})}
@@ -170,7 +184,7 @@ class VmasTask(OnPolicyTask):
     summary_keys = ("env_steps", "eval_return", "eval_payload_bits_per_message", "eval_framed_bits_per_message")
 
     def __init__(self, objs: Objects, seed: int) -> None:
-        self.env_cfg: VmasConfig = objs["env"]
+        self.env_cfg: Any = objs["env"]
         self.model_cfg, self.loss_cfg, self.train = objs["model"], objs["loss"], objs["train"]
         self.seed = seed
         self.channel = build_channel(objs["channel"])
@@ -182,7 +196,7 @@ class VmasTask(OnPolicyTask):
         self.loop: dict[str, Any] = {"steps": 0, "updates": 0, "next_eval": self.train.eval_every, "last": {}}
 
     def describe(self) -> str:
-        return f"vmas {self.env_cfg.scenario} {self.channel.label()}"
+        return f"vmas {self.env_cfg.label()} {self.channel.label()}"
 
     def train_iteration(self) -> Optional[dict[str, Any]]:
         batch = expand_done(self.next_batch())
@@ -213,17 +227,27 @@ class VmasTask(OnPolicyTask):
         seconds = self.clock()
         loop = self.loop
         sample = evaluate(make_env(self.env_cfg, self.seed + EVAL_SEED_OFFSET), self.actor, self.policy)
-        return {"scenario": self.env_cfg.scenario, "message_size": self.policy.comm.n, "lam": self.loss_cfg.lam,
+        return {"scenario": self.env_cfg.label(), "agents": self.policy.comm.topology.agents,
+                "message_size": self.policy.comm.n, "lam": self.loss_cfg.lam,
                 "algo": self.train.algo, "env_steps": loop["steps"], "updates": loop["updates"],
                 **{f"final_{k}": v for k, v in loop["last"].items() if k not in ("env_steps", "updates", "seconds")},
                 **{f"eval_{k}": v for k, v in sample.items()},
                 "env_steps_per_s": loop["steps"] / seconds if seconds > 0 else math.nan}
 
+    @property
+    def exact(self) -> bool:
+        """Whether a checkpoint holds the episodes in flight (dcomm's own scenarios)."""
+        return bool(getattr(self.env_cfg, "ours", False))
+
     def state_dict(self) -> dict[str, Any]:
-        """Model, optimizer, counters and window, the channel's noise state, and the episodes in flight
-        (every entity's position and velocity, the goals, the step counters, the collector's carrier), and
-        VMAS's own generators (VMAS swaps in one torch/numpy/random state of its own, shared by all its
-        envs, around every call)."""
+        """Model, optimizer, counters and window, the channel's noise state and, for dcomm's own scenarios,
+        the episodes in flight (every entity's position and velocity, the goals, the step counters, the
+        collector's carrier), and VMAS's own generators (VMAS swaps in one torch/numpy/random state of its
+        own, shared by all its envs, around every call)."""
+        if not self.exact:
+            return {"loop": dict(self.loop), "model": self.loss_module.state_dict(),
+                    "optimizer": self.opt.state_dict(), "stats": self.stats.state_dict(),
+                    "channel": self.channel.get_state()}
         world, scenario = self.env._env.world, self.env._env.scenario
         entities = [(e.state.pos.clone(), e.state.vel.clone()) for e in (*world.agents, *world.landmarks)]
         return {"loop": dict(self.loop), "model": self.loss_module.state_dict(), "optimizer": self.opt.state_dict(),
@@ -237,6 +261,10 @@ class VmasTask(OnPolicyTask):
         self.opt.load_state_dict(state["optimizer"])
         self.stats.load_state_dict(state["stats"])
         self.channel.set_state(state["channel"])
+        self.loop = dict(state["loop"])
+        if "entities" not in state:  # new episodes: the returns of the ones in flight are gone
+            self.stats.ret.zero_()
+            return
         world, scenario = self.env._env.world, self.env._env.scenario
         for entity, (pos, vel) in zip((*world.agents, *world.landmarks), state["entities"]):
             entity.set_pos(pos, batch_index=None)
@@ -252,4 +280,5 @@ class VmasTask(OnPolicyTask):
         return {"model": self.loss_module.state_dict(), "channel": self.channel.get_state()}
 
 
-__all__ = ["EVAL_SEED_OFFSET", "FIELDS", "VmasTask", "env_comm_bits", "evaluate", "expand_done", "make_env"]
+__all__ = ["EVAL_SEED_OFFSET", "FIELDS", "VmasTask", "env_comm_bits", "evaluate", "expand_done", "make_env",
+           "team_reward"]
