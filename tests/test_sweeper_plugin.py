@@ -130,17 +130,19 @@ LEVELS_JOBS = [
 
 
 def _tiny_levels_multirun(tmp_path, seed_dir, dcomm_main) -> tuple[Path, list[str], list[str]]:
-    """cora_levels at one seed and one epoch (in-process, dcomm.cli.main) and what its folder holds; returns
-    the sweep folder, the command line and the job names."""
+    """cora_levels at one seed and one epoch, every arm at two heads (the command line fixes a preset's key,
+    m2_wide's too), in-process (dcomm.cli.main), and what its folder holds; returns the sweep folder, the
+    command line and the job names."""
     sweep = tmp_path / "sweep"
-    args = ["experiment=cora_levels", "train.epochs=1", 'hydra.sweeper.params.seed="range(1)"',
+    args = ["experiment=cora_levels", "train.epochs=1", "model.heads=2", 'hydra.sweeper.params.seed="range(1)"',
             f"hydra.sweep.dir={sweep}", f"data.root={tmp_path / 'data'}", f"data.seed_dir={seed_dir}", "logger=csv",
             "train.threads=1", "train.patience=0", "train.log_every=0", "progress=false"]
     proc = dcomm_main(*args, run_dir=False)
     out = proc.stdout + proc.stderr
     assert proc.returncode == 0, out
     assert "Traceback" not in out
-    common = "experiment=cora_levels,seed=0,train.epochs=1,train.log_every=0,train.patience=0,train.threads=1"
+    common = ("experiment=cora_levels,model.heads=2,seed=0,train.epochs=1,train.log_every=0,train.patience=0,"
+              "train.threads=1")
     expected = [name.format(common=common) for name in LEVELS_JOBS]
     assert sorted(p.name for p in sweep.iterdir() if p.is_dir()) == sorted(expected)
     ran = []
@@ -148,8 +150,8 @@ def _tiny_levels_multirun(tmp_path, seed_dir, dcomm_main) -> tuple[Path, list[st
         metrics = json.loads((sweep / name / "metrics.json").read_text())
         config = OmegaConf.load(sweep / name / ".hydra" / "config.yaml")
         ran.append((metrics["channel"], metrics["levels"], config.model.heads, config.model.out_heads, config.seed))
-    assert ran == [("real", None, 8, 1, 0), *[("discrete", m, 8, 1, 0) for m in (16, 8, 4, 2)],
-                   ("discrete", 2, 16, 8, 0)]
+    assert ran == [("real", None, 2, 1, 0), *[("discrete", m, 2, 1, 0) for m in (16, 8, 4, 2)],
+                   ("discrete", 2, 2, 8, 0)]
     multirun = OmegaConf.load(sweep / "multirun.yaml")
     assert multirun.hydra.sweeper._target_ == TARGET
     assert list(multirun.hydra.sweeper.arms) == ["channel=real", "channel=discrete channel.levels=16,8,4,2",

@@ -410,6 +410,7 @@ def test_grid_wire_jobs():
         "gridnav", 16, "none", "goal")
 
 
+@pytest.mark.slow  # 12 arms composed; make test checks a channels preset's jobs on the grid (test_grid_channels_jobs)
 def test_vmas_channels_jobs():
     jobs, arms = _preset_jobs("vmas_channels")
     assert len(jobs) == 6 * 2 * 3

@@ -59,6 +59,8 @@ def _csv_scalars(run: Path, name: str) -> list[tuple[int, float]]:
     return [(int(s), float(v)) for s, v in (line.split(",") for line in text.splitlines())]
 
 
+@pytest.mark.slow  # wandb's own service process; make test checks the loggers' scalars in-process (csv, tensorboard)
+# and the wandb logger built in-process (test_wandb_mode_from_the_environment_wins)
 def test_wandb_offline_run_without_network_logs_every_scalar(tmp_path, seed_dir, cli_env):
     prefix = _no_network()
     env = {**cli_env, "WANDB_MODE": "offline", "HTTPS_PROXY": "http://127.0.0.1:9", "HTTP_PROXY": "http://127.0.0.1:9",
