@@ -67,11 +67,17 @@ def config_key(cfg: dict[str, Any]) -> str:
     return json.dumps(canonical(cfg), sort_keys=True)
 
 
+def _component(key: str) -> bool:
+    """Whether ``key`` is a group's component name (``model.name``): what the group's option is."""
+    return key.count(".") == 1 and key.endswith(".name")
+
+
 def key_rank(key: str) -> tuple:
-    """Where a dotted key goes in a label (and which of equally telling keys is chosen first)."""
+    """Where a dotted key goes in a label (and which of equally telling keys is chosen first): the penalty
+    weight, then by group, a group's component name before its other keys."""
     if key == LAM:
-        return (0, key)
-    return (GROUP_RANK.get(key.split(".", 1)[0], 7), key)
+        return (0, 0, key)
+    return (GROUP_RANK.get(key.split(".", 1)[0], 7), 0 if _component(key) else 1, key)
 
 
 def fmt_value(v: Any) -> str:
@@ -89,7 +95,9 @@ def fmt_value(v: Any) -> str:
 
 
 def fmt_part(key: str, v: Any) -> str:
-    """``model.hidden=8``; the penalty weight as ``λ=0.1``."""
+    """``model.hidden=8``; the penalty weight as ``λ=0.1``; a component's name as its override (``model=gcn``)."""
+    if _component(key):
+        return f"{key.split('.', 1)[0]}={fmt_value(v)}"
     return f"{'λ' if key == LAM else key}={fmt_value(v)}"
 
 

@@ -120,3 +120,13 @@ def test_long_labels_name_keys_by_their_last_part_then_are_numbered(tmp_path):
         shutil.rmtree(tmp_path / f"r{2 * i + 1}")
     got = sorted(a.label for a in group(collect(tmp_path).runs))
     assert got == sorted(f"M=16 sender_gain={g} weight_decay={wd}" for g in (10, 5) for wd in (0.001, 0.002))
+
+
+def test_arms_of_two_layers_are_named_by_the_layer(tmp_path):
+    """GAT and GCN arms also differ in dropout and in keys only the GAT has: the model's name tells them
+    apart, written as its override."""
+    for model, extra in (("gat", []), ("gcn", ["model.dropout=0.5"])):
+        for s in (0, 1):
+            over = ["channel=real", f"model.name={model}", *extra, f"seed={s}"]
+            write_run(tmp_path / f"{model}{s}", compose(over), over)
+    assert sorted(labels(tmp_path)) == ["real model=gat", "real model=gcn"]

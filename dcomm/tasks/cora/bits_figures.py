@@ -19,7 +19,7 @@ from dcomm.report.collect import Sweep  # noqa: E402
 from dcomm.report.figures import DPI, MIN_BAND, Figure, bits_text, label_n, legend_below, log_x, palette  # noqa: E402
 from dcomm.report.stats import pareto_mask  # noqa: E402
 from dcomm.report.tables import framed_note  # noqa: E402
-from dcomm.tasks.cora.report_tables import BASELINES, THESIS2_CHANNEL, THESIS_HIDDEN  # noqa: E402
+from dcomm.tasks.cora.report_tables import BASELINES, THESIS2_CHANNEL, THESIS_HIDDEN, graph_name  # noqa: E402
 
 
 def pareto_fronts(sweeps: Sequence[Sweep]) -> tuple[list[tuple[str, str, np.ndarray, str]], list[str]]:
@@ -114,7 +114,7 @@ def fig6(arms: Sequence[Arm], sweeps: Sequence[Sweep], out: Path, with_thesis: b
         axes[2].set_ylabel("validation accuracy")
         axes[2].set_title("thesis Table 3 (for comparison)", fontsize=10)
         axes[2].grid(alpha=0.3, which="both")
-    fig.suptitle("Cora: accuracy against bits per edge", fontsize=11)
+    fig.suptitle(f"{graph_name(cora)}: accuracy against bits per edge", fontsize=11)
     legend_below(fig, axes, 3)
     path = out / "fig6_acc_vs_bits.png"
     fig.savefig(path, dpi=DPI)
@@ -205,7 +205,7 @@ def fig_accounting(arms: Sequence[Arm], out: Path, styles: Optional[dict] = None
     axes[0].set_ylabel("test accuracy")
     for ax in axes:
         log_x(ax)
-    fig.suptitle("Cora: test accuracy against bits per edge, by accounting", fontsize=11)
+    fig.suptitle(f"{graph_name(cora)}: test accuracy against bits per edge, by accounting", fontsize=11)
     legend_below(fig, axes, 4)
     path = out / "fig7_acc_vs_accounting.png"
     fig.savefig(path, dpi=DPI)

@@ -20,6 +20,19 @@ THESIS2_CHANNEL = "discrete"
 THESIS_HIDDEN = 8
 
 
+def graph_name(arms: list[Arm]) -> str:
+    """The graph the arms ran on (``task.dataset``, or a user loader's path), joined if several."""
+    names = sorted({str(a.get("task.loader") or a.get("task.dataset") or "Cora") for a in arms})
+    return " / ".join(names) if names else "Cora"
+
+
+def in_thesis_setting(a: Arm) -> bool:
+    """Whether an arm is the thesis's experiment: the GAT on Cora's standard split (other graphs, layers or
+    splits have no thesis number to stand beside)."""
+    return (a.get("task.loader") is None and a.get("task.dataset", "Cora") == "Cora"
+            and a.get("task.split.kind", "standard") == "standard" and a.get("model.name", "gat") == "gat")
+
+
 def _num(v: float) -> str:
     return "–" if v is None or math.isnan(v) else f"{v:.0f}"
 
@@ -49,7 +62,7 @@ def _thesis2_key(a: Arm) -> Optional[str]:
     """The thesis Table 2 row of an arm: its M at λ = 0 and 8 features per head (the GAT default the
     thesis used), or the real row."""
     hidden, levels = a.get("model.hidden"), a.get("channel.levels")
-    if hidden is not None and hidden != THESIS_HIDDEN:
+    if not in_thesis_setting(a) or (hidden is not None and hidden != THESIS_HIDDEN):
         return None
     if a.channel == "real":
         return "real"
@@ -61,6 +74,8 @@ def _thesis2_key(a: Arm) -> Optional[str]:
 def _thesis3_match(a: Arm) -> Optional[dict[str, str]]:
     """The thesis Table 3 row of the same channel, features per head, M and λ."""
     hidden, levels, lam = a.get("model.hidden"), a.get("channel.levels"), a.lam
+    if not in_thesis_setting(a):
+        return None
     for r in reference.load("table3"):
         if r["channel"] != a.channel or not is_number(hidden) or int(r["message_length"]) != int(hidden):
             continue
@@ -72,7 +87,8 @@ def _thesis3_match(a: Arm) -> Optional[dict[str, str]]:
     return None
 
 
-def _cora_markdown(thesis_bits: bool) -> list[tuple[str, Callable[[dict[str, Any]], str]]]:
+def _cora_markdown(thesis_bits: bool, thesis: bool = True) -> list[tuple[str, Callable[[dict[str, Any]], str]]]:
+    """The table's columns; the thesis's only where some arm has a thesis row (``thesis``)."""
     cols: list[tuple[str, Callable[[dict[str, Any]], str]]] = [
         ("arm", lambda r: r["arm"]),
         ("n", lambda r: f"{r['n']}" + (f" (+{r['unfinished']} unfinished)" if r["unfinished"] else "")),
@@ -81,7 +97,9 @@ def _cora_markdown(thesis_bits: bool) -> list[tuple[str, Callable[[dict[str, Any
         ("test acc", lambda r: fmt_summary(r["_test_acc"], 4)),
         ("expected bits/edge", lambda r: fmt_summary(r["_expected_bits_per_edge"], 1)),
     ]
-    if thesis_bits:
+    if not thesis:
+        cols = [c for c in cols if not c[0].startswith("thesis")]
+    if thesis_bits and thesis:
         cols.append(("thesis bits/edge",
                      lambda r: "–" if r["thesis_bits_per_edge"] is None else f"{r['thesis_bits_per_edge']:g}"))
     cols += [("payload bits/edge", lambda r: fmt_summary(r["_payload_bits_per_edge"], 1)),
@@ -99,6 +117,15 @@ CODED_NOTE = ("Huffman: each layer's whole messages as codewords of a Huffman co
               "– for channels that send no symbols.")
 
 
+THESIS2_NOTE = ("The thesis reports validation accuracy only (thesis Table 2, `dcomm.reference.load('table2')`), "
+                "matched on M at λ = 0 and 8 features per head (`model.hidden`) for the GAT on Cora's standard split; "
+                "its real row likewise (– elsewhere). ")
+THESIS3_NOTE = ("Thesis columns: thesis Table 3 (`dcomm.reference.load('table3')`, validation accuracy, its own bits "
+                "accounting: its real baseline is 3840 bits per edge where ours is 32 x 71 = 2272), matched on M, "
+                "lambda and features per head (`channel.levels`, `loss.lam`, `model.hidden`) for the GAT on Cora's "
+                "standard split; – where the thesis has no such row. ")
+
+
 def table2(arms: list[Arm]) -> Optional[Table]:
     """Thesis Table 2: accuracy by message levels M (and the real channel), thesis values beside."""
     if not arms:
@@ -110,15 +137,13 @@ def table2(arms: list[Arm]) -> Optional[Table]:
         key = _thesis2_key(a)
         rows.append({**arm_row(a, keys), **summaries(a, CORA_METRICS),
                      "thesis_val_acc": thesis.get(key) if key else None})
+    with_thesis = any(r["thesis_val_acc"] is not None for r in rows)
     caption = ("Mean ± 95% Student-t CI over the finished seeds (n). Accuracy at the epoch of best validation "
-               "accuracy. The thesis reports validation accuracy only (thesis Table 2, "
-               "`dcomm.reference.load('table2')`), matched on M at λ = 0 and 8 features per head "
-               "(`model.hidden`); its "
-               "real row likewise. "
-               "Bits per edge summed over both layers' message elements (docs/bits.md). " + CODED_NOTE
+               "accuracy. " + (THESIS2_NOTE if with_thesis else "")
+               + "Bits per edge summed over both layers' message elements (docs/bits.md). " + CODED_NOTE
                + framed_note(arms))
-    return Table("table2_cora_levels", "Table 2: Cora accuracy by channel and message levels M", caption, rows,
-                 _cora_markdown(thesis_bits=False))
+    return Table("table2_cora_levels", f"Table 2: {graph_name(arms)} accuracy by channel and message levels M",
+                 caption, rows, _cora_markdown(False, with_thesis))
 
 
 def table3(arms: list[Arm]) -> Optional[Table]:
@@ -132,14 +157,12 @@ def table3(arms: list[Arm]) -> Optional[Table]:
         rows.append({**arm_row(a, keys), **summaries(a, CORA_METRICS),
                      "thesis_val_acc": float(ref["val_accuracy"]) if ref else None,
                      "thesis_bits_per_edge": float(ref["bits_per_edge"]) if ref else None})
-    caption = ("Mean ± 95% Student-t CI over the finished seeds (n). Thesis columns: thesis Table 3 "
-               "(`dcomm.reference.load('table3')`, validation accuracy, its own bits accounting: its real "
-               "baseline is 3840 bits per edge where ours is 32 x 71 = 2272), matched on M, lambda and "
-               "features per head (`channel.levels`, `loss.lam`, `model.hidden`); – where the thesis has no "
-               "such row. " + CODED_NOTE + framed_note(arms))
-    return Table("table3_cora_penalty", "Table 3: Cora accuracy and bits per edge by λ and M", caption, rows,
-                 _cora_markdown(thesis_bits=True))
+    with_thesis = any(r["thesis_val_acc"] is not None for r in rows)
+    caption = ("Mean ± 95% Student-t CI over the finished seeds (n). " + (THESIS3_NOTE if with_thesis else "")
+               + CODED_NOTE + framed_note(arms))
+    return Table("table3_cora_penalty", f"Table 3: {graph_name(arms)} accuracy and bits per edge by λ and M",
+                 caption, rows, _cora_markdown(True, with_thesis))
 
 
-__all__ = ["BASELINES", "CORA_KEYS", "CORA_METRICS", "THESIS2_CHANNEL", "THESIS_HIDDEN", "split_cora", "table2",
-           "table3"]
+__all__ = ["BASELINES", "CORA_KEYS", "CORA_METRICS", "THESIS2_CHANNEL", "THESIS_HIDDEN", "graph_name", "in_thesis_setting",
+           "split_cora", "table2", "table3"]

@@ -10,7 +10,7 @@ from dcomm import reference
 from dcomm.report.sections import report_module, robustness
 from dcomm.tasks.cora import report
 
-from report_synth import assert_png, read_csv, sweep_metrics, t_ci
+from report_synth import assert_png, compose, read_csv, sweep_metrics, t_ci, write_run
 
 
 def test_table2_is_the_runs_mean_and_t_ci_beside_the_thesis(sweeps, reports):
@@ -79,3 +79,23 @@ def test_the_page_has_cora_s_figures_and_its_metrics_as_csv_only(reports):
         assert f"]({f})" in text
     assert "## cora: all metrics by arm" not in text and "[cora_metrics.csv](cora_metrics.csv) (all metrics)" in text
     assert (reports["cora"] / "cora_metrics.csv").is_file() and not (reports["cora"] / "cora_curves.png").exists()
+
+
+def test_another_graph_and_layer_are_named_and_have_no_thesis_columns(tmp_path):
+    """A CiteSeer sweep of two layers: the table is named by its graph, its arms by their layer, and the
+    thesis (the GAT on Cora's standard split) stands beside none of them."""
+    from dcomm.report.collect import collect
+    from dcomm.report.document import build_report
+
+    for model in ("gat", "gcn"):
+        for ch in (["channel=real"], ["channel=discrete", "channel.levels=16"]):
+            for s in (0, 1):
+                over = [*ch, f"model.name={model}", "task.dataset=CiteSeer", f"seed={s}"]
+                write_run(tmp_path / "sweep" / f"{model}{ch[-1]}{s}", compose(over), over)
+    build_report(collect(tmp_path / "sweep"), tmp_path / "page")
+    text = (tmp_path / "page" / "report.md").read_text()
+    assert "## Table 2: CiteSeer accuracy by channel and message levels M" in text and "Cora accuracy" not in text
+    assert "thesis" not in text.split("## Table 2", 1)[1].split("##", 1)[0]  # no thesis column, no thesis note
+    table = read_csv(tmp_path / "page" / "table2_cora_levels.csv")
+    assert sorted(table) == ["M=16 model=gat", "M=16 model=gcn", "real model=gat", "real model=gcn"]
+
