@@ -19,5 +19,7 @@ fanout: [10, 10]        # train.batch: neighbours sampled per node, first of eac
 batch_seed: null        # train.batch: seeds the batches' order and neighbour draws; null: the run's seed
 partitions: null        # null: train in this process; P: partition-parallel over P ranks on this machine (gloo on
                         # 127.0.0.1; this process is rank 0 and keeps the run's files), cut links' messages
-                        # cross as the channel's symbols (dcomm/tasks/cora/partitioned.py, docs/distributed.md)
+                        # cross as the channel's streams (dcomm/tasks/cora/partitioned.py, docs/distributed.md)
 partitioner: metis      # train.partitions: metis (pymetis, few cut edges) | blocks (contiguous node ids)
+wire: coded             # train.partitions: what crosses a cut link: coded (the channel's entropy-coded stream
+                        # under the prior, else its framed stream) | fixed (a byte or more per symbol; float32)

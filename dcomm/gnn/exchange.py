@@ -1,15 +1,16 @@
-r"""A channel layer's cut links between ranks: symbols forward as bytes, 32-bit gradients back.
+r"""A channel layer's cut links between ranks: the channel's coded stream forward, 32-bit gradients back.
 
 In partition-parallel training (:mod:`dcomm.tasks.cora.partitioned`) every rank runs each channel layer
 over the whole graph's links, with the features of the nodes it does not hold at zero, so what it
 computes is right exactly on the links whose sender it holds. :class:`CutExchange` is the layer's
-:attr:`~dcomm.gnn.links.ChannelLinks.link_exchange` hook. For each link :math:`j \to i` whose sender
-:math:`j` this rank holds and whose receiver :math:`i` rank :math:`q` holds, it sends what the channel
-put on the wire (:attr:`~dcomm.channels.Transmission.sent`: the symbols, or a real channel's values) to
-:math:`q` as bytes (:func:`pack`); for each link into one of its nodes from a node of rank :math:`p`,
-it receives those bytes from :math:`p` and rebuilds the value with
-:meth:`~dcomm.channels.Channel.receive` and the link's dither, which every rank drew alike (the whole
-layer's dither from the same seeded generator, then this link's row). The rebuilt values replace the
+:attr:`~dcomm.gnn.links.ChannelLinks.link_exchange` hook. For each peer rank :math:`q`, the links
+:math:`j \to i` whose sender :math:`j` this rank holds and whose receiver :math:`i` rank :math:`q` holds
+carry what the channel put on the wire (:attr:`~dcomm.channels.Transmission.sent`: the symbols, or a real
+channel's values) to :math:`q` as one payload (:class:`~dcomm.gnn.cut_codec.CutCodec`: by default the
+channel's entropy-coded stream under the layer's prior, preceded by its size); from each peer :math:`p`
+it receives the payload of the links into its nodes, decodes it and rebuilds the values with
+:meth:`~dcomm.channels.Channel.receive` and the links' dither, which every rank drew alike (the whole
+layer's dither from the same seeded generator, then these links' rows). The rebuilt values replace the
 rows this rank computed from zeros.
 
 Backward, the received values' gradients (``float32``) go back to the ranks that sent them and enter
@@ -17,9 +18,10 @@ their senders' rows, so each rank's backward is its share of the single process'
 straight-through channel: summed over ranks (the gradients' all-reduce), it is the gradient of one
 process, to float rounding.
 
-Bytes per layer and step, ``c`` the cut links from rank ``q`` to rank ``p`` and ``n`` the elements of one
-message: forward ``c * n * itemsize`` (:func:`wire_dtype`: 1 byte for at most 256 symbols, 2 for at most
-32768, 4 beyond; 4 for a real channel's float32), backward ``c * n * 4``.
+Bytes per layer, forward pass and rank pair (``c`` cut links, ``n`` elements a message): the stream
+(kind :data:`FORWARD`: the channel's stream of the ``c`` messages, header included; ``train.wire=fixed``:
+``c * n * itemsize``), and for a symbol stream its size (kind :data:`SIZE`, :data:`SIZE_BYTES`); per
+training step backward ``c * n * 4`` (kind :data:`BACKWARD`).
 """
 
 from __future__ import annotations
@@ -29,33 +31,15 @@ from typing import Optional
 import torch
 from torch import Tensor
 
+from dcomm.bits.priors import Prior
 from dcomm.channels import Channel, Transmission
+from dcomm.gnn.cut_codec import SIZE_BYTES, CutCodec, read_size, size_bytes
 from dcomm.link.gloo import GlooWire
 
-FORWARD, BACKWARD = "forward", "backward"
-
-
-def wire_dtype(channel: Channel) -> torch.dtype:
-    """The integer type a message element crosses as: the smallest that holds the channel's symbols, or
-    ``float32`` for a channel without an alphabet (its values)."""
-    levels = channel.alphabet_size
-    if levels is None:
-        return torch.float32
-    if levels <= 256:
-        return torch.uint8
-    return torch.int16 if levels <= 1 << 15 else torch.int32
-
-
-def pack(channel: Channel, sent: Tensor) -> Tensor:
-    """``sent`` (symbols or values, any shape) as the ``uint8`` bytes that cross (native byte order: the
-    ranks share one machine's)."""
-    return sent.detach().to(wire_dtype(channel)).contiguous().reshape(-1).view(torch.uint8)
-
-
-def unpack(channel: Channel, data: Tensor, shape: tuple[int, ...]) -> Tensor:
-    """Inverse of :func:`pack`: the symbols (``int64``) or values (``float32``) of ``shape``."""
-    out = data.view(wire_dtype(channel)).reshape(shape)
-    return out.float() if channel.alphabet_size is None else out.long()
+FORWARD, SIZE, BACKWARD = "forward", "size", "backward"
+#: the kinds of bytes counted, in the order of :mod:`dcomm.tasks.cora.partitioned`'s table
+KINDS = (FORWARD, SIZE, BACKWARD)
+TAGS = 3  # per layer: the stream, its gradients, its size
 
 
 class CutLinks:
@@ -98,14 +82,18 @@ class CutExchange:
     Args:
         wire: this rank's :class:`~dcomm.link.gloo.GlooWire`.
         owner: the rank of each node ``(N,)``.
-        channel: the layer's channel (:func:`pack` and :meth:`~dcomm.channels.Channel.receive`).
+        channel: the layer's channel (:meth:`~dcomm.channels.Channel.receive`).
         layer: the layer's index, which tags its messages.
+        prior: the layer's coder prior (None: none), for the entropy-coded stream.
+        wire: the payloads' format (``train.wire``: ``"coded"`` or ``"fixed"``, :class:`CutCodec`).
 
     The cut (:class:`CutLinks`) is found at the first call, from the layer's links, and kept.
     """
 
-    def __init__(self, wire: GlooWire, owner: Tensor, channel: Channel, layer: int) -> None:
+    def __init__(self, wire: GlooWire, owner: Tensor, channel: Channel, layer: int, prior: Optional[Prior] = None,
+                 wire_format: str = "coded") -> None:
         self.wire, self.owner, self.channel, self.layer = wire, owner, channel, layer
+        self.codec = CutCodec(channel, prior, wire_format)
         self.cut: Optional[CutLinks] = None
         self._shape: tuple[int, ...] = ()
 
@@ -117,20 +105,30 @@ class CutExchange:
         cut, self._shape = self.cut, tuple(value.shape[1:])
         if not cut.out_rows and not cut.in_rows:  # one rank, or a part with no cut link
             return value
-        symbols = sent.sent
-        works = [self.wire.send(pack(self.channel, symbols.index_select(0, rows)), q, 2 * self.layer, FORWARD)
-                 for q, rows in cut.out_rows.items()]
-        item = torch.empty(0, dtype=wire_dtype(self.channel)).element_size()
-        buffers = {p: torch.empty(rows.numel() * value[0].numel() * item, dtype=torch.uint8)
-                   for p, rows in cut.in_rows.items()}
-        works += [self.wire.recv(buffers[p], p, 2 * self.layer, FORWARD) for p in cut.in_rows]
+        symbols, eps, codec, tag = sent.sent, sent.eps, self.codec, TAGS * self.layer
+        dither = lambda rows: None if eps is None else eps.index_select(0, rows)  # noqa: E731
+        payloads = {q: codec.encode(symbols.index_select(0, rows), dither(rows)) for q, rows in cut.out_rows.items()}
+        works, sizes = [], {}
+        for q, data in payloads.items():
+            if codec.sized:
+                sizes[q] = size_bytes(data.numel())
+                works.append(self.wire.send(sizes[q], q, tag + 2, SIZE))
+            works.append(self.wire.send(data, q, tag, FORWARD))
+        elements = value[0].numel()
+        if codec.sized:
+            heads = {p: torch.empty(SIZE_BYTES, dtype=torch.uint8) for p in cut.in_rows}
+            for w in [self.wire.recv(heads[p], p, tag + 2, SIZE) for p in cut.in_rows]:
+                w.wait()
+            lengths = {p: read_size(heads[p]) for p in cut.in_rows}
+        else:
+            lengths = {p: codec.size(rows.numel() * elements) for p, rows in cut.in_rows.items()}
+        buffers = {p: torch.empty(lengths[p], dtype=torch.uint8) for p in cut.in_rows}
+        works += [self.wire.recv(buffers[p], p, tag, FORWARD) for p in cut.in_rows]
         for work in works:
             work.wait()
-        eps = sent.eps
-        received = torch.cat([self.channel.receive(unpack(self.channel, buffers[p], (rows.numel(), *self._shape)),
-                                                   None if eps is None else eps.index_select(0, rows))
-                              for p, rows in cut.in_rows.items()]).to(value.dtype) if cut.in_rows \
-            else value.new_zeros((0, *self._shape))
+        received = torch.cat([
+            self.channel.receive(codec.decode(buffers[p], (rows.numel(), *self._shape), dither(rows)), dither(rows))
+            for p, rows in cut.in_rows.items()]).to(value.dtype) if cut.in_rows else value.new_zeros((0, *self._shape))
         return _Substitute.apply(value, received, self)
 
     def backward(self, grad: Tensor) -> Tensor:
@@ -138,7 +136,7 @@ class CutExchange:
         cut = self.cut
         assert cut is not None
         grad = grad.contiguous()
-        tag = 2 * self.layer + 1
+        tag = TAGS * self.layer + 1
         works = [self.wire.send(grad.index_select(0, rows).float().contiguous().reshape(-1).view(torch.uint8),
                                 p, tag, BACKWARD) for p, rows in cut.in_rows.items()]
         buffers = {q: torch.empty(rows.numel() * grad[0].numel() * 4, dtype=torch.uint8)
@@ -152,4 +150,4 @@ class CutExchange:
         return out
 
 
-__all__ = ["BACKWARD", "CutExchange", "CutLinks", "FORWARD", "pack", "unpack", "wire_dtype"]
+__all__ = ["BACKWARD", "CutExchange", "CutLinks", "FORWARD", "KINDS", "SIZE"]

@@ -2,7 +2,7 @@
 
 :class:`GlooWire` is one rank's end: point-to-point :meth:`~GlooWire.send` / :meth:`~GlooWire.recv` of byte
 tensors (every payload is ``uint8``, so what is counted is what gloo carries, headers of gloo's own aside),
-:meth:`~GlooWire.allreduce_` of float tensors, :meth:`~GlooWire.broadcast_object` (rank 0's commands) and
+:meth:`~GlooWire.allreduce_` of float tensors, :meth:`~GlooWire.broadcast_object` (rank 0's commands), :meth:`~GlooWire.identical` (a replica check) and
 the byte counters :attr:`~GlooWire.sent` / :attr:`~GlooWire.received` per ``(peer, kind)``.
 
 The rendezvous is a :class:`torch.distributed.FileStore` in a folder the launcher creates (a
@@ -15,8 +15,9 @@ from __future__ import annotations
 
 import datetime
 import pickle
+import zlib
 from collections import Counter
-from typing import Any, Optional
+from typing import Any, Iterable, Optional
 
 import torch
 from torch import Tensor
@@ -91,6 +92,16 @@ class GlooWire:
                else torch.empty(int(size[0]), dtype=torch.uint8))
         self.broadcast_(buf)
         return obj if self.rank == 0 else pickle.loads(buf.numpy().tobytes())
+
+    def identical(self, tensors: Iterable[Tensor]) -> bool:
+        """Whether every rank holds the same ``tensors`` (a CRC32 of their bytes, compared over the ranks)."""
+        crc = 0
+        for t in tensors:
+            crc = zlib.crc32(t.detach().contiguous().cpu().numpy().tobytes(), crc)
+        digests = torch.zeros(self.world, dtype=torch.float64)
+        digests[self.rank] = crc  # exact: a CRC32 fits a float64's mantissa
+        self.allreduce_(digests)
+        return bool((digests == digests[0]).all())
 
     def bytes(self) -> dict[str, int]:
         """The counters as ``{"<kind>_<this rank>_to_<peer>": n, "<kind>_<peer>_to_<this rank>": n}``."""

@@ -27,6 +27,13 @@ def test_ranks_meet_exchange_bytes_sum_and_take_rank_0s_commands(gloo_ranks):
     assert out[1][3] == {"forward_1_to_0": 4, "forward_0_to_1": 3}
 
 
+def test_ranks_tell_whether_they_hold_the_same_tensors(gloo_ranks):
+    same = torch.arange(6.0).reshape(2, 3)
+    out = gloo_ranks(2, lambda wire: (wire.identical([same, torch.ones(2)]),
+                                      wire.identical([same, torch.tensor([1.0, 1.0 + wire.rank * 1e-7])])))
+    assert out == {0: (True, False), 1: (True, False)}
+
+
 def test_a_world_of_one_reduces_and_broadcasts_to_itself(tmp_path):
     wire = GlooWire(str(tmp_path / "store"), 0, 1)
     try:

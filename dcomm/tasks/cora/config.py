@@ -91,7 +91,9 @@ class CoraTrainConfig:
     ``partitions`` null trains in this process; a number ``P`` trains partition-parallel over ``P`` ranks
     (this process is rank 0, the others are spawned), the graph cut by ``partitioner`` (``metis`` or
     ``blocks``), the cut links' messages crossing between ranks over gloo
-    (:mod:`dcomm.tasks.cora.partitioned`); ``P = 1`` is bit for bit the run in this process."""
+    (:mod:`dcomm.tasks.cora.partitioned`) as ``wire`` says: ``coded`` (the channel's entropy-coded stream
+    under the layer's prior, else its framed stream) or ``fixed`` (an integer per symbol, or ``float32``)
+    (:mod:`dcomm.gnn.cut_codec`); ``P = 1`` is bit for bit the run in this process."""
 
     name: str
     epochs: int
@@ -106,6 +108,7 @@ class CoraTrainConfig:
     batch_seed: Optional[int] = None
     partitions: Optional[int] = None
     partitioner: str = "metis"
+    wire: str = "coded"
 
     def __post_init__(self) -> None:
         integer("train.epochs", self.epochs, 1)
@@ -118,13 +121,14 @@ class CoraTrainConfig:
         integer("train.batch_seed", self.batch_seed, 0, null=True)
         integer("train.partitions", self.partitions, 1, null=True)
         one_of("train.partitioner", self.partitioner, ("metis", "blocks"))
+        one_of("train.wire", self.wire, ("coded", "fixed"))
 
     @staticmethod
     def irrelevant_keys(values: Mapping[str, Any]) -> set[str]:
         """Full-batch (``batch`` null) samples nothing: the run is the one from before mini-batches; one
         partition (or none) is the run in one process, bit for bit."""
         drop = set() if values.get("batch") is not None else {"batch", "fanout", "batch_seed"}
-        return drop if values.get("partitions") not in (None, 1) else drop | {"partitions", "partitioner"}
+        return drop if values.get("partitions") not in (None, 1) else drop | {"partitions", "partitioner", "wire"}
 
 
 def check_partitioned(train: "CoraTrainConfig", objs: Mapping[str, Any]) -> None:

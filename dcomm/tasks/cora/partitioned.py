@@ -3,9 +3,9 @@
 The graph is cut into ``P`` parts (:func:`dcomm.graphs.partition.owners`, METIS by default). Rank ``r``
 holds the features, labels and loss of the nodes of part ``r``; the model and optimizer are replicated.
 Per layer each rank computes the channel's messages of its own senders, sends those on cut links to
-the ranks that hold their receivers as the channel's symbols in bytes, and rebuilds the messages it
-receives with the shared dither (:class:`dcomm.gnn.exchange.CutExchange`); backward, the received
-values' 32-bit gradients go back. Every rank runs each layer over the whole graph's shape, the nodes it
+the ranks that hold their receivers as the channel's coded stream (``train.wire``,
+:mod:`dcomm.gnn.cut_codec`), and rebuilds the messages it receives with the same prior and the shared
+dither (:class:`dcomm.gnn.exchange.CutExchange`); backward, the received values' 32-bit gradients go back. Every rank runs each layer over the whole graph's shape, the nodes it
 does not hold at zero, so each random draw (dropout masks, the GAT's attention dropout, the channel's
 dither) is the single process's draw, drawn alike on every rank from the same generator state: exact,
 at the price of each rank computing (and drawing) the whole graph's tensors; only the cut links' messages
@@ -33,7 +33,7 @@ import torch
 import torch.nn.functional as F
 
 from dcomm.channels import Transmission, build_channel
-from dcomm.gnn.exchange import CutExchange
+from dcomm.gnn.exchange import KINDS, CutExchange
 from dcomm.gnn.links import EdgeMessages
 from dcomm.graphs.build import build_graph
 from dcomm.graphs.partition import owners
@@ -64,10 +64,12 @@ class PartitionedCoraTask(CoraTask):
         self.counts = {k: int(m.sum()) for k, m in self.masks.items()}  # global counts: every rank knows the split
         self.local = {k: m & self.owned for k, m in self.masks.items()}
         self.convs = [model.conv1, model.conv2]
+        wire_format = getattr(objs["train"], "wire", "coded")
         for layer, conv in enumerate(self.convs):
-            conv.link_exchange = CutExchange(wire, owner, channel, layer)
+            conv.link_exchange = CutExchange(wire, owner, channel, layer, conv.codec.prior, wire_format)
             conv.link_owned = self.owned.to(torch.float32)
         self.wire_bytes: dict[str, int] = {}
+        self.forward_bytes: dict[str, int] = {}  # the last whole-graph measurement's forward (final_metrics)
         self._processes = processes or []
         # rank 0 ends the run (the other ranks leave the group when rank 0 says stop: rank_main); a task
         # dropped before its end (an error, a Ctrl-C) ends the other ranks at once, at the latest at exit
@@ -137,6 +139,7 @@ class PartitionedCoraTask(CoraTask):
             metrics["cut_links"] = [int(n) for n in self._sum([float(e.cut.incoming.numel() if e.cut else 0)
                                                                for e in self._exchanges()])]  # per layer, both ways
             metrics["wire_bytes_per_epoch"] = self.wire_bytes  # the last epoch's: a training step and an evaluation
+            metrics["wire_bytes_per_forward"] = self.forward_bytes  # the selected model's, at the measured draw
         if self.rank == 0:
             self._command("stop")
             self.close()
@@ -154,11 +157,11 @@ class PartitionedCoraTask(CoraTask):
     def _counters(self) -> dict[str, int]:
         """Bytes every rank handed to gloo so far, per ``<kind>_<from>_to_<to>`` (summed over the ranks)."""
         world = self.wire.world
-        table = torch.zeros(2, world, world, dtype=torch.float64)
+        table = torch.zeros(len(KINDS), world, world, dtype=torch.float64)
         for (peer, kind), n in self.wire.sent.items():
-            table[0 if kind == "forward" else 1, self.rank, peer] += n
+            table[KINDS.index(kind), self.rank, peer] += n
         self.wire.allreduce_(table)
-        return {f"{kind}_{a}_to_{b}": int(table[i, a, b]) for i, kind in enumerate(("forward", "backward"))
+        return {f"{kind}_{a}_to_{b}": int(table[i, a, b]) for i, kind in enumerate(KINDS)
                 for a in range(world) for b in range(world) if a != b and table[i, a, b]}
 
     def _sum(self, values: list[float], dtype: torch.dtype = torch.float64) -> list[float]:
@@ -194,6 +197,15 @@ class PartitionedCoraTask(CoraTask):
                 if prior is not None:
                     counts = self.channel.symbol_counts(m.nodes, len(prior.shape), m.weight)
                     prior.fit_counts(self.wire.allreduce_(counts.contiguous()))
+        self._check_priors()
+
+    def _check_priors(self) -> None:
+        """Raise unless every rank holds the same priors (:meth:`GlooWire.identical`): the receivers decode
+        the entropy-coded streams with them."""
+        if self.wire.world > 1 and not self.wire.identical(
+                buf for m in self.model.messages() for prior in (m.prior, m.rate_prior) if prior is not None
+                for buf in prior.state_dict().values()):
+            raise RuntimeError(f"dcomm: the priors differ across the ranks after an update (rank {self.rank})")
 
     @torch.no_grad()
     def _evaluate(self) -> EvalResult:
@@ -214,7 +226,9 @@ class PartitionedCoraTask(CoraTask):
     def _whole_messages(self) -> list[EdgeMessages]:
         """An eval-mode forward on every rank, then each layer's messages of the whole graph on every rank:
         each rank's senders' rows, the others' zeros, summed over the ranks (exact: one rank per row)."""
+        before = self._counters()
         self.model(self.x, self.data.edge_index)
+        self.forward_bytes = {k: v - before.get(k, 0) for k, v in self._counters().items() if v - before.get(k, 0)}
         out = []
         for m in self.model.messages():
             t = m.transmission

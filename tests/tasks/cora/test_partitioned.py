@@ -2,7 +2,8 @@
 
 One partition is the run in one process bit for bit; two partitions (spawned ranks over gloo on
 127.0.0.1) train the same curve, select the same model and count the same bits to float rounding, and
-the bytes handed to gloo are those the cut links' messages take.
+the bytes handed to gloo are the channel's own streams of the cut links' messages (``train.wire=coded``)
+or a fixed width per element (``train.wire=fixed``).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from torch_geometric.utils import remove_self_loops
 from dcomm.checkpoint import CHECKPOINT, MODEL_FILE, load_checkpoint
 from dcomm.config import ConfigError
 from dcomm.graphs.build import build_graph
+from dcomm.gnn.cut_codec import CutCodec
 from dcomm.graphs.partition import owners
 from dcomm.runner import run
 from dcomm.tasks.cora.partitioned import PartitionedCoraTask
@@ -28,7 +30,7 @@ GRAPH = ("task.dataset=synthetic", "task.split.kind=random", "task.synthetic.nod
          "task.synthetic.degree=6", "model.heads=2", "model.hidden=4", "train.epochs=6", "train.log_every=0",
          "train.threads=1", "logger=csv")
 WALL = ("train_seconds",)
-DISTRIBUTED = ("partitions", "cut_links", "wire_bytes_per_epoch")  # what only a partitioned run reports
+DISTRIBUTED = ("partitions", "cut_links", "wire_bytes_per_epoch", "wire_bytes_per_forward")  # what only a partitioned run reports
 
 
 def _rows(path) -> list[dict[str, str]]:
@@ -58,9 +60,11 @@ def test_one_partition_is_the_run_in_one_process_bit_for_bit(tmp_path, compose):
     assert all(torch.equal(a[k], b[k]) for k in a)
 
 
-@pytest.mark.parametrize("channel", [("channel=real",),
-                                     ("channel=discrete", "channel.levels=4", "loss.lam=0.1", "loss.rate=0.01")],
-                         ids=["real", "M=4-penalty-rate"])
+M4 = ("channel=discrete", "channel.levels=4", "loss.lam=0.1", "loss.rate=0.01")
+
+
+@pytest.mark.parametrize("channel", [("channel=real",), M4, (*M4, "train.wire=fixed")],
+                         ids=["real", "M=4-penalty-rate", "M=4-fixed-wire"])
 def test_two_partitions_train_as_one_process_to_float_rounding(tmp_path, compose, channel):
     """Measured (synthetic graph of 200 nodes, GAT 2x4, 6 epochs, seed 1, METIS, torch 2.13 CPU): the logged
     loss, task loss, penalty, rate and validation loss of every epoch differ by at most 4.8e-7 (real) and
@@ -96,22 +100,40 @@ def test_two_partitions_train_as_one_process_to_float_rounding(tmp_path, compose
     assert torch.equal(la.argmax(-1), lb.argmax(-1))
 
     # The bytes handed to gloo per epoch: a training step's forward and backward, an evaluation's forward.
-    # Every cut link's message crosses once per forward, ``elements`` symbols of 1 byte (M <= 256) or a
-    # real channel's float32 values; its gradient once per step backward, as float32.
+    # Every cut link's gradient crosses once per step backward, as float32. Forward, per layer and rank pair:
+    # a real channel's float32 values (its framed stream: no header, no size); M=4's entropy-coded stream of
+    # the pair's links, preceded by its 4-byte size (coded), or a byte per symbol (fixed).
     owner = owners(data.num_nodes, 2, data.edge_index, "metis")
     src, dst = remove_self_loops(data.edge_index)[0]
-    cut = {(a, b): int(((owner[src] == a) & (owner[dst] == b)).sum()) for a, b in ((0, 1), (1, 0))}
+    rows = {(a, b): torch.nonzero((owner[src] == a) & (owner[dst] == b)).squeeze(-1) for a, b in ((0, 1), (1, 0))}
     elements = 2 * 4 + 1 * 4  # heads x hidden in the first layer, out_heads x classes in the second
-    item = 4 if "channel=real" in channel else 1
+    real, fixed = "channel=real" in channel, "train.wire=fixed" in channel
+    per_epoch = two["wire_bytes_per_epoch"]
+    for (a, b), r in rows.items():
+        assert per_epoch[f"backward_{a}_to_{b}"] == r.numel() * elements * 4
+        if real or fixed:
+            assert per_epoch[f"forward_{a}_to_{b}"] == 2 * r.numel() * elements * (4 if real else 1)
+        else:
+            assert per_epoch[f"size_{a}_to_{b}"] == 2 * 2 * 4  # two layers, two forward passes
+            assert 2 * 2 * 23 < per_epoch[f"forward_{a}_to_{b}"] < r.numel() * elements  # under 4 bits a symbol
+    assert set(per_epoch) == {f"{k}_{a}_to_{b}" for (a, b) in rows for k in ("forward", "backward")} | (
+        set() if real or fixed else {f"size_{a}_to_{b}" for (a, b) in rows})
+    assert two["cut_links"] == [sum(r.numel() for r in rows.values())] * 2
+    # The selected model's measured forward (the draw its bits are counted on), rebuilt here in one process: what
+    # entered gloo is, exactly, the channel's stream of each layer's cut links (framed for real, entropy-coded under
+    # the layer's prior for M=4, headers included) and the streams' sizes
     expected = {}
-    for (a, b), links in cut.items():
-        expected[f"forward_{a}_to_{b}"] = 2 * links * elements * item
-        expected[f"backward_{a}_to_{b}"] = links * elements * 4
-    assert two["wire_bytes_per_epoch"] == expected
-    assert two["cut_links"] == [sum(cut.values())] * 2
-    if item == 4:  # a real channel's framed stream is its float32 values, no header: per forward, what crosses
-        for (a, b), links in cut.items():
-            assert expected[f"forward_{a}_to_{b}"] == 2 * links * one["framed_bits_per_edge"] / 8
+    for conv, m in zip((mb.conv1, mb.conv2), mb.messages()):  # eval_logits left the measured draw's messages
+        assert torch.equal(m.src, src)
+        codec = CutCodec(cb, conv.codec.prior, "fixed" if fixed else "coded")
+        for (a, b), r in rows.items():
+            stream = codec.encode(m.sent.index_select(0, r), None if m.eps is None else m.eps.index_select(0, r))
+            expected[f"forward_{a}_to_{b}"] = expected.get(f"forward_{a}_to_{b}", 0) + stream.numel()
+            if codec.sized:
+                expected[f"size_{a}_to_{b}"] = expected.get(f"size_{a}_to_{b}", 0) + 4
+    assert two["wire_bytes_per_forward"] == expected
+    if real:  # a real channel's framed stream is its float32 values: one forward carries its framed bits of the cut
+        assert sum(expected.values()) == sum(r.numel() for r in rows.values()) * one["framed_bits_per_edge"] / 8
 
 
 def test_an_interrupted_partitioned_run_resumes_to_the_uninterrupted_result(tmp_path, compose, monkeypatch,
