@@ -172,6 +172,7 @@ def _remove_if_new(run_dir: Path) -> None:
 def run_job(cfg: DictConfig) -> Any:
     """Hydra's task function: validate, skip / resume / start the run (dcomm.runs), run it (dcomm.runner)."""
     from dcomm.checkpoint import CheckpointError
+    from dcomm.link.watchdog import LostRank
     from dcomm.memory import keep_freed_memory
     from dcomm.runner import Experiment, summary
     from dcomm.runs import ResumeError, start_job
@@ -192,6 +193,9 @@ def run_job(cfg: DictConfig) -> Any:
         _remove_if_new(run_dir)
         sys.stderr.write(f"dcomm: error: {exc}\n")
         sys.exit(2)
+    except LostRank as exc:  # the run dir stays: resume=true continues from its last checkpoint
+        sys.stderr.write(f"dcomm: error: {exc}\n")
+        sys.exit(1)
     log.info("%s -> %s", summary(str(metrics.get("task")), metrics), run_dir)
     try:
         return objective_values(metrics, list(cfg.objectives) if cfg.get("objectives") else None)

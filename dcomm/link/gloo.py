@@ -14,6 +14,7 @@ torch's default group, so two runs in one process (tests) do not meet.
 from __future__ import annotations
 
 import datetime
+import os
 import pickle
 import zlib
 from collections import Counter
@@ -33,6 +34,7 @@ class GlooWire:
         sent, received: bytes of the payloads handed to / taken from gloo, per ``(peer, kind)``
             (``kind``: the caller's label, e.g. ``"forward"`` or ``"backward"``); collectives are not
             counted (the gradients' all-reduce is the same in any data-parallel run).
+        pids: every rank's process id, met through the store (:mod:`dcomm.link.watchdog` watches them).
     """
 
     def __init__(self, store_path: str, rank: int, world: int, timeout_s: float = TIMEOUT_S) -> None:
@@ -49,6 +51,8 @@ class GlooWire:
         self._store = dist.FileStore(store_path, world)
         self._store.set_timeout(timeout)
         self.group = ProcessGroupGloo(self._store, rank, world, opts)
+        self._store.set(f"pid/{rank}", str(os.getpid()))
+        self.pids = {r: int(self._store.get(f"pid/{r}")) for r in range(world)}
         self.sent: Counter[tuple[int, str]] = Counter()
         self.received: Counter[tuple[int, str]] = Counter()
 

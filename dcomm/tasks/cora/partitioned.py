@@ -23,11 +23,15 @@ stopping, checkpoints and ``metrics.json`` stay the runner's, exactly as in one 
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
+import sys
 import tempfile
+import threading
+import time
 import weakref
-from typing import Any, Mapping, Optional
+from typing import Any, Iterator, Mapping, Optional
 
 import torch
 import torch.nn.functional as F
@@ -38,6 +42,7 @@ from dcomm.gnn.links import EdgeMessages
 from dcomm.graphs.build import build_graph
 from dcomm.graphs.partition import owners
 from dcomm.link.gloo import GlooWire
+from dcomm.link.watchdog import GRACE_S, LostRank, Watchdog, wait_lost
 from dcomm.losses import add_weighted
 from dcomm.tasks.base import Objects
 from dcomm.tasks.cora.task import EVAL_SEED, CoraTask, EvalResult, measure_bits
@@ -71,9 +76,14 @@ class PartitionedCoraTask(CoraTask):
         self.wire_bytes: dict[str, int] = {}
         self.forward_bytes: dict[str, int] = {}  # the last whole-graph measurement's forward (final_metrics)
         self._processes = processes or []
+        # rank 0 watches the other ranks: one that is lost ends the run (LostRank, _guard), and the others
+        # are ended after a grace if they did not see it themselves (rank_main watches on the other ranks)
+        survivors = self._processes  # the callback holds the processes, not the task (which a finalizer ends)
+        self._watchdog = (Watchdog(wire.pids, 0, lambda lost: _end_survivors(survivors))
+                          if self.rank == 0 and wire.world > 1 else None)
         # rank 0 ends the run (the other ranks leave the group when rank 0 says stop: rank_main); a task
         # dropped before its end (an error, a Ctrl-C) ends the other ranks at once, at the latest at exit
-        self._end = (wire if self.rank == 0 else None, self._processes, store_dir)
+        self._end = (wire if self.rank == 0 else None, self._processes, store_dir, self._watchdog)
         self._closer = weakref.finalize(self, _close, *self._end, 0.0)
         for tensor in model.state_dict().values():  # every rank starts from rank 0's parameters and priors
             wire.broadcast_(tensor)
@@ -100,7 +110,7 @@ class PartitionedCoraTask(CoraTask):
         try:
             return cls._build(objs, seed, GlooWire(store, 0, world), owner, data, processes, store_dir)
         except BaseException:
-            _close(None, processes, store_dir, 0.0)
+            _close(None, processes, store_dir, None, 0.0)
             raise
 
     @classmethod
@@ -120,18 +130,35 @@ class PartitionedCoraTask(CoraTask):
         if self.rank == 0:
             self.wire.broadcast_object(cmd)
 
+    @contextlib.contextmanager
+    def _guard(self) -> Iterator[None]:
+        """A failed gloo call whose cause is a lost rank raises :class:`LostRank` (the run's one line)."""
+        try:
+            yield
+        except RuntimeError as exc:
+            lost = wait_lost(self.wire.pids, self.rank) if self.wire.world > 1 else None
+            if lost is None:
+                raise
+            raise LostRank(lost, self.wire.pids[lost], self.rank) from exc
+
     def train_iteration(self) -> dict[str, Any]:
-        self._command("train", torch.get_rng_state())
-        before = self._counters()
-        row = super().train_iteration()
-        self.wire_bytes = {k: v - before.get(k, 0) for k, v in self._counters().items()}
+        with self._guard():
+            self._command("train", torch.get_rng_state())
+            before = self._counters()
+            row = super().train_iteration()
+            self.wire_bytes = {k: v - before.get(k, 0) for k, v in self._counters().items()}
         return row
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        self._command("load", dict(state))
-        super().load_state_dict(state)
+        with self._guard():
+            self._command("load", dict(state))
+            super().load_state_dict(state)
 
     def final_metrics(self) -> dict[str, Any]:
+        with self._guard():
+            return self._final_metrics()
+
+    def _final_metrics(self) -> dict[str, Any]:
         self._command("final")
         metrics = super().final_metrics()
         if self.wire.world > 1:
@@ -142,8 +169,15 @@ class PartitionedCoraTask(CoraTask):
             metrics["wire_bytes_per_forward"] = self.forward_bytes  # the selected model's, at the measured draw
         if self.rank == 0:
             self._command("stop")
+            self._stop_watching()
             self.close()
         return metrics
+
+    def _stop_watching(self) -> None:
+        """Every rank: watch the others no more, then wait until all do (the ranks may exit one by one)."""
+        if self._watchdog is not None:
+            self._watchdog.stop()
+        self._sum([0.0])
 
     def close(self) -> None:
         """Rank 0: wait for the other ranks to exit (then end any left), leave the group, remove the store."""
@@ -244,28 +278,61 @@ class PartitionedCoraTask(CoraTask):
         return out
 
 
-def _close(wire: Optional[GlooWire], processes: list, store_dir: Optional[str], wait_s: float = JOIN_S) -> None:
+def _close(wire: Optional[GlooWire], processes: list, store_dir: Optional[str], watchdog: Optional[Watchdog] = None,
+           wait_s: float = JOIN_S) -> None:
+    if watchdog is not None:
+        watchdog.stop()
+    end = time.monotonic() + wait_s
     for p in processes:
-        p.join(wait_s)
+        p.join(max(0.0, end - time.monotonic()))
+    for p in processes:
         if p.is_alive():
             p.terminate()
-            p.join(JOIN_S)
+    for p in processes:
+        p.join(JOIN_S)
     if wire is not None:
         wire.close()
     if store_dir is not None:
         shutil.rmtree(store_dir, ignore_errors=True)
 
 
+def _end_survivors(processes: list, grace_s: float = GRACE_S) -> None:
+    """Rank 0's watchdog, a rank lost: give the others ``grace_s`` to see it and end themselves, then end
+    them (rank 0's own gloo call then fails, and :meth:`PartitionedCoraTask._guard` reports the lost rank)."""
+    end = time.monotonic() + grace_s
+    for p in processes:
+        p.join(max(0.0, end - time.monotonic()))
+    for p in processes:
+        if p.is_alive():
+            p.terminate()
+
+
+_ENDING = threading.Lock()
+
+
+def _lost(rank: int, pids: Mapping[int, int], lost: int) -> None:
+    """Rank ``rank`` (>= 1) ends at once, rank ``lost`` gone: quietly when it is rank 0 (the run's owner, whose
+    end ends the run), else with the run's one line on stderr."""
+    _ENDING.acquire()  # once: the watchdog and the main thread may both get here
+    if lost != 0:
+        sys.stderr.write(f"dcomm: error: {LostRank(lost, pids[lost], rank)}\n")
+        sys.stderr.flush()
+    os._exit(1)
+
+
 def rank_main(objs: dict[str, Any], seed: int, rank: int, world: int, store: str, owner: torch.Tensor) -> None:
-    """Rank ``rank`` (>= 1): build the task as rank 0 did, then follow rank 0's commands until ``stop``."""
+    """Rank ``rank`` (>= 1): build the task as rank 0 did, then follow rank 0's commands until ``stop``; a
+    lost rank ends this one within :data:`~dcomm.link.watchdog.PERIOD_S` (:func:`_lost`)."""
     from dcomm.registry import load_plugins
 
     torch.set_num_threads(1)
     load_plugins()
     torch.manual_seed(seed)
     wire = GlooWire(store, rank, world)
+    watchdog = Watchdog(wire.pids, rank, lambda lost: _lost(rank, wire.pids, lost))
     try:
         task = PartitionedCoraTask._build(objs, seed, wire, owner)
+        task._watchdog = watchdog
         while True:
             cmd = wire.broadcast_object()
             if cmd[0] == "train":
@@ -276,8 +343,15 @@ def rank_main(objs: dict[str, Any], seed: int, rank: int, world: int, store: str
             elif cmd[0] == "final":
                 task.final_metrics()
             elif cmd[0] == "stop":
+                task._stop_watching()
                 break
+    except Exception:
+        lost = wait_lost(wire.pids, rank)
+        if lost is None:
+            raise
+        _lost(rank, wire.pids, lost)
     finally:
+        watchdog.stop()
         wire.close()
 
 

@@ -12,16 +12,23 @@ import csv
 import gc
 import json
 import multiprocessing
+import os
+import signal
+import subprocess
+import threading
+import time
 
+import psutil
 import pytest
 import torch
 from torch_geometric.utils import remove_self_loops
 
 from dcomm.checkpoint import CHECKPOINT, MODEL_FILE, load_checkpoint
 from dcomm.config import ConfigError
-from dcomm.graphs.build import build_graph
 from dcomm.gnn.cut_codec import CutCodec
+from dcomm.graphs.build import build_graph
 from dcomm.graphs.partition import owners
+from dcomm.link.watchdog import LostRank
 from dcomm.runner import run
 from dcomm.tasks.cora.partitioned import PartitionedCoraTask
 from dcomm.tasks.cora.task import eval_logits
@@ -136,22 +143,126 @@ def test_two_partitions_train_as_one_process_to_float_rounding(tmp_path, compose
         assert sum(expected.values()) == sum(r.numel() for r in rows.values()) * one["framed_bits_per_edge"] / 8
 
 
+RESUMABLE = (*GRAPH, "train.epochs=4", "train.checkpoint_every=2", "train.partitions=2")
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory, shared_data_root):
+    """The partitioned run of :data:`RESUMABLE` from start to end: its metrics and its train.csv."""
+    from composing import compose_config
+    from dcomm.config import to_objects
+
+    path = tmp_path_factory.mktemp("whole")
+    metrics = run(to_objects(compose_config(f"data.root={shared_data_root}", *RESUMABLE)), path, seed=1)
+    return metrics, (path / "train.csv").read_text()
+
+
+def _resumes(objs, path, uninterrupted) -> None:
+    """The run at ``path``, cut in epoch 3 (its last checkpoint epoch 2's), resumed: the uninterrupted run."""
+    gc.collect()
+    assert multiprocessing.active_children() == []  # the cut run's ranks are gone with its task
+    assert load_checkpoint(path / CHECKPOINT, "cora")["task"]["epoch"] == 2
+    resumed = run(objs, path, seed=1, resume=True)
+    whole, rows = uninterrupted
+    assert (path / "train.csv").read_text() == rows
+    assert {k: v for k, v in resumed.items() if k not in WALL} == {k: v for k, v in whole.items() if k not in WALL}
+
+
 def test_an_interrupted_partitioned_run_resumes_to_the_uninterrupted_result(tmp_path, compose, monkeypatch,
-                                                                           interrupt):
+                                                                           interrupt, uninterrupted):
     """Rank 0 broadcasts the checkpoint's state and its generator state: the resumed ranks go on bit for bit;
     the ranks of the interrupted run are ended when its task goes."""
-    o = compose(*GRAPH, "train.epochs=4", "train.checkpoint_every=2", "train.partitions=2")
-    whole = run(o, tmp_path / "whole", seed=1)
+    o = compose(*RESUMABLE)
     interrupt(PartitionedCoraTask, "_train_step", at_call=3)  # in epoch 3: the last checkpoint is epoch 2's
     with pytest.raises(KeyboardInterrupt):
         run(o, tmp_path / "cut", seed=1)
-    gc.collect()
-    assert multiprocessing.active_children() == []
-    assert load_checkpoint(tmp_path / "cut" / CHECKPOINT, "cora")["task"]["epoch"] == 2
     monkeypatch.undo()
-    resumed = run(o, tmp_path / "cut", seed=1, resume=True)
-    assert (tmp_path / "cut" / "train.csv").read_text() == (tmp_path / "whole" / "train.csv").read_text()
-    assert {k: v for k, v in resumed.items() if k not in WALL} == {k: v for k, v in whole.items() if k not in WALL}
+    _resumes(o, tmp_path / "cut", uninterrupted)
+
+
+def test_a_rank_killed_mid_epoch_ends_the_run_in_one_line_and_it_resumes_exactly(tmp_path, compose, monkeypatch,
+                                                                                uninterrupted):
+    """kill -9 of rank 1 while both ranks are in epoch 3's training step: rank 0's next exchange fails and the
+    run ends with the lost rank's error (the CLI's one line); the resumed run is the uninterrupted one."""
+    o = compose(*RESUMABLE)
+    real, calls, kill = PartitionedCoraTask._train_step, [0], {}
+
+    def step(self, progress):
+        calls[0] += 1
+        if calls[0] == 3:
+            (rank1,) = multiprocessing.active_children()
+            kill.update(pid=rank1.pid, at=time.monotonic())
+            os.kill(rank1.pid, signal.SIGKILL)
+        return real(self, progress)
+
+    monkeypatch.setattr(PartitionedCoraTask, "_train_step", step)
+    with pytest.raises(LostRank) as lost:
+        run(o, tmp_path / "cut", seed=1)
+    assert time.monotonic() - kill["at"] < 30
+    assert str(lost.value).startswith(f"partition-parallel training: rank 1 (pid {kill['pid']}) lost; the run ends")
+    del lost
+    monkeypatch.undo()
+    _resumes(o, tmp_path / "cut", uninterrupted)
+    assert not psutil.pid_exists(kill["pid"])
+
+
+def _launch(tmp_path, dcomm_cmd, cli_env, partitions: int) -> tuple[subprocess.Popen, list[psutil.Process]]:
+    """``dcomm`` training without end at ``partitions`` ranks, once its first checkpoint is written: the process
+    and its ranks (rank 0 first)."""
+    (tmp_path / "cwd").mkdir()
+    cmd = dcomm_cmd(*GRAPH, "train.epochs=100000", "train.patience=0", "train.checkpoint_every=2",
+                    f"train.partitions={partitions}", "channel.levels=4", f"hydra.run.dir={tmp_path}/run",
+                    f"data.root={tmp_path}/data")
+    proc = subprocess.Popen(cmd, cwd=tmp_path / "cwd", env=cli_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    end = time.monotonic() + 120
+    while not (tmp_path / "run" / CHECKPOINT).is_file():
+        assert proc.poll() is None and time.monotonic() < end, proc.communicate()
+        time.sleep(0.05)
+    children = [p for p in psutil.Process(proc.pid).children() if "spawn_main" in " ".join(p.cmdline())]
+    ranks = [psutil.Process(proc.pid), *sorted(children, key=lambda p: p.create_time())]
+    assert len(ranks) == partitions
+    return proc, ranks
+
+
+def _ended(proc: subprocess.Popen, since: float) -> tuple[list[tuple[float, str]], float]:
+    """Each stderr line of ``proc`` (its ranks write there too) with its time after ``since``, until every
+    writer has closed it; and when ``proc`` exited."""
+    lines: list[tuple[float, str]] = []
+    reader = threading.Thread(target=lambda: lines.extend((time.monotonic() - since, ln) for ln in proc.stderr))
+    reader.start()
+    proc.wait(60)
+    exited = time.monotonic() - since
+    reader.join(30)
+    return lines, exited
+
+
+def test_a_killed_rank_ends_every_other_rank_in_one_line_within_seconds(tmp_path, dcomm_cmd, cli_env):
+    proc, ranks = _launch(tmp_path, dcomm_cmd, cli_env, 3)
+    killed = time.monotonic()
+    ranks[1].send_signal(signal.SIGKILL)
+    lines, exited = _ended(proc, killed)
+    assert proc.returncode == 1 and exited < 30
+    errors = [ln for _, ln in lines if "rank 1" in ln]
+    assert sorted(errors) == sorted([
+        f"dcomm: error: partition-parallel training: rank 1 (pid {ranks[1].pid}) lost; the run ends "
+        "(resume=true continues from its last checkpoint)\n",
+        f"dcomm: error: partition-parallel training: rank 1 (pid {ranks[1].pid}) lost (seen by rank 2); the run ends "
+        "(resume=true continues from its last checkpoint)\n"]), lines
+    assert all(t < 30 for t, _ in lines) and not any("Traceback" in ln for _, ln in lines)
+    psutil.wait_procs(ranks, timeout=10)
+    assert not any(p.is_running() for p in ranks)  # no orphan (nor zombie: reaped)
+    assert (tmp_path / "run" / CHECKPOINT).is_file()  # the run dir stays for resume=true
+
+
+def test_a_killed_rank_0_ends_the_others_quietly(tmp_path, dcomm_cmd, cli_env):
+    proc, ranks = _launch(tmp_path, dcomm_cmd, cli_env, 2)
+    killed = time.monotonic()
+    ranks[0].send_signal(signal.SIGKILL)
+    lines, _ = _ended(proc, killed)
+    gone, alive = psutil.wait_procs(ranks[1:], timeout=5)
+    assert not alive and time.monotonic() - killed < 10
+    assert [ln for t, ln in lines if t >= 0 and ("error" in ln or "Traceback" in ln)] == []
 
 
 @pytest.mark.parametrize("overrides, message", [
