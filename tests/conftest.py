@@ -286,18 +286,19 @@ def assert_nothing_written():
 
 @pytest.fixture
 def gloo_ranks(tmp_path):
-    """``gloo_ranks(world, work)``: ``work(wire)`` on each rank of a gloo world on 127.0.0.1
-    (:class:`dcomm.link.gloo.GlooWire`), one thread each; their results by rank (a rank's error re-raised)."""
+    """``gloo_ranks(world, work, **wire_kwargs)``: ``work(wire)`` on each rank of a gloo world on 127.0.0.1
+    (:class:`dcomm.link.gloo.GlooWire`, built with ``wire_kwargs``), one thread each; their results by rank
+    (a rank's error re-raised)."""
     import threading
 
     from dcomm.link.gloo import GlooWire
 
-    def run(world: int, work):
+    def run(world: int, work, **wire_kwargs):
         out, errors = {}, []
 
         def one(rank: int) -> None:
             try:
-                wire = GlooWire(str(tmp_path / "store"), rank, world, timeout_s=30)
+                wire = GlooWire(str(tmp_path / "store"), rank, world, timeout_s=30, **wire_kwargs)
                 try:
                     out[rank] = work(wire)
                 finally:

@@ -23,3 +23,5 @@ partitions: null        # null: train in this process; P: partition-parallel ove
 partitioner: metis      # train.partitions: metis (pymetis, few cut edges) | blocks (contiguous node ids)
 wire: coded             # train.partitions: what crosses a cut link: coded (the channel's entropy-coded stream
                         # under the prior, else its framed stream) | fixed (a byte or more per symbol; float32)
+link_mbit: null         # train.partitions: null: loopback as it is; R: each rank's sends held to R Mbit/s (a token
+                        # bucket: the cut links' messages and gradients, not the gradients' all-reduce)

@@ -107,7 +107,8 @@ class CutExchange:
             return value
         symbols, eps, codec, tag = sent.sent, sent.eps, self.codec, TAGS * self.layer
         dither = lambda rows: None if eps is None else eps.index_select(0, rows)  # noqa: E731
-        payloads = {q: codec.encode(symbols.index_select(0, rows), dither(rows)) for q, rows in cut.out_rows.items()}
+        with self.wire.timed("codec"):
+            payloads = {q: codec.encode(symbols.index_select(0, rows), dither(rows)) for q, rows in cut.out_rows.items()}
         works, sizes = [], {}
         for q, data in payloads.items():
             if codec.sized:
@@ -117,18 +118,17 @@ class CutExchange:
         elements = value[0].numel()
         if codec.sized:
             heads = {p: torch.empty(SIZE_BYTES, dtype=torch.uint8) for p in cut.in_rows}
-            for w in [self.wire.recv(heads[p], p, tag + 2, SIZE) for p in cut.in_rows]:
-                w.wait()
+            self.wire.wait([self.wire.recv(heads[p], p, tag + 2, SIZE) for p in cut.in_rows])
             lengths = {p: read_size(heads[p]) for p in cut.in_rows}
         else:
             lengths = {p: codec.size(rows.numel() * elements) for p, rows in cut.in_rows.items()}
         buffers = {p: torch.empty(lengths[p], dtype=torch.uint8) for p in cut.in_rows}
         works += [self.wire.recv(buffers[p], p, tag, FORWARD) for p in cut.in_rows]
-        for work in works:
-            work.wait()
-        received = torch.cat([
-            self.channel.receive(codec.decode(buffers[p], (rows.numel(), *self._shape), dither(rows)), dither(rows))
-            for p, rows in cut.in_rows.items()]).to(value.dtype) if cut.in_rows else value.new_zeros((0, *self._shape))
+        self.wire.wait(works)
+        with self.wire.timed("codec"):
+            received = torch.cat([
+                self.channel.receive(codec.decode(buffers[p], (rows.numel(), *self._shape), dither(rows)), dither(rows))
+                for p, rows in cut.in_rows.items()]).to(value.dtype) if cut.in_rows else value.new_zeros((0, *self._shape))
         return _Substitute.apply(value, received, self)
 
     def backward(self, grad: Tensor) -> Tensor:
@@ -142,8 +142,7 @@ class CutExchange:
         buffers = {q: torch.empty(rows.numel() * grad[0].numel() * 4, dtype=torch.uint8)
                    for q, rows in cut.out_rows.items()}
         works += [self.wire.recv(buffers[q], q, tag, BACKWARD) for q in cut.out_rows]
-        for work in works:
-            work.wait()
+        self.wire.wait(works)
         out = grad.index_fill(0, cut.incoming, 0.0)  # those rows' values came from elsewhere
         for q, rows in cut.out_rows.items():
             out.index_add_(0, rows, buffers[q].view(torch.float32).reshape(rows.numel(), *grad.shape[1:]).to(out.dtype))

@@ -2,7 +2,8 @@
 
 :class:`GlooWire` is one rank's end: point-to-point :meth:`~GlooWire.send` / :meth:`~GlooWire.recv` of byte
 tensors (every payload is ``uint8``, so what is counted is what gloo carries, headers of gloo's own aside),
-:meth:`~GlooWire.allreduce_` of float tensors, :meth:`~GlooWire.broadcast_object` (rank 0's commands), :meth:`~GlooWire.identical` (a replica check) and
+:meth:`~GlooWire.allreduce_` of float tensors, :meth:`~GlooWire.broadcast_object` (rank 0's commands), :meth:`~GlooWire.identical` (a replica check), an optional throttle
+(:mod:`dcomm.link.throttle`), the seconds spent in gloo (:attr:`~GlooWire.seconds`) and
 the byte counters :attr:`~GlooWire.sent` / :attr:`~GlooWire.received` per ``(peer, kind)``.
 
 The rendezvous is a :class:`torch.distributed.FileStore` in a folder the launcher creates (a
@@ -13,15 +14,19 @@ torch's default group, so two runs in one process (tests) do not meet.
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import os
 import pickle
+import time
 import zlib
 from collections import Counter
-from typing import Any, Iterable, Optional
+from typing import Any, Iterable, Iterator, Optional
 
 import torch
 from torch import Tensor
+
+from dcomm.link.throttle import TokenBucket, mbit_to_bytes
 
 HOST = "127.0.0.1"
 TIMEOUT_S = 120.0  # a peer that does not answer within this ends the collective with an error
@@ -35,9 +40,13 @@ class GlooWire:
             (``kind``: the caller's label, e.g. ``"forward"`` or ``"backward"``); collectives are not
             counted (the gradients' all-reduce is the same in any data-parallel run).
         pids: every rank's process id, met through the store (:mod:`dcomm.link.watchdog` watches them).
+        seconds: wall seconds per phase: ``"comm"`` in gloo's calls and waits (and the throttle),
+            ``"throttle"`` held back by it, and what callers time with :meth:`timed` (e.g. ``"codec"``).
+        throttle: the outgoing link's :class:`~dcomm.link.throttle.TokenBucket` (``link_mbit``), or None.
     """
 
-    def __init__(self, store_path: str, rank: int, world: int, timeout_s: float = TIMEOUT_S) -> None:
+    def __init__(self, store_path: str, rank: int, world: int, timeout_s: float = TIMEOUT_S,
+                 link_mbit: Optional[float] = None) -> None:
         import torch.distributed as dist
         from torch._C._distributed_c10d import ProcessGroupGloo
 
@@ -55,31 +64,54 @@ class GlooWire:
         self.pids = {r: int(self._store.get(f"pid/{r}")) for r in range(world)}
         self.sent: Counter[tuple[int, str]] = Counter()
         self.received: Counter[tuple[int, str]] = Counter()
+        self.seconds: Counter[str] = Counter()
+        self.throttle = TokenBucket(mbit_to_bytes(link_mbit)) if link_mbit else None
+
+    @contextlib.contextmanager
+    def timed(self, phase: str) -> Iterator[None]:
+        """Add the block's wall seconds to :attr:`seconds` ``[phase]``."""
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[phase] += time.perf_counter() - start
 
     # -- point to point -----------------------------------------------------------------------
     def send(self, data: Tensor, peer: int, tag: int, kind: str) -> Any:
         """Start sending the ``uint8`` tensor ``data`` to ``peer``; returns the work to wait on."""
         assert data.dtype == torch.uint8 and data.is_contiguous()
         self.sent[(peer, kind)] += data.numel()
-        return self.group.send([data], peer, tag)
+        with self.timed("comm"):
+            if self.throttle is not None:
+                self.seconds["throttle"] += self.throttle.take(data.numel())
+            return self.group.send([data], peer, tag)
 
     def recv(self, data: Tensor, peer: int, tag: int, kind: str) -> Any:
         """Start receiving into the ``uint8`` tensor ``data`` (its size is the message's) from ``peer``."""
         assert data.dtype == torch.uint8 and data.is_contiguous()
         self.received[(peer, kind)] += data.numel()
-        return self.group.recv([data], peer, tag)
+        with self.timed("comm"):
+            return self.group.recv([data], peer, tag)
+
+    def wait(self, works: Iterable[Any]) -> None:
+        """Wait for the sends and receives ``works`` (timed as ``"comm"``)."""
+        with self.timed("comm"):
+            for work in works:
+                work.wait()
 
     # -- collectives ----------------------------------------------------------------------------
     def allreduce_(self, tensor: Tensor) -> Tensor:
         """Sum ``tensor`` over the ranks, in place (a world of one leaves it as it is)."""
         if self.world > 1:
-            self.group.allreduce([tensor]).wait()
+            with self.timed("comm"):
+                self.group.allreduce([tensor]).wait()
         return tensor
 
     def broadcast_(self, tensor: Tensor) -> Tensor:
         """Rank 0's ``tensor`` on every rank, in place."""
         if self.world > 1:
-            self.group.broadcast(tensor, 0).wait()
+            with self.timed("comm"):
+                self.group.broadcast(tensor, 0).wait()
         return tensor
 
     def broadcast_object(self, obj: Optional[Any] = None) -> Any:

@@ -93,7 +93,8 @@ class CoraTrainConfig:
     ``blocks``), the cut links' messages crossing between ranks over gloo
     (:mod:`dcomm.tasks.cora.partitioned`) as ``wire`` says: ``coded`` (the channel's entropy-coded stream
     under the layer's prior, else its framed stream) or ``fixed`` (an integer per symbol, or ``float32``)
-    (:mod:`dcomm.gnn.cut_codec`); ``P = 1`` is bit for bit the run in this process."""
+    (:mod:`dcomm.gnn.cut_codec`), each rank's sends held to ``link_mbit`` megabits a second if set
+    (:mod:`dcomm.link.throttle`); ``P = 1`` is bit for bit the run in this process."""
 
     name: str
     epochs: int
@@ -109,6 +110,7 @@ class CoraTrainConfig:
     partitions: Optional[int] = None
     partitioner: str = "metis"
     wire: str = "coded"
+    link_mbit: Optional[float] = None
 
     def __post_init__(self) -> None:
         integer("train.epochs", self.epochs, 1)
@@ -122,13 +124,16 @@ class CoraTrainConfig:
         integer("train.partitions", self.partitions, 1, null=True)
         one_of("train.partitioner", self.partitioner, ("metis", "blocks"))
         one_of("train.wire", self.wire, ("coded", "fixed"))
+        if self.link_mbit is not None:
+            self.link_mbit = number("train.link_mbit", self.link_mbit, 0, low_open=True)
 
     @staticmethod
     def irrelevant_keys(values: Mapping[str, Any]) -> set[str]:
         """Full-batch (``batch`` null) samples nothing: the run is the one from before mini-batches; one
         partition (or none) is the run in one process, bit for bit."""
         drop = set() if values.get("batch") is not None else {"batch", "fanout", "batch_seed"}
-        return drop if values.get("partitions") not in (None, 1) else drop | {"partitions", "partitioner", "wire"}
+        one = values.get("partitions") in (None, 1)
+        return drop | {"partitions", "partitioner", "wire", "link_mbit"} if one else drop
 
 
 def check_partitioned(train: "CoraTrainConfig", objs: Mapping[str, Any]) -> None:

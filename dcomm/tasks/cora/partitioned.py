@@ -48,6 +48,9 @@ from dcomm.tasks.base import Objects
 from dcomm.tasks.cora.task import EVAL_SEED, CoraTask, EvalResult, measure_bits
 
 JOIN_S = 30.0  # how long rank 0 waits for the other ranks to exit after the last command
+#: an epoch's wall time on each rank, split: its share outside gloo and the codec, the cut links' encoding and
+#: decoding (:class:`~dcomm.gnn.exchange.CutExchange`), and gloo's calls and waits (the throttle included)
+PHASES = ("compute", "codec", "comm")
 
 
 class PartitionedCoraTask(CoraTask):
@@ -74,6 +77,9 @@ class PartitionedCoraTask(CoraTask):
             conv.link_exchange = CutExchange(wire, owner, channel, layer, conv.codec.prior, wire_format)
             conv.link_owned = self.owned.to(torch.float32)
         self.wire_bytes: dict[str, int] = {}
+        if wire.world > 1:  # train.csv: each rank's seconds per phase
+            self.fields = [*self.fields, *(f"seconds_{ph}_{r}" for r in range(wire.world) for ph in PHASES)]
+        self._seconds: list[dict[str, float]] = []  # the rows' seconds, for metrics.json
         self.forward_bytes: dict[str, int] = {}  # the last whole-graph measurement's forward (final_metrics)
         self._processes = processes or []
         # rank 0 watches the other ranks: one that is lost ends the run (LostRank, _guard), and the others
@@ -108,7 +114,8 @@ class PartitionedCoraTask(CoraTask):
         for p in processes:
             p.start()
         try:
-            return cls._build(objs, seed, GlooWire(store, 0, world), owner, data, processes, store_dir)
+            return cls._build(objs, seed, GlooWire(store, 0, world, link_mbit=train.link_mbit), owner, data, processes,
+                              store_dir)
         except BaseException:
             _close(None, processes, store_dir, None, 0.0)
             raise
@@ -144,10 +151,23 @@ class PartitionedCoraTask(CoraTask):
     def train_iteration(self) -> dict[str, Any]:
         with self._guard():
             self._command("train", torch.get_rng_state())
+            start, seconds = time.perf_counter(), dict(self.wire.seconds)
             before = self._counters()
             row = super().train_iteration()
             self.wire_bytes = {k: v - before.get(k, 0) for k, v in self._counters().items()}
+            if self.wire.world > 1:
+                row.update(self._split(time.perf_counter() - start, seconds))
         return row
+
+    def _split(self, wall: float, before: Mapping[str, float]) -> dict[str, float]:
+        """Each rank's seconds per :data:`PHASES` since ``before`` (:attr:`GlooWire.seconds`), of ``wall`` here."""
+        spent = {ph: self.wire.seconds[ph] - before.get(ph, 0.0) for ph in PHASES[1:]}
+        table = torch.zeros(self.wire.world, len(PHASES), dtype=torch.float64)
+        table[self.rank] = torch.tensor([wall - sum(spent.values()), *spent.values()], dtype=torch.float64)
+        table = self.wire.allreduce_(table)
+        split = {f"seconds_{ph}_{r}": float(table[r, i]) for r in range(self.wire.world) for i, ph in enumerate(PHASES)}
+        self._seconds.append(split)
+        return split
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         with self._guard():
@@ -167,6 +187,9 @@ class PartitionedCoraTask(CoraTask):
                                                                for e in self._exchanges()])]  # per layer, both ways
             metrics["wire_bytes_per_epoch"] = self.wire_bytes  # the last epoch's: a training step and an evaluation
             metrics["wire_bytes_per_forward"] = self.forward_bytes  # the selected model's, at the measured draw
+            if self._seconds:  # the epochs this process trained (since a resume)
+                metrics["seconds_per_epoch"] = {k: sum(s[k] for s in self._seconds) / len(self._seconds)
+                                                for k in self._seconds[0]}
         if self.rank == 0:
             self._command("stop")
             self._stop_watching()
@@ -328,7 +351,7 @@ def rank_main(objs: dict[str, Any], seed: int, rank: int, world: int, store: str
     torch.set_num_threads(1)
     load_plugins()
     torch.manual_seed(seed)
-    wire = GlooWire(store, rank, world)
+    wire = GlooWire(store, rank, world, link_mbit=objs["train"].link_mbit)
     watchdog = Watchdog(wire.pids, rank, lambda lost: _lost(rank, wire.pids, lost))
     try:
         task = PartitionedCoraTask._build(objs, seed, wire, owner)

@@ -36,13 +36,18 @@ from dcomm.tasks.cora.task import eval_logits
 GRAPH = ("task.dataset=synthetic", "task.split.kind=random", "task.synthetic.nodes=200", "task.synthetic.features=16",
          "task.synthetic.degree=6", "model.heads=2", "model.hidden=4", "train.epochs=6", "train.log_every=0",
          "train.threads=1", "logger=csv")
-WALL = ("train_seconds",)
-DISTRIBUTED = ("partitions", "cut_links", "wire_bytes_per_epoch", "wire_bytes_per_forward")  # what only a partitioned run reports
+WALL = ("train_seconds", "seconds_per_epoch")
+DISTRIBUTED = ("partitions", "cut_links", "wire_bytes_per_epoch", "wire_bytes_per_forward", "seconds_per_epoch")  # what only a partitioned run reports
 
 
 def _rows(path) -> list[dict[str, str]]:
     with (path / "train.csv").open(newline="") as f:
         return list(csv.DictReader(f))
+
+
+def _timeless(rows: list[dict[str, str]]) -> list[dict[str, str]]:
+    """The rows without each rank's wall seconds (``seconds_<phase>_<rank>``)."""
+    return [{k: v for k, v in row.items() if not k.startswith("seconds_")} for row in rows]
 
 
 def _model(path, objs, data):
@@ -70,8 +75,8 @@ def test_one_partition_is_the_run_in_one_process_bit_for_bit(tmp_path, compose):
 M4 = ("channel=discrete", "channel.levels=4", "loss.lam=0.1", "loss.rate=0.01")
 
 
-@pytest.mark.parametrize("channel", [("channel=real",), M4, (*M4, "train.wire=fixed")],
-                         ids=["real", "M=4-penalty-rate", "M=4-fixed-wire"])
+@pytest.mark.parametrize("channel", [("channel=real",), (*M4, "train.link_mbit=0.4"), (*M4, "train.wire=fixed")],
+                         ids=["real", "M=4-penalty-rate-throttled", "M=4-fixed-wire"])
 def test_two_partitions_train_as_one_process_to_float_rounding(tmp_path, compose, channel):
     """Measured (synthetic graph of 200 nodes, GAT 2x4, 6 epochs, seed 1, METIS, torch 2.13 CPU): the logged
     loss, task loss, penalty, rate and validation loss of every epoch differ by at most 4.8e-7 (real) and
@@ -139,6 +144,19 @@ def test_two_partitions_train_as_one_process_to_float_rounding(tmp_path, compose
             if codec.sized:
                 expected[f"size_{a}_to_{b}"] = expected.get(f"size_{a}_to_{b}", 0) + 4
     assert two["wire_bytes_per_forward"] == expected
+
+    # Each epoch's wall seconds per rank, split; throttled to 0.4 Mbit/s (50 kB/s), a rank's gloo time is at least
+    # what its sends take at that rate (the last epoch's bytes are those of wire_bytes_per_epoch)
+    logged = _rows(tmp_path / "two")
+    for row in logged:
+        for r in range(2):
+            assert all(float(row[f"seconds_{ph}_{r}"]) >= 0 for ph in ("compute", "codec", "comm"))
+            assert float(row[f"seconds_codec_{r}"]) > 0
+    assert set(two["seconds_per_epoch"]) == {f"seconds_{ph}_{r}" for ph in ("compute", "codec", "comm") for r in (0, 1)}
+    if "train.link_mbit=0.4" in channel:
+        for r in range(2):
+            sent = sum(n for k, n in per_epoch.items() if k.split("_")[1] == str(r))
+            assert float(logged[-1][f"seconds_comm_{r}"]) >= sent / 50e3 > 0.05
     if real:  # a real channel's framed stream is its float32 values: one forward carries its framed bits of the cut
         assert sum(expected.values()) == sum(r.numel() for r in rows.values()) * one["framed_bits_per_edge"] / 8
 
@@ -148,13 +166,13 @@ RESUMABLE = (*GRAPH, "train.epochs=4", "train.checkpoint_every=2", "train.partit
 
 @pytest.fixture(scope="module")
 def uninterrupted(tmp_path_factory, shared_data_root):
-    """The partitioned run of :data:`RESUMABLE` from start to end: its metrics and its train.csv."""
+    """The partitioned run of :data:`RESUMABLE` from start to end: its metrics and its train.csv rows."""
     from composing import compose_config
     from dcomm.config import to_objects
 
     path = tmp_path_factory.mktemp("whole")
     metrics = run(to_objects(compose_config(f"data.root={shared_data_root}", *RESUMABLE)), path, seed=1)
-    return metrics, (path / "train.csv").read_text()
+    return metrics, _rows(path)
 
 
 def _resumes(objs, path, uninterrupted) -> None:
@@ -164,7 +182,7 @@ def _resumes(objs, path, uninterrupted) -> None:
     assert load_checkpoint(path / CHECKPOINT, "cora")["task"]["epoch"] == 2
     resumed = run(objs, path, seed=1, resume=True)
     whole, rows = uninterrupted
-    assert (path / "train.csv").read_text() == rows
+    assert _timeless(_rows(path)) == _timeless(rows) and len(rows) == 4
     assert {k: v for k, v in resumed.items() if k not in WALL} == {k: v for k, v in whole.items() if k not in WALL}
 
 
