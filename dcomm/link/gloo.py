@@ -32,6 +32,13 @@ HOST = "127.0.0.1"
 TIMEOUT_S = 120.0  # a peer that does not answer within this ends the collective with an error
 
 
+def gloo_failure(exc: BaseException) -> bool:
+    """Whether ``exc`` is gloo's (a peer's connection closed, a timeout), not the caller's own error."""
+    import torch.distributed as dist
+
+    return isinstance(exc, dist.DistError) or "gloo" in str(exc).lower()
+
+
 class GlooWire:
     """Rank ``rank`` of ``world`` over gloo, met through the file store at ``store_path``.
 
@@ -153,4 +160,4 @@ class GlooWire:
             pass
 
 
-__all__ = ["GlooWire", "HOST", "TIMEOUT_S"]
+__all__ = ["GlooWire", "HOST", "TIMEOUT_S", "gloo_failure"]

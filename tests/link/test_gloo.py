@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from dcomm.link.gloo import GlooWire
+from dcomm.link.gloo import GlooWire, gloo_failure
 
 
 def test_ranks_meet_exchange_bytes_sum_and_take_rank_0s_commands(gloo_ranks):
@@ -42,3 +42,11 @@ def test_a_world_of_one_reduces_and_broadcasts_to_itself(tmp_path):
         wire.close()
     with pytest.raises(ValueError, match="rank 2 outside a world of 2"):
         GlooWire(str(tmp_path / "other"), 2, 2)
+
+
+def test_gloos_own_failures_are_told_from_the_callers():
+    import torch.distributed as dist
+
+    closed = RuntimeError("[../third_party/gloo/gloo/transport/tcp/pair.cc:553] Connection closed by peer")
+    assert gloo_failure(closed) and gloo_failure(dist.DistBackendError("timeout"))
+    assert not gloo_failure(RuntimeError("mat1 and mat2 shapes cannot be multiplied"))

@@ -41,7 +41,7 @@ from dcomm.gnn.exchange import KINDS, CutExchange
 from dcomm.gnn.links import EdgeMessages
 from dcomm.graphs.build import build_graph
 from dcomm.graphs.partition import owners
-from dcomm.link.gloo import GlooWire
+from dcomm.link.gloo import GlooWire, gloo_failure
 from dcomm.link.watchdog import GRACE_S, LostRank, Watchdog, wait_lost
 from dcomm.losses import add_weighted
 from dcomm.tasks.base import Objects
@@ -143,7 +143,8 @@ class PartitionedCoraTask(CoraTask):
         try:
             yield
         except RuntimeError as exc:
-            lost = wait_lost(self.wire.pids, self.rank) if self.wire.world > 1 else None
+            lost = wait_lost(self.wire.pids, self.rank, GRACE_S if gloo_failure(exc) else 0.0) \
+                if self.wire.world > 1 else None
             if lost is None:
                 raise
             raise LostRank(lost, self.wire.pids[lost], self.rank) from exc
@@ -368,8 +369,8 @@ def rank_main(objs: dict[str, Any], seed: int, rank: int, world: int, store: str
             elif cmd[0] == "stop":
                 task._stop_watching()
                 break
-    except Exception:
-        lost = wait_lost(wire.pids, rank)
+    except Exception as exc:
+        lost = wait_lost(wire.pids, rank, GRACE_S if gloo_failure(exc) else 0.0)
         if lost is None:
             raise
         _lost(rank, wire.pids, lost)
