@@ -72,7 +72,7 @@ class PartitionedCoraTask(CoraTask):
         self.counts = {k: int(m.sum()) for k, m in self.masks.items()}  # global counts: every rank knows the split
         self.local = {k: m & self.owned for k, m in self.masks.items()}
         self.convs = [model.conv1, model.conv2]
-        wire_format = getattr(objs["train"], "wire", "coded")
+        wire_format = objs["train"].wire
         for layer, conv in enumerate(self.convs):
             conv.link_exchange = CutExchange(wire, owner, channel, layer, conv.codec.prior, wire_format)
             conv.link_owned = self.owned.to(torch.float32)
