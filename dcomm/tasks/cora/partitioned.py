@@ -347,8 +347,11 @@ def _lost(rank: int, pids: Mapping[int, int], lost: int) -> None:
 def rank_main(objs: dict[str, Any], seed: int, rank: int, world: int, store: str, owner: torch.Tensor) -> None:
     """Rank ``rank`` (>= 1): build the task as rank 0 did, then follow rank 0's commands until ``stop``; a
     lost rank ends this one within :data:`~dcomm.link.watchdog.PERIOD_S` (:func:`_lost`)."""
+    import signal
+
     from dcomm.registry import load_plugins
 
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C is rank 0's to handle: it ends this rank
     torch.set_num_threads(1)
     load_plugins()
     torch.manual_seed(seed)
