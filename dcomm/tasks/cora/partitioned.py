@@ -334,13 +334,15 @@ def _end_survivors(processes: list, grace_s: float = GRACE_S) -> None:
 _ENDING = threading.Lock()
 
 
-def _lost(rank: int, pids: Mapping[int, int], lost: int) -> None:
+def _lost(rank: int, pids: Mapping[int, int], lost: int, store: str) -> None:
     """Rank ``rank`` (>= 1) ends at once, rank ``lost`` gone: quietly when it is rank 0 (the run's owner, whose
-    end ends the run), else with the run's one line on stderr."""
+    end ends the run; its rendezvous folder, ``store``'s, goes too), else with the run's one line on stderr."""
     _ENDING.acquire()  # once: the watchdog and the main thread may both get here
     if lost != 0:
         sys.stderr.write(f"dcomm: error: {LostRank(lost, pids[lost], rank)}\n")
         sys.stderr.flush()
+    else:
+        shutil.rmtree(os.path.dirname(store), ignore_errors=True)
     os._exit(1)
 
 
@@ -356,7 +358,7 @@ def rank_main(objs: dict[str, Any], seed: int, rank: int, world: int, store: str
     load_plugins()
     torch.manual_seed(seed)
     wire = GlooWire(store, rank, world, link_mbit=objs["train"].link_mbit)
-    watchdog = Watchdog(wire.pids, rank, lambda lost: _lost(rank, wire.pids, lost))
+    watchdog = Watchdog(wire.pids, rank, lambda lost: _lost(rank, wire.pids, lost, store))
     try:
         task = PartitionedCoraTask._build(objs, seed, wire, owner)
         task._watchdog = watchdog
@@ -376,7 +378,7 @@ def rank_main(objs: dict[str, Any], seed: int, rank: int, world: int, store: str
         lost = wait_lost(wire.pids, rank, GRACE_S if gloo_failure(exc) else 0.0)
         if lost is None:
             raise
-        _lost(rank, wire.pids, lost)
+        _lost(rank, wire.pids, lost, store)
     finally:
         watchdog.stop()
         wire.close()

@@ -228,11 +228,12 @@ def _launch(tmp_path, dcomm_cmd, cli_env, partitions: int) -> tuple[subprocess.P
     """``dcomm`` training without end at ``partitions`` ranks, once its first checkpoint is written: the process
     and its ranks (rank 0 first)."""
     (tmp_path / "cwd").mkdir()
+    (tmp_path / "tmp").mkdir()  # the ranks' rendezvous folder is made here
     cmd = dcomm_cmd(*GRAPH, "train.epochs=100000", "train.patience=0", "train.checkpoint_every=2",
                     f"train.partitions={partitions}", "channel.levels=4", f"hydra.run.dir={tmp_path}/run",
                     f"data.root={tmp_path}/data")
-    proc = subprocess.Popen(cmd, cwd=tmp_path / "cwd", env=cli_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+    proc = subprocess.Popen(cmd, cwd=tmp_path / "cwd", env={**cli_env, "TMPDIR": str(tmp_path / "tmp")},
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     end = time.monotonic() + 120
     while not (tmp_path / "run" / CHECKPOINT).is_file():
         assert proc.poll() is None and time.monotonic() < end, proc.communicate()
@@ -271,6 +272,7 @@ def test_a_killed_rank_ends_every_other_rank_in_one_line_within_seconds(tmp_path
     psutil.wait_procs(ranks, timeout=10)
     assert not any(p.is_running() for p in ranks)  # no orphan (nor zombie: reaped)
     assert (tmp_path / "run" / CHECKPOINT).is_file()  # the run dir stays for resume=true
+    assert list((tmp_path / "tmp").glob("dcomm-ranks-*")) == []  # the rendezvous folder does not
 
 
 def test_a_killed_rank_0_ends_the_others_quietly(tmp_path, dcomm_cmd, cli_env):
@@ -281,6 +283,7 @@ def test_a_killed_rank_0_ends_the_others_quietly(tmp_path, dcomm_cmd, cli_env):
     gone, alive = psutil.wait_procs(ranks[1:], timeout=5)
     assert not alive and time.monotonic() - killed < 10
     assert [ln for t, ln in lines if t >= 0 and ("error" in ln or "Traceback" in ln)] == []
+    assert list((tmp_path / "tmp").glob("dcomm-ranks-*")) == []  # rank 0's rendezvous folder, removed by the others
 
 
 @pytest.mark.parametrize("overrides, message", [
