@@ -2,7 +2,8 @@
 
 One partition is the run in one process bit for bit; two partitions (spawned ranks over gloo on
 127.0.0.1) train the same curve, select the same model and count the same bits to float rounding, and
-the bytes handed to gloo are those the cut links' messages take.
+the bytes handed to gloo are the channel's own streams of the cut links' messages (``train.wire=coded``)
+or a fixed width per element (``train.wire=fixed``).
 """
 
 from __future__ import annotations
@@ -11,15 +12,23 @@ import csv
 import gc
 import json
 import multiprocessing
+import os
+import signal
+import subprocess
+import threading
+import time
 
+import psutil
 import pytest
 import torch
 from torch_geometric.utils import remove_self_loops
 
 from dcomm.checkpoint import CHECKPOINT, MODEL_FILE, load_checkpoint
 from dcomm.config import ConfigError
+from dcomm.gnn.cut_codec import CutCodec
 from dcomm.graphs.build import build_graph
 from dcomm.graphs.partition import owners
+from dcomm.link.watchdog import LostRank
 from dcomm.runner import run
 from dcomm.tasks.cora.partitioned import PartitionedCoraTask
 from dcomm.tasks.cora.task import eval_logits
@@ -27,13 +36,18 @@ from dcomm.tasks.cora.task import eval_logits
 GRAPH = ("task.dataset=synthetic", "task.split.kind=random", "task.synthetic.nodes=200", "task.synthetic.features=16",
          "task.synthetic.degree=6", "model.heads=2", "model.hidden=4", "train.epochs=6", "train.log_every=0",
          "train.threads=1", "logger=csv")
-WALL = ("train_seconds",)
-DISTRIBUTED = ("partitions", "cut_links", "wire_bytes_per_epoch")  # what only a partitioned run reports
+WALL = ("train_seconds", "seconds_per_epoch")
+DISTRIBUTED = ("partitions", "cut_links", "wire_bytes_per_epoch", "wire_bytes_per_forward", "seconds_per_epoch")  # what only a partitioned run reports
 
 
 def _rows(path) -> list[dict[str, str]]:
     with (path / "train.csv").open(newline="") as f:
         return list(csv.DictReader(f))
+
+
+def _timeless(rows: list[dict[str, str]]) -> list[dict[str, str]]:
+    """The rows without each rank's wall seconds (``seconds_<phase>_<rank>``)."""
+    return [{k: v for k, v in row.items() if not k.startswith("seconds_")} for row in rows]
 
 
 def _model(path, objs, data):
@@ -58,9 +72,11 @@ def test_one_partition_is_the_run_in_one_process_bit_for_bit(tmp_path, compose):
     assert all(torch.equal(a[k], b[k]) for k in a)
 
 
-@pytest.mark.parametrize("channel", [("channel=real",),
-                                     ("channel=discrete", "channel.levels=4", "loss.lam=0.1", "loss.rate=0.01")],
-                         ids=["real", "M=4-penalty-rate"])
+M4 = ("channel=discrete", "channel.levels=4", "loss.lam=0.1", "loss.rate=0.01")
+
+
+@pytest.mark.parametrize("channel", [("channel=real",), (*M4, "train.link_mbit=0.4"), (*M4, "train.wire=fixed")],
+                         ids=["real", "M=4-penalty-rate-throttled", "M=4-fixed-wire"])
 def test_two_partitions_train_as_one_process_to_float_rounding(tmp_path, compose, channel):
     """Measured (synthetic graph of 200 nodes, GAT 2x4, 6 epochs, seed 1, METIS, torch 2.13 CPU): the logged
     loss, task loss, penalty, rate and validation loss of every epoch differ by at most 4.8e-7 (real) and
@@ -96,40 +112,178 @@ def test_two_partitions_train_as_one_process_to_float_rounding(tmp_path, compose
     assert torch.equal(la.argmax(-1), lb.argmax(-1))
 
     # The bytes handed to gloo per epoch: a training step's forward and backward, an evaluation's forward.
-    # Every cut link's message crosses once per forward, ``elements`` symbols of 1 byte (M <= 256) or a
-    # real channel's float32 values; its gradient once per step backward, as float32.
+    # Every cut link's gradient crosses once per step backward, as float32. Forward, per layer and rank pair:
+    # a real channel's float32 values (its framed stream: no header, no size); M=4's entropy-coded stream of
+    # the pair's links, preceded by its 4-byte size (coded), or a byte per symbol (fixed).
     owner = owners(data.num_nodes, 2, data.edge_index, "metis")
     src, dst = remove_self_loops(data.edge_index)[0]
-    cut = {(a, b): int(((owner[src] == a) & (owner[dst] == b)).sum()) for a, b in ((0, 1), (1, 0))}
+    rows = {(a, b): torch.nonzero((owner[src] == a) & (owner[dst] == b)).squeeze(-1) for a, b in ((0, 1), (1, 0))}
     elements = 2 * 4 + 1 * 4  # heads x hidden in the first layer, out_heads x classes in the second
-    item = 4 if "channel=real" in channel else 1
+    real, fixed = "channel=real" in channel, "train.wire=fixed" in channel
+    per_epoch = two["wire_bytes_per_epoch"]
+    for (a, b), r in rows.items():
+        assert per_epoch[f"backward_{a}_to_{b}"] == r.numel() * elements * 4
+        if real or fixed:
+            assert per_epoch[f"forward_{a}_to_{b}"] == 2 * r.numel() * elements * (4 if real else 1)
+        else:
+            assert per_epoch[f"size_{a}_to_{b}"] == 2 * 2 * 4  # two layers, two forward passes
+            assert 2 * 2 * 23 < per_epoch[f"forward_{a}_to_{b}"] < r.numel() * elements  # under 4 bits a symbol
+    assert set(per_epoch) == {f"{k}_{a}_to_{b}" for (a, b) in rows for k in ("forward", "backward")} | (
+        set() if real or fixed else {f"size_{a}_to_{b}" for (a, b) in rows})
+    assert two["cut_links"] == [sum(r.numel() for r in rows.values())] * 2
+    # The selected model's measured forward (the draw its bits are counted on), rebuilt here in one process: what
+    # entered gloo is, exactly, the channel's stream of each layer's cut links (framed for real, entropy-coded under
+    # the layer's prior for M=4, headers included) and the streams' sizes
     expected = {}
-    for (a, b), links in cut.items():
-        expected[f"forward_{a}_to_{b}"] = 2 * links * elements * item
-        expected[f"backward_{a}_to_{b}"] = links * elements * 4
-    assert two["wire_bytes_per_epoch"] == expected
-    assert two["cut_links"] == [sum(cut.values())] * 2
-    if item == 4:  # a real channel's framed stream is its float32 values, no header: per forward, what crosses
-        for (a, b), links in cut.items():
-            assert expected[f"forward_{a}_to_{b}"] == 2 * links * one["framed_bits_per_edge"] / 8
+    for conv, m in zip((mb.conv1, mb.conv2), mb.messages()):  # eval_logits left the measured draw's messages
+        assert torch.equal(m.src, src)
+        codec = CutCodec(cb, conv.codec.prior, "fixed" if fixed else "coded")
+        for (a, b), r in rows.items():
+            stream = codec.encode(m.sent.index_select(0, r), None if m.eps is None else m.eps.index_select(0, r))
+            expected[f"forward_{a}_to_{b}"] = expected.get(f"forward_{a}_to_{b}", 0) + stream.numel()
+            if codec.sized:
+                expected[f"size_{a}_to_{b}"] = expected.get(f"size_{a}_to_{b}", 0) + 4
+    assert two["wire_bytes_per_forward"] == expected
+
+    # Each epoch's wall seconds per rank, split; throttled to 0.4 Mbit/s (50 kB/s), a rank's gloo time is at least
+    # what its sends take at that rate (the last epoch's bytes are those of wire_bytes_per_epoch)
+    logged = _rows(tmp_path / "two")
+    for row in logged:
+        for r in range(2):
+            assert all(float(row[f"seconds_{ph}_{r}"]) >= 0 for ph in ("compute", "codec", "comm"))
+            assert float(row[f"seconds_codec_{r}"]) > 0
+    assert set(two["seconds_per_epoch"]) == {f"seconds_{ph}_{r}" for ph in ("compute", "codec", "comm") for r in (0, 1)}
+    if "train.link_mbit=0.4" in channel:
+        for r in range(2):
+            sent = sum(n for k, n in per_epoch.items() if k.split("_")[1] == str(r))
+            assert float(logged[-1][f"seconds_comm_{r}"]) >= sent / 50e3 > 0.05
+    if real:  # a real channel's framed stream is its float32 values: one forward carries its framed bits of the cut
+        assert sum(expected.values()) == sum(r.numel() for r in rows.values()) * one["framed_bits_per_edge"] / 8
+
+
+RESUMABLE = (*GRAPH, "train.epochs=4", "train.checkpoint_every=2", "train.partitions=2")
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory, shared_data_root):
+    """The partitioned run of :data:`RESUMABLE` from start to end: its metrics and its train.csv rows."""
+    from composing import compose_config
+    from dcomm.config import to_objects
+
+    path = tmp_path_factory.mktemp("whole")
+    metrics = run(to_objects(compose_config(f"data.root={shared_data_root}", *RESUMABLE)), path, seed=1)
+    return metrics, _rows(path)
+
+
+def _resumes(objs, path, uninterrupted) -> None:
+    """The run at ``path``, cut in epoch 3 (its last checkpoint epoch 2's), resumed: the uninterrupted run."""
+    gc.collect()
+    assert multiprocessing.active_children() == []  # the cut run's ranks are gone with its task
+    assert load_checkpoint(path / CHECKPOINT, "cora")["task"]["epoch"] == 2
+    resumed = run(objs, path, seed=1, resume=True)
+    whole, rows = uninterrupted
+    assert _timeless(_rows(path)) == _timeless(rows) and len(rows) == 4
+    assert {k: v for k, v in resumed.items() if k not in WALL} == {k: v for k, v in whole.items() if k not in WALL}
 
 
 def test_an_interrupted_partitioned_run_resumes_to_the_uninterrupted_result(tmp_path, compose, monkeypatch,
-                                                                           interrupt):
+                                                                           interrupt, uninterrupted):
     """Rank 0 broadcasts the checkpoint's state and its generator state: the resumed ranks go on bit for bit;
     the ranks of the interrupted run are ended when its task goes."""
-    o = compose(*GRAPH, "train.epochs=4", "train.checkpoint_every=2", "train.partitions=2")
-    whole = run(o, tmp_path / "whole", seed=1)
+    o = compose(*RESUMABLE)
     interrupt(PartitionedCoraTask, "_train_step", at_call=3)  # in epoch 3: the last checkpoint is epoch 2's
     with pytest.raises(KeyboardInterrupt):
         run(o, tmp_path / "cut", seed=1)
-    gc.collect()
-    assert multiprocessing.active_children() == []
-    assert load_checkpoint(tmp_path / "cut" / CHECKPOINT, "cora")["task"]["epoch"] == 2
     monkeypatch.undo()
-    resumed = run(o, tmp_path / "cut", seed=1, resume=True)
-    assert (tmp_path / "cut" / "train.csv").read_text() == (tmp_path / "whole" / "train.csv").read_text()
-    assert {k: v for k, v in resumed.items() if k not in WALL} == {k: v for k, v in whole.items() if k not in WALL}
+    _resumes(o, tmp_path / "cut", uninterrupted)
+
+
+def test_a_rank_killed_mid_epoch_ends_the_run_in_one_line_and_it_resumes_exactly(tmp_path, compose, monkeypatch,
+                                                                                uninterrupted):
+    """kill -9 of rank 1 while both ranks are in epoch 3's training step: rank 0's next exchange fails and the
+    run ends with the lost rank's error (the CLI's one line); the resumed run is the uninterrupted one."""
+    o = compose(*RESUMABLE)
+    real, calls, kill = PartitionedCoraTask._train_step, [0], {}
+
+    def step(self, progress):
+        calls[0] += 1
+        if calls[0] == 3:
+            (rank1,) = multiprocessing.active_children()
+            kill.update(pid=rank1.pid, at=time.monotonic())
+            os.kill(rank1.pid, signal.SIGKILL)
+        return real(self, progress)
+
+    monkeypatch.setattr(PartitionedCoraTask, "_train_step", step)
+    with pytest.raises(LostRank) as lost:
+        run(o, tmp_path / "cut", seed=1)
+    assert time.monotonic() - kill["at"] < 30
+    assert str(lost.value).startswith(f"partition-parallel training: rank 1 (pid {kill['pid']}) lost; the run ends")
+    del lost
+    monkeypatch.undo()
+    _resumes(o, tmp_path / "cut", uninterrupted)
+    assert not psutil.pid_exists(kill["pid"])
+
+
+def _launch(tmp_path, dcomm_cmd, cli_env, partitions: int) -> tuple[subprocess.Popen, list[psutil.Process]]:
+    """``dcomm`` training without end at ``partitions`` ranks, once its first checkpoint is written: the process
+    and its ranks (rank 0 first)."""
+    (tmp_path / "cwd").mkdir()
+    (tmp_path / "tmp").mkdir()  # the ranks' rendezvous folder is made here
+    cmd = dcomm_cmd(*GRAPH, "train.epochs=100000", "train.patience=0", "train.checkpoint_every=2",
+                    f"train.partitions={partitions}", "channel.levels=4", f"hydra.run.dir={tmp_path}/run",
+                    f"data.root={tmp_path}/data")
+    proc = subprocess.Popen(cmd, cwd=tmp_path / "cwd", env={**cli_env, "TMPDIR": str(tmp_path / "tmp")},
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    end = time.monotonic() + 120
+    while not (tmp_path / "run" / CHECKPOINT).is_file():
+        assert proc.poll() is None and time.monotonic() < end, proc.communicate()
+        time.sleep(0.05)
+    children = [p for p in psutil.Process(proc.pid).children() if "spawn_main" in " ".join(p.cmdline())]
+    ranks = [psutil.Process(proc.pid), *sorted(children, key=lambda p: p.create_time())]
+    assert len(ranks) == partitions
+    return proc, ranks
+
+
+def _ended(proc: subprocess.Popen, since: float) -> tuple[list[tuple[float, str]], float]:
+    """Each stderr line of ``proc`` (its ranks write there too) with its time after ``since``, until every
+    writer has closed it; and when ``proc`` exited."""
+    lines: list[tuple[float, str]] = []
+    reader = threading.Thread(target=lambda: lines.extend((time.monotonic() - since, ln) for ln in proc.stderr))
+    reader.start()
+    proc.wait(60)
+    exited = time.monotonic() - since
+    reader.join(30)
+    return lines, exited
+
+
+def test_a_killed_rank_ends_every_other_rank_in_one_line_within_seconds(tmp_path, dcomm_cmd, cli_env):
+    proc, ranks = _launch(tmp_path, dcomm_cmd, cli_env, 3)
+    killed = time.monotonic()
+    ranks[1].send_signal(signal.SIGKILL)
+    lines, exited = _ended(proc, killed)
+    assert proc.returncode == 1 and exited < 30
+    errors = [ln for _, ln in lines if "rank 1" in ln]
+    assert sorted(errors) == sorted([
+        f"dcomm: error: partition-parallel training: rank 1 (pid {ranks[1].pid}) lost; the run ends "
+        "(resume=true continues from its last checkpoint)\n",
+        f"dcomm: error: partition-parallel training: rank 1 (pid {ranks[1].pid}) lost (seen by rank 2); the run ends "
+        "(resume=true continues from its last checkpoint)\n"]), lines
+    assert all(t < 30 for t, _ in lines) and not any("Traceback" in ln for _, ln in lines)
+    psutil.wait_procs(ranks, timeout=10)
+    assert not any(p.is_running() for p in ranks)  # no orphan (nor zombie: reaped)
+    assert (tmp_path / "run" / CHECKPOINT).is_file()  # the run dir stays for resume=true
+    assert list((tmp_path / "tmp").glob("dcomm-ranks-*")) == []  # the rendezvous folder does not
+
+
+def test_a_killed_rank_0_ends_the_others_quietly(tmp_path, dcomm_cmd, cli_env):
+    proc, ranks = _launch(tmp_path, dcomm_cmd, cli_env, 2)
+    killed = time.monotonic()
+    ranks[0].send_signal(signal.SIGKILL)
+    lines, _ = _ended(proc, killed)
+    gone, alive = psutil.wait_procs(ranks[1:], timeout=5)
+    assert not alive and time.monotonic() - killed < 10
+    assert [ln for t, ln in lines if t >= 0 and ("error" in ln or "Traceback" in ln)] == []
+    assert list((tmp_path / "tmp").glob("dcomm-ranks-*")) == []  # rank 0's rendezvous folder, removed by the others
 
 
 @pytest.mark.parametrize("overrides, message", [
