@@ -27,7 +27,7 @@ Example::
 
 from __future__ import annotations
 
-from typing import Optional, Sequence
+from typing import Optional
 
 import torch
 from tensordict import NestedKey, TensorDictBase
@@ -39,86 +39,8 @@ from dcomm.channels.transceiver import Transceiver
 from dcomm.link.faults import FaultConfig, LinkFaults, torch_uniform
 from dcomm.link.frames import arrives
 from dcomm.rl.keys import REPLAYED, TOPOLOGIES, group_keys
+from dcomm.rl.topology import Nearest, Topology
 
-
-
-class Topology:
-    """Who hears whom: ``senders[i]`` are the ``k`` agents receiver ``i`` hears, in order (``-1``: none).
-
-    Build one with :meth:`pairs` (agents ``2j`` and ``2j + 1`` hear each other), :meth:`all` (every
-    agent hears every other one, in index order) or :meth:`graph` (directed ``(sender, receiver)``
-    edges; receivers with fewer than the largest in-degree get ``-1`` slots, read as zeros).
-    """
-
-    def __init__(self, senders: Tensor) -> None:
-        senders = torch.as_tensor(senders, dtype=torch.long)
-        if senders.dim() != 2:
-            raise ValueError(f"senders must be (agents, k), got shape {tuple(senders.shape)}")
-        agents = senders.shape[0]
-        if senders.numel() and (senders.min() < -1 or senders.max() >= agents):
-            raise ValueError(f"senders must lie in -1..{agents - 1}")
-        if (senders == torch.arange(agents).unsqueeze(1)).any():
-            raise ValueError("an agent cannot hear itself through the channel")
-        self.senders = senders
-        self._padded = bool((senders < 0).any())
-
-    @property
-    def agents(self) -> int:
-        return self.senders.shape[0]
-
-    @property
-    def fan_in(self) -> int:
-        """``k``: messages each receiver reads."""
-        return self.senders.shape[1]
-
-    @classmethod
-    def pairs(cls, agents: int) -> "Topology":
-        if agents < 2 or agents % 2:
-            raise ValueError(f"topology pairs needs an even number of agents >= 2, got {agents}")
-        return cls(torch.arange(agents).view(-1, 2).flip(-1).reshape(-1, 1))
-
-    @classmethod
-    def all(cls, agents: int) -> "Topology":
-        if agents < 2:
-            raise ValueError(f"topology all needs >= 2 agents, got {agents}")
-        return cls(torch.tensor([[j for j in range(agents) if j != i] for i in range(agents)]))
-
-    @classmethod
-    def graph(cls, agents: int, edges: Sequence[Sequence[int]]) -> "Topology":
-        heard: list[list[int]] = [[] for _ in range(agents)]
-        for edge in edges:
-            if len(edge) != 2 or not all(0 <= int(a) < agents for a in edge):
-                raise ValueError(f"graph edges must be [sender, receiver] pairs of agents 0..{agents - 1}, got {edge}")
-            sender, receiver = int(edge[0]), int(edge[1])
-            if sender in heard[receiver]:
-                raise ValueError(f"graph edge {[sender, receiver]} is listed twice")
-            heard[receiver].append(sender)
-        k = max(map(len, heard), default=0)
-        if not k:
-            raise ValueError("graph topology has no edges")
-        return cls(torch.tensor([h + [-1] * (k - len(h)) for h in heard]))
-
-    @classmethod
-    def build(cls, kind: str, agents: int, edges: Optional[Sequence[Sequence[int]]] = None) -> "Topology":
-        """The topology named ``kind`` (one of :data:`TOPOLOGIES`; ``graph`` reads ``edges``)."""
-        if kind not in TOPOLOGIES:
-            raise ValueError(f"topology must be one of {', '.join(TOPOLOGIES)}; got {kind!r}")
-        if kind == "graph":
-            return cls.graph(agents, edges or [])
-        return cls.pairs(agents) if kind == "pairs" else cls.all(agents)
-
-    def route(self, value: Tensor) -> Tensor:
-        """``(..., A, n)`` received values -> ``(..., A, k * n)``: each receiver's senders, concatenated."""
-        if value.shape[-2] != self.agents:
-            raise ValueError(f"expected {self.agents} agents along dim -2, got shape {tuple(value.shape)}")
-        index = self.senders.to(value.device)
-        out = value[..., index.clamp_min(0).reshape(-1), :]
-        if self._padded:
-            out = out * (index >= 0).reshape(-1, 1).to(value.dtype)
-        return out.reshape(*value.shape[:-2], self.agents, self.fan_in * value.shape[-1])
-
-    def __repr__(self) -> str:
-        return f"Topology(senders={self.senders.tolist()})"
 
 
 class Communication(TensorDictModuleBase):
@@ -131,8 +53,9 @@ class Communication(TensorDictModuleBase):
         codec: the sender and receiver ends (default: ``Transceiver(channel)``).
         group: the TensorDict group the keys live in.
 
-    Reads ``(group, "message")`` ``(..., A, sender_width)`` and, when present,
-    ``(group, "msg_noise")``; writes ``(group, "received")`` ``(..., A, received_width)``,
+    Reads ``(group, "message")`` ``(..., A, sender_width)``, when present ``(group, "msg_noise")``, and with a
+    topology by position (:class:`~dcomm.rl.topology.Nearest`) the agents' ``(group, "position")``
+    ``(..., A, d)``; writes ``(group, "received")`` ``(..., A, received_width)``,
     ``msg_log_prob`` and ``msg_bits`` ``(..., A)``, ``msg_noise`` (channels that draw noise) and
     ``msg_symbols`` ``(..., A, n)`` (channels that send symbols). After a forward,
     :attr:`last_sender_input` holds ``u`` with its graph (for the length penalty
@@ -151,9 +74,12 @@ class Communication(TensorDictModuleBase):
         if faults is not None and faults.delay:
             raise ValueError("faults.delay applies at execution only (dcomm-eval, dcomm-deploy), not in training")
         self.faults = faults if faults is not None and faults.active else None
+        if self.faults is not None and topology.dynamic:
+            raise ValueError("faults in training need a fixed topology; model.topology=knearest changes who hears "
+                             "whom every step")
         k = self.keys
         replayed = ([k["msg_noise"]] if self.replays_noise else []) + ([k["msg_intact"]] if self.faults else [])
-        self.in_keys = [k["message"]] + replayed
+        self.in_keys = [k["message"]] + replayed + ([k["position"]] if topology.dynamic else [])
         self.out_keys = ([k["received"], k["msg_log_prob"], k["msg_bits"]] + replayed
                          + ([k["msg_symbols"]] if self.sends_symbols else []))
         self.last_sender_input: Optional[Tensor] = None
@@ -203,7 +129,8 @@ class Communication(TensorDictModuleBase):
         u = self.codec.encode(a)[0]
         noise = tensordict.get(k["msg_noise"], None) if self.replays_noise else None
         t = channel(u, eps=noise)
-        received = self.topology.route(self.codec.decode(t.value))
+        positions = tensordict.get(k["position"]) if self.topology.dynamic else None
+        received = self.topology.route(self.codec.decode(t.value), positions)
         if self.faults is not None:
             intact = tensordict.get(k["msg_intact"], None)
             if intact is None:
@@ -227,4 +154,4 @@ class Communication(TensorDictModuleBase):
         return tensordict
 
 
-__all__ = ["REPLAYED", "TOPOLOGIES", "Communication", "Topology", "group_keys"]
+__all__ = ["REPLAYED", "TOPOLOGIES", "Communication", "Nearest", "Topology", "group_keys"]

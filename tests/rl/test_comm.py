@@ -42,7 +42,7 @@ def test_topologies_name_the_senders_each_receiver_hears():
     (lambda: Topology.graph(2, [[0, 1], [0, 1]]), "listed twice"),
     (lambda: Topology.graph(2, [[0, 2]]), "pairs of agents 0..1"),
     (lambda: Topology.graph(2, []), "no edges"),
-    (lambda: Topology.build("ring", 2), "one of pairs, all, graph"),
+    (lambda: Topology.build("star", 2), "one of pairs, all, ring, knearest, graph"),
 ])
 def test_a_bad_topology_is_a_one_line_value_error(make, message):
     with pytest.raises(ValueError, match=message) as info:
