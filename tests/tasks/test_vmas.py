@@ -166,7 +166,7 @@ def test_a_bad_scenario_or_topology_is_one_line(compose):
                             ("env.comm=4", "env.comm=4 is the env's own communication, a reference arm: use it "
                                            "with channel=none"),
                             ("env.comm=1", "env.comm must be 0"),
-                            ("model.topology=ring", "model.topology must be null or one of"),
+                            ("model.topology=star", "model.topology must be null or one of"),
                             ("model.topology=graph", "model.edges")):
         with pytest.raises(ConfigError, match=words) as info:
             compose(*VMAS, override)

@@ -3,8 +3,9 @@
 
 For agent ``i``: ``h_i = encoder_i(o_i)`` (one hidden layer, tanh), the message head
 ``a_i = sender_i(h_i)``; the component sends every ``a_i`` through the channel and hands agent ``i``
-the decoded messages of the agents it hears, ``r_i``; the action head maps ``[h_i, r_i]`` to action
-logits. With ``share_params`` every agent runs the same weights (TorchRL's
+the decoded messages of the agents it hears, ``r_i``; a receiver reads them (per-sender slots, or a mean or
+attention pooling over any number, ``model.receiver``, :mod:`dcomm.rl.receivers`) and the action head maps
+``[h_i, receiver(h_i, r_i)]`` to action logits. With ``share_params`` every agent runs the same weights (TorchRL's
 :class:`~torchrl.modules.MultiAgentMLP`, else one set per agent). The critic is centralised: one
 MLP over all agents' observations gives each agent's value.
 """
@@ -24,6 +25,7 @@ from dcomm.link.faults import FaultConfig
 from dcomm.rl.keys import LOGITS, MESSAGE, MSG_LOG_PROB, OBS
 from dcomm.rl.policy import CommAgent, MessageCategorical
 from dcomm.rl.comm import Communication, Topology
+from dcomm.rl.receivers import build_receiver
 from dcomm.rl.keys import GROUP
 from dcomm.rl.keys import ACTION, VALUE
 from dcomm.tasks.vmas.config import MlpCommModelConfig
@@ -39,12 +41,13 @@ class MlpCommPolicy(CommAgent):
     ``(..., A, obs)``; writes the message, what :attr:`comm` writes, and ``("agents", "logits")``."""
 
     def __init__(self, obs_size: int, actions: int, agents: int, comm: Communication, hidden: int,
-                 share: bool) -> None:
+                 share: bool, receiver: str = "slots") -> None:
         super().__init__()
         self.comm = comm
         self.encoder = _mlp(obs_size, hidden, agents, share, hidden, depth=0)
         self.sender = _mlp(hidden, comm.sender_width, agents, share, hidden, depth=0)
-        self.action_head = _mlp(hidden + comm.received_width, actions, agents, share, hidden, depth=1)
+        self.receiver = build_receiver(receiver, comm.n, comm.topology.fan_in, hidden, agents, share)
+        self.action_head = _mlp(hidden + self.receiver.width, actions, agents, share, hidden, depth=1)
         self.in_keys = [OBS, *comm.in_keys[1:]]
         self.out_keys = [MESSAGE, *comm.out_keys, LOGITS]
 
@@ -76,10 +79,12 @@ class MlpCommPolicy(CommAgent):
         return h, self.sender(h)
 
     def act(self, h: Tensor, received: Tensor, index: Optional[int] = None) -> Tensor:
-        """Action logits of features and received messages (of agent ``index`` alone, if given)."""
+        """Action logits of features ``(..., A, hidden)`` and received messages ``(..., A, k n)`` (of agent
+        ``index`` alone, if given), the messages read by :attr:`receiver` (:mod:`dcomm.rl.receivers`)."""
         if index is not None:
             return self.act(self._alone(h, index), self._alone(received, index))[..., index, :]
-        return self.action_head(torch.cat((h, received), -1))
+        heard = self.comm.topology.heard().to(received.device)
+        return self.action_head(torch.cat((h, self.receiver(h, received, heard)), -1))
 
 
 def make_agents(obs_size: int, actions: int, agents: int, channel: Channel, cfg: MlpCommModelConfig,
@@ -90,7 +95,7 @@ def make_agents(obs_size: int, actions: int, agents: int, channel: Channel, cfg:
     codec = Transceiver(channel, sender_gain=cfg.sender_gain, receiver_gain=cfg.receiver_gain,
                   receiver_offset=cfg.receiver_offset, logits="raw")
     comm = Communication(channel, cfg.message_size, topology, codec=codec, group=GROUP, faults=faults)
-    policy = MlpCommPolicy(obs_size, actions, agents, comm, cfg.hidden, share)
+    policy = MlpCommPolicy(obs_size, actions, agents, comm, cfg.hidden, share, cfg.receiver)
     actor = ProbabilisticActor(policy, in_keys={"logits": LOGITS, "msg_log_prob": MSG_LOG_PROB}, out_keys=[ACTION],
                                distribution_class=MessageCategorical, return_log_prob=return_log_prob)
     critic = TensorDictModule(_mlp(obs_size, 1, agents, True, cfg.critic_hidden, depth=2, centralised=True),

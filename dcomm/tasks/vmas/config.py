@@ -13,12 +13,14 @@ from pathlib import Path
 from typing import Any, Final, Optional
 
 from dcomm.registry import register_config
-from dcomm.rl.keys import TOPOLOGIES
+from dcomm.rl.keys import RECEIVERS, TOPOLOGIES
 from dcomm.rl.config import check_message_entropy
 from dcomm.validate import integer, number, one_of
 
 #: dcomm's own versions (:mod:`dcomm.tasks.vmas.scenarios`): these names never mean VMAS's
-SCENARIO_NAMES: Final[tuple[str, ...]] = ("simple_reference", "simple_speaker_listener")
+SCENARIO_NAMES: Final[tuple[str, ...]] = ("simple_reference", "simple_speaker_listener", "team_reference")
+#: the keyword arguments of dcomm's team_reference (:mod:`dcomm.tasks.vmas.team_reference`), each an integer >= 2
+TEAM_KWARGS: Final[tuple[str, ...]] = ("n_agents", "landmarks")
 
 
 @cache
@@ -75,7 +77,13 @@ class VmasConfig:
         one_of("env.scenario", self.scenario, SCENARIO_NAMES + tuple(n for n in vmas_scenarios()
                                                                     if n not in SCENARIO_NAMES))
         _env_counts(self)
-        if self.ours:
+        if self.scenario == "team_reference":
+            for key, value in self.kwargs.items():
+                one_of("env.kwargs of team_reference", key, TEAM_KWARGS)
+                integer(f"env.kwargs.{key}", value, 2)
+            if self.comm:
+                raise ValueError(f"env.comm: team_reference has no communication of its own; leave it 0, got {self.comm}")
+        elif self.ours:
             if self.kwargs:
                 raise ValueError(f"env.kwargs: dcomm's {self.scenario} takes none (env.comm sets its own "
                                  f"communication), got {self.kwargs}")
@@ -86,11 +94,12 @@ class VmasConfig:
             raise ValueError(f"env.comm must be false (silenced) or true (VMAS's own communication) for VMAS's "
                              f"{self.scenario}; a number of symbols is for dcomm's own scenarios, got {self.comm}")
 
-    def make(self, seed: int, num_envs: Optional[int] = None) -> Any:
-        """The TorchRL env, seeded with ``seed`` (:func:`dcomm.tasks.vmas.envs.vmas_env`)."""
+    def make(self, seed: int, num_envs: Optional[int] = None, positions: bool = False) -> Any:
+        """The TorchRL env, seeded with ``seed`` (:func:`dcomm.tasks.vmas.envs.vmas_env`); ``positions``: with the
+        agents' positions (for ``model.topology=knearest``)."""
         from dcomm.tasks.vmas.envs import vmas_env
 
-        return vmas_env(self, seed, num_envs)
+        return vmas_env(self, seed, num_envs, positions)
 
     def label(self) -> str:
         return self.scenario
@@ -190,13 +199,26 @@ class MlpCommModelConfig:
     sender_gain: float = 1.0
     receiver_gain: float = 4.0
     receiver_offset: float = 0.5
+    k: Optional[int] = None
+    receiver: str = "slots"
+
+    @staticmethod
+    def irrelevant_keys(values: Any) -> set[str]:
+        """Per-sender slots (``receiver = slots``) and no ``k`` are the layout before these keys existed."""
+        return ({"k"} if values.get("k") is None else set()) | ({"receiver"} if values.get("receiver") == "slots"
+                                                                 else set())
 
     def __post_init__(self) -> None:
         for key in ("message_size", "hidden", "critic_hidden"):
             integer(f"model.{key}", getattr(self, key), 1)
         one_of("model.topology", self.topology, TOPOLOGIES, null=True)
+        one_of("model.receiver", self.receiver, RECEIVERS)
         if (self.topology == "graph") != (self.edges is not None):
             raise ValueError("model.edges ([[sender, receiver], ...]) goes with model.topology=graph, and only with it")
+        if (self.topology == "knearest") != (self.k is not None):
+            raise ValueError("model.k (how many nearest agents each one hears) goes with model.topology=knearest, "
+                             "and only with it")
+        integer("model.k", self.k, 1, null=True)
         for key in ("sender_gain", "receiver_gain"):
             number(f"model.{key}", getattr(self, key), 0, low_open=True)
         number("model.receiver_offset", self.receiver_offset)
@@ -224,6 +246,10 @@ class VmasTaskConfig:
             from dcomm.tasks.vmas.envs import resolve_factory
 
             resolve_factory(env.factory)  # a bad path is one line before anything is written
+        model = objs.get("model")
+        if env is not None and getattr(model, "topology", None) == "knearest" and not isinstance(env, VmasConfig):
+            raise ValueError(f"model.topology=knearest reads the agents' positions, which only VMAS envs expose "
+                             f"(env=vmas); env={env.name} has none")
         if objs.get("teacher") is not None:
             raise ValueError("teacher= distils a graph model's predictions; task=vmas has no teacher")
         check_message_entropy(objs)

@@ -57,17 +57,32 @@ def speaks(world: Any) -> bool:
     return bool(getattr(world, "dim_c", 0)) and any(not agent.silent for agent in world.agents)
 
 
-def vmas_env(cfg: Any, seed: int, num_envs: Optional[int] = None) -> Any:
-    """The TorchRL env of ``cfg.scenario`` (discrete actions, CPU), seeded with ``seed``."""
+def vmas_env(cfg: Any, seed: int, num_envs: Optional[int] = None, positions: bool = False) -> Any:
+    """The TorchRL env of ``cfg.scenario`` (discrete actions, CPU), seeded with ``seed``; with ``positions``,
+    every agent's position at ``("agents", "position")`` too (:class:`~dcomm.tasks.vmas.team.AgentPositions`)."""
+    env = _vmas_env(cfg, seed, num_envs)
+    if not positions:
+        return env
+    from torchrl.envs import TransformedEnv
+
+    from dcomm.tasks.vmas.team import AgentPositions, OneGroup
+
+    if isinstance(env, OneGroup):
+        raise EnvError(f"model.topology=knearest: VMAS's {cfg.scenario} has several agent groups; positions are "
+                       "read from VMAS envs of one group")
+    return TransformedEnv(env, AgentPositions())
+
+
+def _vmas_env(cfg: Any, seed: int, num_envs: Optional[int] = None) -> Any:
     from torchrl.envs.libs.vmas import VmasEnv  # imports VMAS: only when a VMAS task runs
 
     num_envs = cfg.num_envs if num_envs is None else num_envs
     if cfg.ours:
-        from dcomm.tasks.vmas.scenarios import SCENARIOS
+        from dcomm.tasks.vmas.scenarios import OURS
 
         comm = {"comm": cfg.comm} if cfg.comm else {}
-        return VmasEnv(SCENARIOS[cfg.scenario](), num_envs=num_envs, continuous_actions=False,
-                       max_steps=cfg.max_steps, seed=seed, device="cpu", **comm)
+        return VmasEnv(OURS[cfg.scenario](), num_envs=num_envs, continuous_actions=False,
+                       max_steps=cfg.max_steps, seed=seed, device="cpu", **comm, **cfg.kwargs)
     from vmas.scenarios import load
 
     scenario = load(f"{cfg.scenario}.py").Scenario()

@@ -155,4 +155,9 @@ SCENARIOS: Final[dict[str, type[_Landmarks]]] = {
     "simple_speaker_listener": SpeakerListener,
 }
 
-__all__ = ["COLOURS", "LANDMARKS", "OBS_SIZE", "Reference", "SCENARIOS", "SpeakerListener"]
+from dcomm.tasks.vmas.team_reference import TeamReference  # noqa: E402
+
+#: every scenario of dcomm's own, by name: the two above and the N-agent team_reference
+OURS: Final[dict[str, type[BaseScenario]]] = {**SCENARIOS, "team_reference": TeamReference}
+
+__all__ = ["COLOURS", "LANDMARKS", "OBS_SIZE", "OURS", "Reference", "SCENARIOS", "SpeakerListener"]

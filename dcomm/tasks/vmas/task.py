@@ -39,18 +39,25 @@ from dcomm.rl.onpolicy import OnPolicyTask, make_loss, update
 from dcomm.rl.keys import ACTION
 from dcomm.tasks.base import Objects
 from dcomm.tasks.vmas.agents import make_agents
+from dcomm.tasks.vmas.bits import sender_bits
 from dcomm.tasks.vmas.config import VmasTaskConfig
 
 EVAL_SEED_OFFSET = 10_000  # final evaluation episodes come from env seed (seed + offset)
+FIT_SEED_OFFSET = 20_000  # held-out episodes that the message codes are fitted on (seed + offset)
 FIELDS = ["env_steps", "updates", "episodes", "mean_return", "payload_bits_per_message", "entropy",
           "loss_objective", "loss_critic", "penalty", "seconds"]
 SYMBOLS = (GROUP, "msg_symbols")
 
 
-def make_env(cfg: Any, seed: int, num_envs: Optional[int] = None):
+def make_env(cfg: Any, seed: int, num_envs: Optional[int] = None, positions: bool = False):
     """The TorchRL env of the env config ``cfg`` (its ``make``), seeded with ``seed``; ``num_envs``
-    replaces ``cfg.num_envs`` where given."""
-    return cfg.make(seed, num_envs)
+    replaces ``cfg.num_envs`` where given; ``positions``: with the agents' positions (VMAS envs only)."""
+    return cfg.make(seed, num_envs, positions=True) if positions else cfg.make(seed, num_envs)
+
+
+def needs_positions(objs: Objects) -> bool:
+    """Whether the run's topology reads the agents' positions (``model.topology=knearest``)."""
+    return getattr(objs["model"], "topology", None) == "knearest"
 
 
 def _vmas_rng() -> list:
@@ -64,9 +71,9 @@ def scenario_defaults(cfg: Any, env: Any) -> tuple[str, Any, bool]:
     """``(topology, edges, share_params)`` the model's nulls stand for: a dcomm scenario's own; for any
     other env every agent hears every other one, and agents share weights unless they differ in size."""
     if getattr(cfg, "ours", False):
-        from dcomm.tasks.vmas.scenarios import SCENARIOS
+        from dcomm.tasks.vmas.scenarios import OURS
 
-        s = SCENARIOS[cfg.scenario]
+        s = OURS[cfg.scenario]
         return s.topology, s.edges, s.share_params
     return "all", None, not getattr(env, "heterogeneous", False)
 
@@ -77,7 +84,7 @@ def build_agents(objs: Objects, env: Any, channel: Any) -> tuple[Any, Any, Any]:
     env_cfg, m, train = objs["env"], objs["model"], objs["train"]
     kind, edges, share = scenario_defaults(env_cfg, env)
     agents = env.full_action_spec[GROUP, "action"].shape[-1]
-    topology = Topology.build(m.topology or kind, agents, m.edges if m.topology else edges)
+    topology = Topology.build(m.topology or kind, agents, m.edges if m.topology else edges, k=m.k)
     share = share if m.share_params is None else m.share_params
     obs = env.full_observation_spec[GROUP, "observation"].shape[-1]
     actions = env.full_action_spec[GROUP, "action"].space.n
@@ -146,14 +153,22 @@ def env_comm_bits(actions: torch.Tensor, comm: int) -> dict[str, float]:
             "env_comm_coded_bits_per_message": stream_bits(symbols, (freq / freq.sum()).unsqueeze(0)) / len(symbols)}
 
 
+def _rollout(env, actor, exploration: ExplorationType) -> TensorDictBase:
+    with set_exploration_type(exploration):
+        return env.rollout(env.max_steps, policy=FreshNoise(actor), break_when_any_done=False)
+
+
 @torch.no_grad()
-def evaluate(env, actor, policy, exploration: ExplorationType = ExplorationType.RANDOM) -> dict[str, float]:
+def evaluate(env, actor, policy, exploration: ExplorationType = ExplorationType.RANDOM,
+             fit_env: Any = None) -> dict[str, float]:
     """One episode in each of ``env``'s environments: mean team return, payload bits per message, and
     the wire bits per message of the channel's own stream of every message sent (decoded and checked);
     with the env's own communication, its symbols' bits too (:func:`env_comm_bits`). An episode that
-    ends before ``env.max_steps`` counts up to its end; its env's next episode does not count."""
-    with set_exploration_type(exploration):
-        td = env.rollout(env.max_steps, policy=FreshNoise(actor), break_when_any_done=False)
+    ends before ``env.max_steps`` counts up to its end; its env's next episode does not count. Then each
+    sender's bits per episode and the coded bits (:func:`dcomm.tasks.vmas.bits.sender_bits`), the codes
+    fitted on one episode in each environment of ``fit_env()`` (a callable that builds the env, called after
+    the evaluation's rollout)."""
+    td = _rollout(env, actor, exploration)
     done = td.get(("next", "done"))[..., 0].long()  # (N, T)
     first = (done.cumsum(-1) - done) == 0  # the steps of each env's first episode
     channel: Channel = policy.channel
@@ -168,7 +183,9 @@ def evaluate(env, actor, policy, exploration: ExplorationType = ExplorationType.
             "return": float((team_reward(td) * first).sum(1).mean()),
             "payload_bits_per_message": float(td.get(MSG_BITS).float().mean()),
             "framed_bits_per_message": channel.wire_bits(sent) / messages if messages else math.nan,
-            **(env_comm_bits(td.get(ACTION), comm) if comm else {})}
+            **(env_comm_bits(td.get(ACTION), comm) if comm else {}),
+            **sender_bits(td, policy, None if fit_env is None or SYMBOLS not in td.keys(True, True)
+                          else _rollout(fit_env(), actor, exploration))}
 
 
 @TASKS.register("vmas", VmasTaskConfig)
@@ -188,7 +205,8 @@ class VmasTask(OnPolicyTask):
         self.model_cfg, self.loss_cfg, self.train = objs["model"], objs["loss"], objs["train"]
         self.seed = seed
         self.channel = build_channel(objs["channel"])
-        self.env = make_env(self.env_cfg, seed)
+        self.positions = needs_positions(objs)
+        self.env = make_env(self.env_cfg, seed, positions=self.positions)
         self.actor, self.policy, self.critic = build_agents(objs, self.env, self.channel)
         self.loss_module, self.gae, self.opt = make_loss(self.train, self.actor, self.critic)
         self.start_collector(self.env, self.actor, self.env_cfg.num_envs * self.train.steps_per_update)
@@ -226,7 +244,9 @@ class VmasTask(OnPolicyTask):
         self.collector.shutdown()
         seconds = self.clock()
         loop = self.loop
-        sample = evaluate(make_env(self.env_cfg, self.seed + EVAL_SEED_OFFSET), self.actor, self.policy)
+        sample = evaluate(make_env(self.env_cfg, self.seed + EVAL_SEED_OFFSET, positions=self.positions),
+                          self.actor, self.policy,
+                          fit_env=lambda: make_env(self.env_cfg, self.seed + FIT_SEED_OFFSET, positions=self.positions))
         return {"scenario": self.env_cfg.label(), "agents": self.policy.comm.topology.agents,
                 "message_size": self.policy.comm.n, "lam": self.loss_cfg.lam,
                 "algo": self.train.algo, "env_steps": loop["steps"], "updates": loop["updates"],

@@ -23,9 +23,9 @@ from typing import Optional
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Categorical, Composite, Unbounded
-from torchrl.envs import EnvBase
+from torchrl.envs import EnvBase, Transform
 
-from dcomm.rl.keys import GROUP
+from dcomm.rl.keys import GROUP, POSITION
 
 
 @dataclass(frozen=True)
@@ -149,9 +149,41 @@ class OneGroup(EnvBase):
         self.env.set_seed(seed)
 
 
+class AgentPositions(Transform):
+    """Writes every agent's position ``("agents", "position")`` ``(num_envs, A, 2)`` (VMAS's ``state.pos``) at
+    each reset and step, for a topology by position (``model.topology=knearest``). The env must be a VMAS env
+    of one group ``"agents"``, its agents in the world's order.
+
+    Example::
+
+        >>> env = TransformedEnv(VmasEnv("navigation", num_envs=4, n_agents=3), AgentPositions())
+        >>> env.rollout(10)["agents", "position"].shape
+        torch.Size([4, 10, 3, 2])
+    """
+
+    def __init__(self) -> None:
+        super().__init__(in_keys=[], out_keys=[POSITION])
+
+    def _positions(self) -> torch.Tensor:
+        world = self.parent.base_env._env.world
+        return torch.stack([agent.state.pos for agent in world.agents], -2).float()
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        next_tensordict.set(POSITION, self._positions())
+        return next_tensordict
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self._call(tensordict_reset)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        group = observation_spec[GROUP]
+        group["position"] = Unbounded((*group.shape, 2), dtype=torch.float32, device=group.device)
+        return observation_spec
+
+
 def _done_of(reset_key) -> tuple:
     """The done key beside a reset key (``"_reset"`` -> ``"done"``, ``(g, "_reset")`` -> ``(g, "done")``)."""
     return (*reset_key[:-1], "done") if isinstance(reset_key, tuple) else ("done",)
 
 
-__all__ = ["Member", "OneGroup", "members"]
+__all__ = ["AgentPositions", "Member", "OneGroup", "members"]

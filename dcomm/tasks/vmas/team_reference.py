@@ -1,0 +1,102 @@
+"""``team_reference``: a team of ``N`` agents where each agent's goal is known only to another agent.
+
+dcomm's own scenario on VMAS's physics (:class:`TeamReference`), the ``N``-agent version of
+``simple_reference``. There are ``L`` landmarks and ``N`` agents, all placed uniformly in ``[-1, 1]^2`` at
+each reset of each environment, and each agent gets a goal landmark drawn per environment. Agent ``i``
+sees its velocity, every landmark relative to itself (in a fixed order) and the one-hot goal of agent
+``i + 1 (mod N)``, never its own: its own goal reaches it only from agent ``i - 1`` through the dcomm
+channel. Every agent gets the team reward ``-(1/N) sum_j |p_j - l_{g_j}|`` (the mean distance of the agents
+to their goals), so returns keep one scale across ``N``. Agents are silent (no env communication).
+
+Why dcomm's own: none of VMAS's scenarios (1.5) hides each agent's goal from itself at any ``N`` (its
+``simple_reference`` is two agents, its ``navigation`` shows each agent its own goal), so there the channel
+is not needed to do well. Here, without it, an agent can do no better than a point that is near every
+landmark on average; with it, each agent can go to its own goal.
+
+The task's defaults: topology ``ring`` (agent ``i`` hears ``i - 1`` and ``i + 1``; at ``N = 2`` each hears
+the other), weights shared by all agents. Keyword arguments: ``n_agents`` (``N >= 2``, default 4),
+``landmarks`` (``L >= 2``, default 3). Observations: ``2 + 3 L`` numbers.
+
+Example::
+
+    >>> from torchrl.envs.libs.vmas import VmasEnv
+    >>> env = VmasEnv(TeamReference(), num_envs=8, continuous_actions=False, max_steps=100, n_agents=4)
+    >>> env.rollout(10)["agents", "observation"].shape
+    torch.Size([8, 10, 4, 11])
+"""
+
+from __future__ import annotations
+
+from typing import Final
+
+import torch
+from torch import Tensor
+from vmas.simulator.core import Agent, Landmark, Sphere, World
+from vmas.simulator.scenario import BaseScenario
+from vmas.simulator.utils import ScenarioUtils
+
+DEFAULTS: Final = {"n_agents": 4, "landmarks": 3}
+
+
+def obs_size(landmarks: int) -> int:
+    """Observation width: velocity (2), landmarks relative to the agent (2 L), the next agent's goal (L)."""
+    return 2 + 3 * landmarks
+
+
+class TeamReference(BaseScenario):
+    """``N`` agents, ``L`` landmarks; ``goal[:, j]`` is agent ``j``'s goal, seen only by agent ``j - 1``."""
+
+    topology, edges, share_params = "ring", None, True  # the task's defaults for this scenario
+
+    def make_world(self, batch_dim: int, device: torch.device, **kwargs) -> World:
+        n = int(kwargs.pop("n_agents", DEFAULTS["n_agents"]))
+        landmarks = int(kwargs.pop("landmarks", DEFAULTS["landmarks"]))
+        ScenarioUtils.check_kwargs_consumed(kwargs)
+        if n < 2 or landmarks < 2:
+            raise ValueError(f"team_reference needs n_agents >= 2 and landmarks >= 2, got {n} and {landmarks}")
+        world = World(batch_dim=batch_dim, device=device, dim_c=0)
+        for i in range(n):
+            world.add_agent(Agent(name=f"agent_{i}", collide=False, silent=True))
+        for i in range(landmarks):
+            world.add_landmark(Landmark(name=f"landmark {i}", collide=False, shape=Sphere(radius=0.04)))
+        self.goal = torch.zeros(batch_dim, n, dtype=torch.long, device=device)
+        return world
+
+    @property
+    def n_agents(self) -> int:
+        return len(self.world.agents)
+
+    def reset_world_at(self, env_index: int | None = None) -> None:
+        n = self.world.batch_dim if env_index is None else 1
+        goal = torch.randint(0, len(self.world.landmarks), (n, self.n_agents), device=self.world.device)
+        if env_index is None:
+            self.goal[:] = goal
+        else:
+            self.goal[env_index] = goal[0]
+        for entity in (*self.world.agents, *self.world.landmarks):
+            pos = torch.zeros((n, self.world.dim_p), device=self.world.device).uniform_(-1.0, 1.0)
+            entity.set_pos(pos, batch_index=env_index)
+
+    def landmark_pos(self) -> Tensor:
+        """``(batch, L, 2)``."""
+        return torch.stack([landmark.state.pos for landmark in self.world.landmarks], 1)
+
+    def distances(self) -> Tensor:
+        """``(batch, N)``: each agent's distance to its goal landmark."""
+        pos = torch.stack([agent.state.pos for agent in self.world.agents], 1)
+        goal = self.landmark_pos().gather(1, self.goal.unsqueeze(-1).expand(-1, -1, self.world.dim_p))
+        return torch.linalg.vector_norm(pos - goal, dim=-1)
+
+    def reward(self, agent: Agent) -> Tensor:
+        if agent is self.world.agents[0]:  # the team reward, computed once per step
+            self._reward = -self.distances().mean(-1)
+        return self._reward
+
+    def observation(self, agent: Agent) -> Tensor:
+        i = self.world.agents.index(agent)
+        rel = [landmark.state.pos - agent.state.pos for landmark in self.world.landmarks]
+        told = torch.nn.functional.one_hot(self.goal[:, (i + 1) % self.n_agents], len(self.world.landmarks))
+        return torch.cat([agent.state.vel, *rel, told.to(agent.state.vel.dtype)], -1)
+
+
+__all__ = ["DEFAULTS", "TeamReference", "obs_size"]
