@@ -470,3 +470,13 @@ def test_a_mistake_in_an_arm_line_fails_the_preflight(tmp_path, arms, message):
         preflight(["experiment=cora_levels", f"hydra.sweeper.arms={arms}", f"data.root={tmp_path / 'data'}"])
     assert str(err.value).startswith(message), str(err.value)
     assert not (tmp_path / "data").exists()
+
+
+def test_the_vmas_team_preset_sweeps_n_for_every_arm_and_each_job_validates():
+    configs = _configs("experiment=vmas_team", 'hydra.sweeper.params.seed="range(1)"')
+    got = {(c.channel.name, c.model.get("receiver"), c.env.kwargs.n_agents) for c in configs}
+    assert {n for *_, n in got} == {2, 4, 8, 16} and {(ch, r) for ch, r, _ in got} == {
+        ("real", "slots"), ("discrete", "slots"), ("none", "slots"), ("discrete", "attention")}
+    assert all(c.env.scenario == "team_reference" for c in configs)
+    for c in configs[:: len(configs) // 4]:
+        to_objects(c)

@@ -39,6 +39,8 @@ template: |
     grid_wire       grid: arm=grid_wire (goal-only, undithered messages, sent on change); 5 seeds
     vmas_channels   VMAS simple_reference and simple_speaker_listener: real, M=16, fair RCL 40 bits,
                     Gumbel M=16, no messages; 3 seeds
+    vmas_team       VMAS team_reference at N = 2, 4, 8, 16: real, M=16, no messages on the ring, M=16 all
+                    heard through attention pooling; 3 seeds
   A preset's arms and params are keys: dcomm experiment=cora_levels --cfg hydra -p hydra.sweeper
   Fewer seeds: dcomm experiment=cora_levels 'hydra.sweeper.params.seed="range(2)"'
 

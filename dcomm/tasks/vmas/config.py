@@ -19,8 +19,8 @@ from dcomm.validate import integer, number, one_of
 
 #: dcomm's own versions (:mod:`dcomm.tasks.vmas.scenarios`): these names never mean VMAS's
 SCENARIO_NAMES: Final[tuple[str, ...]] = ("simple_reference", "simple_speaker_listener", "team_reference")
-#: the keyword arguments of dcomm's team_reference (:mod:`dcomm.tasks.vmas.team_reference`), each an integer >= 2
-TEAM_KWARGS: Final[tuple[str, ...]] = ("n_agents", "landmarks")
+#: the keyword arguments of dcomm's team_reference (:mod:`dcomm.tasks.vmas.team_reference`): integers >= 2 and a bool
+TEAM_KWARGS: Final[tuple[str, ...]] = ("n_agents", "landmarks", "shared_reward")
 
 
 @cache
@@ -80,7 +80,10 @@ class VmasConfig:
         if self.scenario == "team_reference":
             for key, value in self.kwargs.items():
                 one_of("env.kwargs of team_reference", key, TEAM_KWARGS)
-                integer(f"env.kwargs.{key}", value, 2)
+                if key == "shared_reward" and not isinstance(value, bool):
+                    raise ValueError(f"env.kwargs.shared_reward must be true or false, got {value!r}")
+                if key != "shared_reward":
+                    integer(f"env.kwargs.{key}", value, 2)
             if self.comm:
                 raise ValueError(f"env.comm: team_reference has no communication of its own; leave it 0, got {self.comm}")
         elif self.ours:

@@ -6,7 +6,9 @@ each reset of each environment, and each agent gets a goal landmark drawn per en
 sees its velocity, every landmark relative to itself (in a fixed order) and the one-hot goal of agent
 ``i + 1 (mod N)``, never its own: its own goal reaches it only from agent ``i - 1`` through the dcomm
 channel. Every agent gets the team reward ``-(1/N) sum_j |p_j - l_{g_j}|`` (the mean distance of the agents
-to their goals), so returns keep one scale across ``N``. Agents are silent (no env communication).
+to their goals), so returns keep one scale across ``N``; with ``shared_reward=False`` agent ``j`` gets its own
+``-|p_j - l_{g_j}|`` instead (the team return, the agents' mean, is the same number; each agent's advantage is
+then its own). Agents are silent (no env communication).
 
 Why dcomm's own: none of VMAS's scenarios (1.5) hides each agent's goal from itself at any ``N`` (its
 ``simple_reference`` is two agents, its ``navigation`` shows each agent its own goal), so there the channel
@@ -15,7 +17,7 @@ landmark on average; with it, each agent can go to its own goal.
 
 The task's defaults: topology ``ring`` (agent ``i`` hears ``i - 1`` and ``i + 1``; at ``N = 2`` each hears
 the other), weights shared by all agents. Keyword arguments: ``n_agents`` (``N >= 2``, default 4),
-``landmarks`` (``L >= 2``, default 3). Observations: ``2 + 3 L`` numbers.
+``landmarks`` (``L >= 2``, default 3), ``shared_reward`` (default true). Observations: ``2 + 3 L`` numbers.
 
 Example::
 
@@ -35,7 +37,7 @@ from vmas.simulator.core import Agent, Landmark, Sphere, World
 from vmas.simulator.scenario import BaseScenario
 from vmas.simulator.utils import ScenarioUtils
 
-DEFAULTS: Final = {"n_agents": 4, "landmarks": 3}
+DEFAULTS: Final = {"n_agents": 4, "landmarks": 3, "shared_reward": True}
 
 
 def obs_size(landmarks: int) -> int:
@@ -51,6 +53,7 @@ class TeamReference(BaseScenario):
     def make_world(self, batch_dim: int, device: torch.device, **kwargs) -> World:
         n = int(kwargs.pop("n_agents", DEFAULTS["n_agents"]))
         landmarks = int(kwargs.pop("landmarks", DEFAULTS["landmarks"]))
+        self.shared_reward = bool(kwargs.pop("shared_reward", DEFAULTS["shared_reward"]))
         ScenarioUtils.check_kwargs_consumed(kwargs)
         if n < 2 or landmarks < 2:
             raise ValueError(f"team_reference needs n_agents >= 2 and landmarks >= 2, got {n} and {landmarks}")
@@ -88,9 +91,11 @@ class TeamReference(BaseScenario):
         return torch.linalg.vector_norm(pos - goal, dim=-1)
 
     def reward(self, agent: Agent) -> Tensor:
-        if agent is self.world.agents[0]:  # the team reward, computed once per step
-            self._reward = -self.distances().mean(-1)
-        return self._reward
+        if agent is self.world.agents[0]:  # every agent's reward, computed once per step
+            self._rewards = -self.distances()
+        if self.shared_reward:
+            return self._rewards.mean(-1)
+        return self._rewards[:, self.world.agents.index(agent)]
 
     def observation(self, agent: Agent) -> Tensor:
         i = self.world.agents.index(agent)

@@ -50,8 +50,9 @@ def test_team_reference_passes_check_env_specs_at_every_team_size(agents):
     assert torch.equal(td["next", POSITION][:, -1, 1], with_pos._env.world.agents[1].state.pos)
 
 
-def test_each_agent_sees_the_next_agents_goal_never_its_own_and_all_share_the_mean_distance():
-    env = team_env(4, num_envs=16, landmarks=5)
+@pytest.mark.parametrize("shared", [True, False])
+def test_each_agent_sees_the_next_agents_goal_never_its_own_and_all_share_the_mean_distance(shared):
+    env = team_env(4, num_envs=16, landmarks=5, shared_reward=shared)
     td = env.reset()
     scenario, agents = env._env.scenario, env._env.world.agents
     assert len(torch.unique(scenario.goal, dim=0)) > 1  # goals drawn per environment
@@ -59,10 +60,9 @@ def test_each_agent_sees_the_next_agents_goal_never_its_own_and_all_share_the_me
         assert torch.equal(td[OBS][:, i, -5:].argmax(-1), scenario.goal[:, (i + 1) % 4])
     lm = torch.stack([m.state.pos for m in env._env.world.landmarks], 1)
     rows = torch.arange(16)
-    want = -torch.stack([(a.state.pos - lm[rows, scenario.goal[:, j]]).norm(dim=-1) for j, a in enumerate(agents)],
-                        1).mean(-1)
-    torch.testing.assert_close(scenario.reward(agents[0]), want)
-    torch.testing.assert_close(scenario.reward(agents[3]), want)
+    want = -torch.stack([(a.state.pos - lm[rows, scenario.goal[:, j]]).norm(dim=-1) for j, a in enumerate(agents)], 1)
+    rewards = torch.stack([scenario.reward(a) for a in agents], 1)
+    torch.testing.assert_close(rewards, want.mean(-1, keepdim=True).expand(16, 4) if shared else want)
 
 
 @pytest.mark.parametrize("overrides", [(), ("model.receiver=mean",), ("model.topology=all", "model.receiver=attention"),
@@ -136,6 +136,7 @@ def test_a_team_of_four_trains_and_reports_bits_per_sender(tmp_path, compose, ov
     (("model.receiver=max",), "model.receiver must be one of slots, mean, attention"),
     (("env.kwargs.n_agent=4",), "env.kwargs of team_reference must be one of n_agents, landmarks"),
     (("env.kwargs.n_agents=1",), "env.kwargs.n_agents must be an integer >= 2"),
+    (("+env.kwargs.shared_reward=3",), "env.kwargs.shared_reward must be true or false"),
     (("env=pettingzoo", "env.kwargs={}", "model.topology=knearest", "model.k=1"),
      "model.topology=knearest reads the agents' positions, which only VMAS envs expose"),
 ])
