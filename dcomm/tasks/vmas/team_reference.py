@@ -3,9 +3,10 @@
 dcomm's own scenario on VMAS's physics (:class:`TeamReference`), the ``N``-agent version of
 ``simple_reference``. There are ``L`` landmarks and ``N`` agents, all placed uniformly in ``[-1, 1]^2`` at
 each reset of each environment, and each agent gets a goal landmark drawn per environment. Agent ``i``
-sees its velocity, every landmark relative to itself (in a fixed order) and the one-hot goal of agent
-``i + 1 (mod N)``, never its own: its own goal reaches it only from agent ``i - 1`` through the dcomm
-channel. Every agent gets the team reward ``-(1/N) sum_j |p_j - l_{g_j}|`` (the mean distance of the agents
+sees its own position and velocity, every landmark relative to itself (in a fixed order) and the position
+of the goal of agent ``i + 1 (mod N)``, never its own: its own goal reaches it only from agent ``i - 1``
+through the dcomm channel. (A goal's position, not its index, so a receiver that is told it needs only a
+difference of positions to head there, not a choice among the landmarks.) Every agent gets the team reward ``-(1/N) sum_j |p_j - l_{g_j}|`` (the mean distance of the agents
 to their goals), so returns keep one scale across ``N``; with ``shared_reward=False`` agent ``j`` gets its own
 ``-|p_j - l_{g_j}|`` instead (the team return, the agents' mean, is the same number; each agent's advantage is
 then its own). Agents are silent (no env communication).
@@ -17,14 +18,15 @@ landmark on average; with it, each agent can go to its own goal.
 
 The task's defaults: topology ``ring`` (agent ``i`` hears ``i - 1`` and ``i + 1``; at ``N = 2`` each hears
 the other), weights shared by all agents. Keyword arguments: ``n_agents`` (``N >= 2``, default 4),
-``landmarks`` (``L >= 2``, default 3), ``shared_reward`` (default true). Observations: ``2 + 3 L`` numbers.
+``landmarks`` (``L >= 2``, default 3), ``shared_reward`` (default true). Observations: ``6 + 2 L`` numbers:
+``[position (2), velocity (2), landmarks relative to the agent (2 L), the next agent's goal (2)]``.
 
 Example::
 
     >>> from torchrl.envs.libs.vmas import VmasEnv
     >>> env = VmasEnv(TeamReference(), num_envs=8, continuous_actions=False, max_steps=100, n_agents=4)
     >>> env.rollout(10)["agents", "observation"].shape
-    torch.Size([8, 10, 4, 11])
+    torch.Size([8, 10, 4, 12])
 """
 
 from __future__ import annotations
@@ -41,8 +43,9 @@ DEFAULTS: Final = {"n_agents": 4, "landmarks": 3, "shared_reward": True}
 
 
 def obs_size(landmarks: int) -> int:
-    """Observation width: velocity (2), landmarks relative to the agent (2 L), the next agent's goal (L)."""
-    return 2 + 3 * landmarks
+    """Observation width: position and velocity (4), landmarks relative to the agent (2 L), the next agent's
+    goal position (2)."""
+    return 6 + 2 * landmarks
 
 
 class TeamReference(BaseScenario):
@@ -84,11 +87,14 @@ class TeamReference(BaseScenario):
         """``(batch, L, 2)``."""
         return torch.stack([landmark.state.pos for landmark in self.world.landmarks], 1)
 
+    def goal_pos(self) -> Tensor:
+        """``(batch, N, 2)``: each agent's goal landmark's position."""
+        return self.landmark_pos().gather(1, self.goal.unsqueeze(-1).expand(-1, -1, self.world.dim_p))
+
     def distances(self) -> Tensor:
         """``(batch, N)``: each agent's distance to its goal landmark."""
         pos = torch.stack([agent.state.pos for agent in self.world.agents], 1)
-        goal = self.landmark_pos().gather(1, self.goal.unsqueeze(-1).expand(-1, -1, self.world.dim_p))
-        return torch.linalg.vector_norm(pos - goal, dim=-1)
+        return torch.linalg.vector_norm(pos - self.goal_pos(), dim=-1)
 
     def reward(self, agent: Agent) -> Tensor:
         if agent is self.world.agents[0]:  # every agent's reward, computed once per step
@@ -100,8 +106,8 @@ class TeamReference(BaseScenario):
     def observation(self, agent: Agent) -> Tensor:
         i = self.world.agents.index(agent)
         rel = [landmark.state.pos - agent.state.pos for landmark in self.world.landmarks]
-        told = torch.nn.functional.one_hot(self.goal[:, (i + 1) % self.n_agents], len(self.world.landmarks))
-        return torch.cat([agent.state.vel, *rel, told.to(agent.state.vel.dtype)], -1)
+        told = self.goal_pos()[:, (i + 1) % self.n_agents]
+        return torch.cat([agent.state.pos, agent.state.vel, *rel, told], -1)
 
 
 __all__ = ["DEFAULTS", "TeamReference", "obs_size"]

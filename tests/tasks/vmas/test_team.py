@@ -56,10 +56,11 @@ def test_each_agent_sees_the_next_agents_goal_never_its_own_and_all_share_the_me
     td = env.reset()
     scenario, agents = env._env.scenario, env._env.world.agents
     assert len(torch.unique(scenario.goal, dim=0)) > 1  # goals drawn per environment
-    for i in range(4):
-        assert torch.equal(td[OBS][:, i, -5:].argmax(-1), scenario.goal[:, (i + 1) % 4])
     lm = torch.stack([m.state.pos for m in env._env.world.landmarks], 1)
     rows = torch.arange(16)
+    for i in range(4):
+        assert torch.equal(td[OBS][:, i, :2], agents[i].state.pos)
+        assert torch.equal(td[OBS][:, i, -2:], lm[rows, scenario.goal[:, (i + 1) % 4]])
     want = -torch.stack([(a.state.pos - lm[rows, scenario.goal[:, j]]).norm(dim=-1) for j, a in enumerate(agents)], 1)
     rewards = torch.stack([scenario.reward(a) for a in agents], 1)
     torch.testing.assert_close(rewards, want.mean(-1, keepdim=True).expand(16, 4) if shared else want)
@@ -153,3 +154,18 @@ def test_k_nearest_beyond_the_team_is_one_line(compose):
     with pytest.raises(ValueError, match=r"needs model.k, an integer in 1..3") as info:
         policy_of(compose, env, "real", "model.topology=knearest", "model.k=4")
     assert "\n" not in str(info.value)
+
+
+def test_a_team_run_resumes_as_the_uninterrupted_one(tmp_path, monkeypatch, compose, interrupt):
+    import dcomm.tasks.vmas.task as vmas_task
+
+    objs = compose(*TEAM, "channel=discrete", "channel.levels=4", "model.receiver=attention", "train.checkpoint_every=2",
+                   "train.env_steps=120")
+    full = run(objs, tmp_path / "full", seed=1)
+    interrupt(vmas_task, "update", at_call=5)
+    with pytest.raises(KeyboardInterrupt):
+        run(objs, tmp_path / "cut", seed=1)
+    monkeypatch.undo()
+    resumed = run(objs, tmp_path / "cut", seed=1, resume=True)
+    wall = ("train_seconds", "env_steps_per_s")
+    assert {k: v for k, v in resumed.items() if k not in wall} == {k: v for k, v in full.items() if k not in wall}
