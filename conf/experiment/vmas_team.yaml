@@ -8,6 +8,9 @@ defaults:
   - _self_
 env:
   scenario: team_reference
+  num_envs: 32                # 32 x 32-step rollouts a PPO update, as in the short runs of docs/design.md
+  kwargs:
+    shared_reward: false      # each agent's own distance (the team return is the same mean)
 model:
   message_size: 10
 hydra:
