@@ -28,8 +28,9 @@ def predecessors(symbols: torch.Tensor) -> torch.Tensor:
     return before
 
 
-def message_code_bits(channel: Channel, fit: torch.Tensor, test: torch.Tensor, fit_previous: Optional[torch.Tensor] = None,
-              test_previous: Optional[torch.Tensor] = None) -> dict[str, float]:
+def message_code_bits(channel: Channel, fit: torch.Tensor, test: torch.Tensor,
+                      fit_previous: Optional[torch.Tensor] = None,
+                      test_previous: Optional[torch.Tensor] = None) -> dict[str, float]:
     """Bits per message on ``test`` messages ``(messages, n)``: ``framed_bits_per_message``, the
     channel's own framed stream (:meth:`Channel.wire_bits`), and ``huffman_bits_per_message``, the
     whole-message Huffman code fitted on ``fit`` (held-out episodes) of

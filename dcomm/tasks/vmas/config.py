@@ -85,7 +85,8 @@ class VmasConfig:
                 if key != "shared_reward":
                     integer(f"env.kwargs.{key}", value, 2)
             if self.comm:
-                raise ValueError(f"env.comm: team_reference has no communication of its own; leave it 0, got {self.comm}")
+                raise ValueError(f"env.comm: team_reference has no communication of its own; leave it 0, "
+                                 f"got {self.comm}")
         elif self.ours:
             if self.kwargs:
                 raise ValueError(f"env.kwargs: dcomm's {self.scenario} takes none (env.comm sets its own "

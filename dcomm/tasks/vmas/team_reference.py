@@ -6,10 +6,11 @@ each reset of each environment, and each agent gets a goal landmark drawn per en
 sees its own position and velocity, every landmark relative to itself (in a fixed order) and the position
 of the goal of agent ``i + 1 (mod N)``, never its own: its own goal reaches it only from agent ``i - 1``
 through the dcomm channel. (A goal's position, not its index, so a receiver that is told it needs only a
-difference of positions to head there, not a choice among the landmarks.) Every agent gets the team reward ``-(1/N) sum_j |p_j - l_{g_j}|`` (the mean distance of the agents
-to their goals), so returns keep one scale across ``N``; with ``shared_reward=False`` agent ``j`` gets its own
-``-|p_j - l_{g_j}|`` instead (the team return, the agents' mean, is the same number; each agent's advantage is
-then its own). Agents are silent (no env communication).
+difference of positions to head there, not a choice among the landmarks.) Every agent gets the team reward
+``-(1/N) sum_j |p_j - l_{g_j}|`` (the mean distance of the agents to their goals), so returns keep one scale
+across ``N``; with ``shared_reward=False`` agent ``j`` gets its own ``-|p_j - l_{g_j}|`` instead (the team
+return, the agents' mean, is the same number; each agent's advantage is then its own). Agents are silent
+(no env communication), do not collide and do not observe one another, so no movement can signal.
 
 Why dcomm's own: none of VMAS's scenarios (1.5) hides each agent's goal from itself at any ``N`` (its
 ``simple_reference`` is two agents, its ``navigation`` shows each agent its own goal), so there the channel
