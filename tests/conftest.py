@@ -34,7 +34,7 @@ REPO = Path(__file__).resolve().parents[1]
 # far slower than their number of tests says: real runs, sweeps, composing, subprocesses. `make test`
 # (pytest-xdist, a file per worker) starts the heaviest modules first, so that no worker is left running
 # one long module at the end while the other idles; a module not listed counts 0.3 s per test.
-MODULE_SECONDS = {"test_sweeps.py": 61, "test_launchers.py": 42, "test_partitioned.py": 95, "test_runner.py": 28,
+MODULE_SECONDS = {"test_sweeps.py": 61, "test_launchers.py": 42, "test_partitioned.py": 45, "test_runner.py": 28,
                   "test_deploy.py": 26,
                   "test_cora.py": 23, "test_sweeper_plugin.py": 22, "test_plugins.py": 20, "test_tracking.py": 20,
                   "test_model.py": 19, "test_vmas.py": 14, "test_document.py": 13, "test_cli.py": 11,

@@ -51,8 +51,10 @@ def alive(pid: int) -> bool:
 
 
 def first_lost(pids: Mapping[int, int], rank: int) -> Optional[int]:
-    """The lowest rank but ``rank`` whose process is gone, or None."""
-    return next((r for r, pid in sorted(pids.items()) if r != rank and not alive(pid)), None)
+    """The lowest rank but ``rank`` whose process is gone, a worker before rank 0 (rank 0 gone after a
+    worker ended because that worker was lost: the worker is what to report), or None."""
+    return next((r for r, pid in sorted(pids.items(), key=lambda kv: (kv[0] == 0, kv[0]))
+                 if r != rank and not alive(pid)), None)
 
 
 def wait_lost(pids: Mapping[int, int], rank: int, wait_s: float = GRACE_S) -> Optional[int]:

@@ -53,6 +53,18 @@ JOIN_S = 30.0  # how long rank 0 waits for the other ranks to exit after the las
 PHASES = ("compute", "codec", "comm")
 
 
+def rank_context(mp: Any) -> Any:
+    """How ranks start: forked from a server process that imported this module once (multiprocessing's
+    ``forkserver``, preloaded), so a rank starts in well under a second instead of importing torch and
+    dcomm again, and a process that trains several partitioned runs (a sweep, a resume) pays the import
+    once; rank 0's own state (threads, gloo) never reaches a rank. Where there is no ``fork``, ``spawn``."""
+    if "forkserver" not in mp.get_all_start_methods():
+        return mp.get_context("spawn")
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload([__name__])
+    return ctx
+
+
 class PartitionedCoraTask(CoraTask):
     """The graph task on rank ``wire.rank`` of ``wire.world``; rank 0's instance is the runner's task.
 
@@ -108,7 +120,7 @@ class PartitionedCoraTask(CoraTask):
         owner = owners(data.num_nodes, world, data.edge_index, train.partitioner)
         store_dir = tempfile.mkdtemp(prefix="dcomm-ranks-")
         store = os.path.join(store_dir, "store")
-        ctx = mp.get_context("spawn")
+        ctx = rank_context(mp)
         processes = [ctx.Process(target=rank_main, args=(dict(objs), seed, rank, world, store, owner),
                                  name=f"dcomm-rank-{rank}", daemon=True) for rank in range(1, world)]
         for p in processes:

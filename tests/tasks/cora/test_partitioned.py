@@ -8,6 +8,7 @@ or a fixed width per element (``train.wire=fixed``).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import gc
 import json
@@ -234,14 +235,29 @@ def _launch(tmp_path, dcomm_cmd, cli_env, partitions: int) -> tuple[subprocess.P
                     f"data.root={tmp_path}/data")
     proc = subprocess.Popen(cmd, cwd=tmp_path / "cwd", env={**cli_env, "TMPDIR": str(tmp_path / "tmp")},
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    end = time.monotonic() + 120
-    while not (tmp_path / "run" / CHECKPOINT).is_file():
-        assert proc.poll() is None and time.monotonic() < end, proc.communicate()
-        time.sleep(0.05)
-    children = [p for p in psutil.Process(proc.pid).children() if "spawn_main" in " ".join(p.cmdline())]
-    ranks = [psutil.Process(proc.pid), *sorted(children, key=lambda p: p.create_time())]
-    assert len(ranks) == partitions
+    try:  # a run without end: it must not outlive a failed check
+        end = time.monotonic() + 120
+        while not (tmp_path / "run" / CHECKPOINT).is_file():
+            assert proc.poll() is None and time.monotonic() < end, proc.communicate()
+            time.sleep(0.05)
+        ranks = [psutil.Process(proc.pid), *sorted(_rank_processes(proc.pid), key=lambda p: p.create_time())]
+        assert len(ranks) == partitions
+    except BaseException:
+        for p in [psutil.Process(proc.pid), *psutil.Process(proc.pid).children(recursive=True)]:
+            with contextlib.suppress(psutil.NoSuchProcess):
+                p.kill()
+        proc.communicate()
+        raise
     return proc, ranks
+
+
+def _rank_processes(pid: int) -> list[psutil.Process]:
+    """The ranks rank 0 (``pid``) started: the children of its fork server (or, spawned, its own children)."""
+    children = psutil.Process(pid).children()
+    servers = [p for p in children if "forkserver" in " ".join(p.cmdline())]
+    if servers:
+        return servers[0].children()
+    return [p for p in children if "spawn_main" in " ".join(p.cmdline())]
 
 
 def _ended(proc: subprocess.Popen, since: float) -> tuple[list[tuple[float, str]], float]:
@@ -258,6 +274,7 @@ def _ended(proc: subprocess.Popen, since: float) -> tuple[list[tuple[float, str]
 
 def test_a_killed_rank_ends_every_other_rank_in_one_line_within_seconds(tmp_path, dcomm_cmd, cli_env):
     proc, ranks = _launch(tmp_path, dcomm_cmd, cli_env, 3)
+    family = [*ranks, *ranks[0].children(recursive=True)]  # what rank 0 started (fork server, resource tracker)
     killed = time.monotonic()
     ranks[1].send_signal(signal.SIGKILL)
     lines, exited = _ended(proc, killed)
@@ -269,18 +286,19 @@ def test_a_killed_rank_ends_every_other_rank_in_one_line_within_seconds(tmp_path
         f"dcomm: error: partition-parallel training: rank 1 (pid {ranks[1].pid}) lost (seen by rank 2); the run ends "
         "(resume=true continues from its last checkpoint)\n"]), lines
     assert all(t < 30 for t, _ in lines) and not any("Traceback" in ln for _, ln in lines)
-    psutil.wait_procs(ranks, timeout=10)
-    assert not any(p.is_running() for p in ranks)  # no orphan (nor zombie: reaped)
+    psutil.wait_procs(family, timeout=10)
+    assert not any(p.is_running() for p in family)  # no orphan (nor zombie: reaped), the fork server included
     assert (tmp_path / "run" / CHECKPOINT).is_file()  # the run dir stays for resume=true
     assert list((tmp_path / "tmp").glob("dcomm-ranks-*")) == []  # the rendezvous folder does not
 
 
 def test_a_killed_rank_0_ends_the_others_quietly(tmp_path, dcomm_cmd, cli_env):
     proc, ranks = _launch(tmp_path, dcomm_cmd, cli_env, 2)
+    family = ranks[0].children(recursive=True)  # the ranks, and the fork server
     killed = time.monotonic()
     ranks[0].send_signal(signal.SIGKILL)
     lines, _ = _ended(proc, killed)
-    gone, alive = psutil.wait_procs(ranks[1:], timeout=5)
+    gone, alive = psutil.wait_procs(family, timeout=5)
     assert not alive and time.monotonic() - killed < 10
     assert [ln for t, ln in lines if t >= 0 and ("error" in ln or "Traceback" in ln)] == []
     assert list((tmp_path / "tmp").glob("dcomm-ranks-*")) == []  # rank 0's rendezvous folder, removed by the others
