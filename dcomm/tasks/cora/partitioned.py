@@ -57,8 +57,11 @@ def rank_context(mp: Any) -> Any:
     """How ranks start: forked from a server process that imported this module once (multiprocessing's
     ``forkserver``, preloaded), so a rank starts in well under a second instead of importing torch and
     dcomm again, and a process that trains several partitioned runs (a sweep, a resume) pays the import
-    once; rank 0's own state (threads, gloo) never reaches a rank. Where there is no ``fork``, ``spawn``."""
-    if "forkserver" not in mp.get_all_start_methods():
+    once; rank 0's own state (threads, gloo) never reaches a rank. Where there is no ``fork``, or the
+    temporary folder's path is too long for the server's socket, ``spawn``."""
+    # the server listens on a Unix socket in the temporary folder, whose path must fit AF_UNIX's 108 bytes
+    socket_path = len(os.path.join(tempfile.gettempdir(), "pymp-xxxxxxxx", "listener-xxxxxxxx"))
+    if "forkserver" not in mp.get_all_start_methods() or socket_path > 100:
         return mp.get_context("spawn")
     ctx = mp.get_context("forkserver")
     ctx.set_forkserver_preload([__name__])

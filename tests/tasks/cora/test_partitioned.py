@@ -243,9 +243,10 @@ def _launch(tmp_path, dcomm_cmd, cli_env, partitions: int) -> tuple[subprocess.P
         ranks = [psutil.Process(proc.pid), *sorted(_rank_processes(proc.pid), key=lambda p: p.create_time())]
         assert len(ranks) == partitions
     except BaseException:
-        for p in [psutil.Process(proc.pid), *psutil.Process(proc.pid).children(recursive=True)]:
-            with contextlib.suppress(psutil.NoSuchProcess):
-                p.kill()
+        with contextlib.suppress(psutil.NoSuchProcess):
+            for p in [*psutil.Process(proc.pid).children(recursive=True), psutil.Process(proc.pid)]:
+                with contextlib.suppress(psutil.NoSuchProcess):
+                    p.kill()
         proc.communicate()
         raise
     return proc, ranks
