@@ -63,15 +63,7 @@ class _Landmarks(BaseScenario):
         return world
 
     def reset_world_at(self, env_index: int | None = None) -> None:
-        n = self.world.batch_dim if env_index is None else 1
-        goal = torch.randint(0, LANDMARKS, (n, self.goal_columns), device=self.world.device)
-        if env_index is None:
-            self.goal[:] = goal
-        else:
-            self.goal[env_index] = goal[0]
-        for entity in (*self.world.agents, *self.world.landmarks):
-            pos = torch.zeros((n, self.world.dim_p), device=self.world.device).uniform_(-1.0, 1.0)
-            entity.set_pos(pos, batch_index=env_index)
+        redraw(self.world, self.goal, LANDMARKS, env_index)
 
     def landmark_pos(self) -> Tensor:
         """``(batch, landmarks, 2)``."""
@@ -155,7 +147,7 @@ SCENARIOS: Final[dict[str, type[_Landmarks]]] = {
     "simple_speaker_listener": SpeakerListener,
 }
 
-from dcomm.tasks.vmas.team_reference import TeamReference  # noqa: E402
+from dcomm.tasks.vmas.team_reference import TeamReference, redraw  # noqa: E402
 
 #: every scenario of dcomm's own, by name: the two above and the N-agent team_reference
 OURS: Final[dict[str, type[BaseScenario]]] = {**SCENARIOS, "team_reference": TeamReference}

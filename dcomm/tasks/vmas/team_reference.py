@@ -49,6 +49,20 @@ def obs_size(landmarks: int) -> int:
     return 6 + 2 * landmarks
 
 
+def redraw(world: World, goal: Tensor, landmarks: int, env_index: int | None) -> None:
+    """A reset: new goals ``goal`` ``(batch, columns)`` among ``landmarks``, then every agent's and landmark's
+    position uniform in ``[-1, 1]^2``; in every environment, or in ``env_index`` alone."""
+    n = world.batch_dim if env_index is None else 1
+    drawn = torch.randint(0, landmarks, (n, goal.shape[1]), device=world.device)
+    if env_index is None:
+        goal[:] = drawn
+    else:
+        goal[env_index] = drawn[0]
+    for entity in (*world.agents, *world.landmarks):
+        pos = torch.zeros((n, world.dim_p), device=world.device).uniform_(-1.0, 1.0)
+        entity.set_pos(pos, batch_index=env_index)
+
+
 class TeamReference(BaseScenario):
     """``N`` agents, ``L`` landmarks; ``goal[:, j]`` is agent ``j``'s goal, seen only by agent ``j - 1``."""
 
@@ -74,15 +88,7 @@ class TeamReference(BaseScenario):
         return len(self.world.agents)
 
     def reset_world_at(self, env_index: int | None = None) -> None:
-        n = self.world.batch_dim if env_index is None else 1
-        goal = torch.randint(0, len(self.world.landmarks), (n, self.n_agents), device=self.world.device)
-        if env_index is None:
-            self.goal[:] = goal
-        else:
-            self.goal[env_index] = goal[0]
-        for entity in (*self.world.agents, *self.world.landmarks):
-            pos = torch.zeros((n, self.world.dim_p), device=self.world.device).uniform_(-1.0, 1.0)
-            entity.set_pos(pos, batch_index=env_index)
+        redraw(self.world, self.goal, len(self.world.landmarks), env_index)  # self.goal: (batch, n_agents)
 
     def landmark_pos(self) -> Tensor:
         """``(batch, L, 2)``."""
